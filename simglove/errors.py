@@ -1,0 +1,74 @@
+"""The simglove error family.
+
+Every error the library raises on bad input is a :class:`SimgloveError`, so a caller (and the CLI) can
+catch one type. Subclasses name the stage that failed; messages name the problem and, where there is a
+choice, list the valid options.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+
+class SimgloveError(Exception):
+    """Root of every error simglove raises on purpose."""
+
+
+class ValidationError(SimgloveError, ValueError):
+    """An argument or data object is malformed (wrong shape, NaN, out of range)."""
+
+
+class BVHError(SimgloveError):
+    """A BVH file could not be read or written. ``line`` is 1-based where known."""
+
+    def __init__(self, message: str, *, path: str | None = None, line: int | None = None) -> None:
+        where = ""
+        if path is not None:
+            where += f"{path}"
+        if line is not None:
+            where += f":{line}" if where else f"line {line}"
+        super().__init__(f"{where}: {message}" if where else message)
+        self.path = path
+        self.line = line
+
+
+class SkeletonError(SimgloveError):
+    """A skeleton lacks joints the operation needs, or its naming is not recognised."""
+
+
+class ModelError(SimgloveError):
+    """A MuJoCo model could not be built, loaded or found."""
+
+
+class GloveError(SimgloveError):
+    """Glove input failed: a device, a take file, a stream."""
+
+
+class TakeFormatError(GloveError):
+    """A glove take file is malformed."""
+
+
+class DeviceError(GloveError):
+    """A glove device is missing, unplugged, or answered garbage."""
+
+
+class ScenarioError(SimgloveError):
+    """A virtual-hand scenario is unknown or malformed."""
+
+
+class MappingError(SimgloveError):
+    """The capture or reproduction stage could not build or apply a mapping."""
+
+
+class SimulationError(SimgloveError):
+    """Physics went wrong: NaN, instability, MuJoCo warnings."""
+
+
+class RenderError(SimgloveError):
+    """Offscreen rendering or video encoding failed."""
+
+
+def unknown_choice(kind: str, value: object, options: Iterable[str]) -> str:
+    """Format the standard "unknown X 'v'; valid: a, b, c" message."""
+    opts = ", ".join(sorted(options))
+    return f"unknown {kind} {value!r}; valid options: {opts}"
