@@ -1,0 +1,243 @@
+"""Retargeting: a :class:`Motion` on any biped skeleton becomes a ``(T, nq)`` qpos trajectory of the
+canonical humanoid built for it.
+
+Per frame (vectorised over frames): the pelvis takes the clip's root orientation; the torso is a least-
+squares (Kabsch) fit to the clip's chest, neck and shoulder points; each limb is solved analytically so
+the humanoid's knee/elbow and ankle/wrist land on the clip's (hip or shoulder twist puts the distal joint
+in the hinge plane); the ankle's two hinges aim the foot at the clip's toe joint; the toe hinge pitches
+toward the toe tip. Losses: the 1-DoF knee/elbow (no varus or forearm twist), the 1-DoF toe (no toe
+yaw), and trunk bending inside the clip's spine chain (one lumbar joint here). :func:`fk_errors` reports
+them against the clip's own forward kinematics.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from simglove.body.builder import Humanoid
+from simglove.canonical import JOINT_NAMES, JOINTS, SIDES
+from simglove.motion.motion import Motion
+from simglove.motion.rotations import mat_to_quat, quat_rotate, quat_to_mat
+
+F = NDArray[np.float64]
+_EPS_TWIST = 0.005  # weight of the reference axis when a limb is nearly straight
+
+
+@dataclass(frozen=True, eq=False)
+class QposTrajectory:
+    """A humanoid trajectory. Frame ``i`` at ``t = i / fps``.
+
+    Attributes:
+        qpos: ``(T, nq)`` generalised coordinates (free root: position m, quaternion wxyz; hinges rad).
+        fps: frames per second.
+        ground_offset: metres added to the root height so the feet meet the floor.
+    """
+
+    qpos: F
+    fps: float
+    ground_offset: float = 0.0
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.qpos.shape[0])
+
+
+def _unit(v: F) -> F:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def _euler_signs(body: str) -> tuple[str, NDArray[np.float64], list[str]]:
+    """Intrinsic Euler sequence, per-axis signs and hinge names of ``body``'s hinges."""
+    seq, signs, names = "", [], []
+    for js in JOINTS:
+        if js.body == body:
+            k = int(np.argmax(np.abs(js.axis)))
+            seq += "XYZ"[k]
+            signs.append(float(np.sign(js.axis[k])))
+            names.append(js.name)
+    return seq, np.array(signs), names
+
+
+def _set_ball(q: dict[str, F], body: str, R_local: F) -> None:
+    seq, signs, names = _euler_signs(body)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # gimbal lock warnings (e.g. a T-pose shoulder)
+        ang = Rotation.from_matrix(R_local).as_euler(seq)
+    for i, n in enumerate(names):
+        q[n] = ang[:, i] * signs[i]
+
+
+def _hinge_frame(d1: F, d2: F, y_ref: F, flip: float) -> tuple[F, F]:
+    """Limb frame ``(T, 3, 3)`` whose -z is ``d1`` and whose hinge plane holds ``d2``; and the angle.
+
+    ``flip`` = +1 when positive flexion is a rotation about +y (knee), -1 about -y (elbow).
+    """
+    c = flip * np.cross(d1, d2)
+    y_perp = _unit(y_ref - np.sum(y_ref * d1, -1, keepdims=True) * d1)
+    c = np.where(np.sum(c * y_perp, -1, keepdims=True) < 0, -c, c)  # hyperextension keeps the twist
+    y = c + _EPS_TWIST * y_perp
+    y = _unit(y - np.sum(y * d1, -1, keepdims=True) * d1)
+    z = -d1
+    x = np.cross(y, z)
+    R = np.stack([x, y, z], axis=-1)
+    ang = np.arctan2(np.sum(np.cross(d1, d2) * y, -1) * flip, np.sum(d1 * d2, -1))
+    return R, ang
+
+
+def _rot_y(a: F) -> F:
+    c, s = np.cos(a), np.sin(a)
+    R = np.zeros((*a.shape, 3, 3))
+    R[..., 0, 0] = c
+    R[..., 0, 2] = s
+    R[..., 1, 1] = 1.0
+    R[..., 2, 0] = -s
+    R[..., 2, 2] = c
+    return R
+
+
+def _rot_x(a: F) -> F:
+    c, s = np.cos(a), np.sin(a)
+    R = np.zeros((*a.shape, 3, 3))
+    R[..., 0, 0] = 1.0
+    R[..., 1, 1] = c
+    R[..., 1, 2] = -s
+    R[..., 2, 1] = s
+    R[..., 2, 2] = c
+    return R
+
+
+def _aim_two_axis(v0: F, target: F) -> tuple[F, F]:
+    """Angles (α about y, then β about x) with ``Ry(α) Rx(β) v0`` pointing along ``target`` (T, 3)."""
+    t = _unit(target) * np.linalg.norm(v0)
+    a, c, z0 = v0
+    r = np.hypot(c, z0)
+    phi = np.arctan2(z0, c)
+    ac = np.arccos(np.clip(t[:, 1] / r, -1.0, 1.0))
+    b1, b2 = ac - phi, -ac - phi
+    b1 = (b1 + np.pi) % (2 * np.pi) - np.pi
+    b2 = (b2 + np.pi) % (2 * np.pi) - np.pi
+    beta = np.where(np.abs(b1) < np.abs(b2), b1, b2)
+    v1z = c * np.sin(beta) + z0 * np.cos(beta)
+    alpha = np.arctan2(t[:, 0], t[:, 2]) - np.arctan2(a, v1z)
+    return (alpha + np.pi) % (2 * np.pi) - np.pi, beta
+
+
+def _kabsch(a: F, b: F) -> F:
+    """``(T, 3, 3)`` rotations minimising ``sum |R a_i - b_i|^2``; a ``(N, 3)``, b ``(T, N, 3)``."""
+    Hm = np.einsum("ni,tnj->tij", a, b)
+    U, _, Vt = np.linalg.svd(Hm)
+    d = np.sign(np.linalg.det(np.einsum("tji,tkj->tik", Vt, U)))
+    D = np.zeros((len(d), 3, 3))
+    D[:, 0, 0] = 1
+    D[:, 1, 1] = 1
+    D[:, 2, 2] = d
+    return np.einsum("tji,tjk,tlk->til", Vt, D, U)
+
+
+def _tip_path(motion: Motion, gpos: F, gquat: F, joint: int) -> F:
+    """``(T, 3)`` path of the segment tip below ``joint`` (its End Site or first child), rigid with it."""
+    from simglove.body.dims import _tip
+
+    rest = motion.skeleton.rest_positions()
+    tip = _tip(motion.skeleton, rest, joint)
+    off = (tip - rest[joint]) if tip is not None else np.zeros(3)
+    return gpos[:, joint] + quat_rotate(gquat[:, joint], off)
+
+
+def retarget(motion: Motion, humanoid: Humanoid, roles: dict[str, int], *, ground: bool = True) -> QposTrajectory:
+    """Joint coordinates of ``humanoid`` following ``motion`` (whose joints ``roles`` names)."""
+    d = humanoid.dims
+    gpos, gquat = motion.skeleton.forward_kinematics(motion.root_pos, motion.rotations)
+    T = motion.n_frames
+    P = {r: gpos[:, j] for r, j in roles.items()}
+    G = {r: quat_to_mat(gquat[:, j]) for r, j in roles.items()}
+    R0 = d.rest_rotation
+    q: dict[str, F] = {}
+
+    R_pel = G["pelvis"] @ R0
+    pel = P["pelvis"]
+    lumbar_src = P["spine_base"] if "spine_base" in roles else pel
+    lumbar = pel + np.einsum("tij,j->ti", R_pel, d.lumbar)
+    pts_c = np.stack([d.chest, d.neck, d.shoulder["left"], d.shoulder["right"]])
+    neck_src = P["neck"] if "neck" in roles else 0.5 * (P["chest"] + P["head"])
+    pts_s = np.stack([P["chest"], neck_src, P["left_shoulder"], P["right_shoulder"]], 1)
+    R_tor = _kabsch(pts_c, pts_s - lumbar_src[:, None])
+    _set_ball(q, "torso", np.einsum("tji,tjk->tik", R_pel, R_tor))
+    R_head = G["head"] @ R0
+    _set_ball(q, "head", np.einsum("tji,tjk->tik", R_tor, R_head))
+
+    for s in SIDES:
+        # Leg.
+        hip = pel + np.einsum("tij,j->ti", R_pel, d.hip[s])
+        d1 = _unit(P[f"{s}_knee"] - hip)
+        knee = hip + d.thigh[s] * d1
+        d2 = _unit(P[f"{s}_ankle"] - knee)
+        R_th, q[f"{s}_knee"] = _hinge_frame(d1, d2, R_pel[:, :, 1], +1.0)
+        _set_ball(q, f"{s}_thigh", np.einsum("tji,tjk->tik", R_pel, R_th))
+        ankle = knee + d.shin[s] * d2
+        R_sh = R_th @ _rot_y(q[f"{s}_knee"])
+        toe_src = P[f"{s}_toe"] if f"{s}_toe" in roles else _tip_path(motion, gpos, gquat, roles[f"{s}_ankle"])
+        f_s = np.einsum("tji,tj->ti", R_sh, toe_src - ankle)
+        alpha, beta = _aim_two_axis(d.toe[s], f_s)
+        sgn = {n: sg for n, sg in zip(_euler_signs(f"{s}_foot")[2], _euler_signs(f"{s}_foot")[1], strict=True)}
+        q[f"{s}_ankle_flex"] = alpha * sgn[f"{s}_ankle_flex"]
+        q[f"{s}_ankle_inv"] = beta * sgn[f"{s}_ankle_inv"]
+        R_ft = R_sh @ _rot_y(alpha) @ _rot_x(beta)
+        if f"{s}_toe" in roles:
+            toe = ankle + np.einsum("tij,j->ti", R_ft, d.toe[s])
+            tip = _tip_path(motion, gpos, gquat, roles[f"{s}_toe"])
+            v = np.einsum("tji,tj->ti", R_ft, tip - toe)
+            v0 = d.toe_tip[s]
+            u = _unit(np.array([v0[0], v0[1], 0.0]))  # the toe's horizontal axis; yaw is not a DoF
+            pitch = np.arctan2(v @ u, v[:, 2]) - np.arctan2(v0 @ u, v0[2])
+            q[f"{s}_toe"] = -((pitch + np.pi) % (2 * np.pi) - np.pi)
+        else:
+            q[f"{s}_toe"] = np.zeros(T)
+        # Arm.
+        sh = lumbar + np.einsum("tij,j->ti", R_tor, d.shoulder[s])
+        d1 = _unit(P[f"{s}_elbow"] - sh)
+        elbow = sh + d.upper_arm[s] * d1
+        d2 = _unit(P[f"{s}_wrist"] - elbow)
+        R_ua, q[f"{s}_elbow"] = _hinge_frame(d1, d2, R_tor[:, :, 1], -1.0)
+        _set_ball(q, f"{s}_upper_arm", np.einsum("tji,tjk->tik", R_tor, R_ua))
+
+    qpos = np.zeros((T, humanoid.model.nq))
+    qpos[:, 0:3] = pel
+    qpos[:, 3:7] = mat_to_quat(R_pel)
+    lo_hi = np.array([js.range for js in JOINTS])
+    for i, name in enumerate(JOINT_NAMES):
+        qpos[:, humanoid.hinge_qpos[i]] = np.clip(q[name], lo_hi[i, 0], lo_hi[i, 1])
+    traj = QposTrajectory(qpos=qpos, fps=motion.fps)
+    return ground_trajectory(humanoid, traj) if ground else traj
+
+
+def foot_lowest_z(humanoid: Humanoid, qpos: F) -> F:
+    """``(T, 2)`` lowest point (m) of the left and right foot geometry per frame (boxes: lowest corner)."""
+    m = humanoid.model
+    data = mujoco.MjData(m)
+    out = np.empty((qpos.shape[0], 2))
+    ids = [humanoid.foot_geoms[s] for s in SIDES]
+    for t in range(qpos.shape[0]):
+        data.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(m, data)
+        for k, g in enumerate(ids):
+            R = data.geom_xmat[g].reshape(-1, 3, 3)
+            z = data.geom_xpos[g, 2] - np.einsum("gj,gj->g", np.abs(R[:, 2, :]), m.geom_size[g])
+            out[t, k] = z.min()
+    return out
+
+
+def ground_trajectory(humanoid: Humanoid, traj: QposTrajectory, percentile: float = 5.0) -> QposTrajectory:
+    """Shift the root height so the feet meet the floor: the ``percentile`` of the per-frame lowest
+    foot point goes to z = 0 (robust to a few frames of mocap floor noise)."""
+    low = foot_lowest_z(humanoid, traj.qpos).min(axis=1)
+    off = -float(np.percentile(low, percentile))
+    qpos = traj.qpos.copy()
+    qpos[:, 2] += off
+    return QposTrajectory(qpos=qpos, fps=traj.fps, ground_offset=traj.ground_offset + off)

@@ -1,0 +1,123 @@
+"""The ``simglove`` command line: parses arguments and calls the library, nothing more.
+
+Exit codes: 0 success, 2 bad input (one-line message on stderr), 1 unexpected failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from simglove import __version__
+from simglove.errors import SimgloveError
+
+Handler = Callable[[argparse.Namespace], int]
+
+#: Modules that add subcommands through ``register(subparsers)``.
+_PLUGINS = ("simglove.cli_glove", "simglove.cli_hand", "simglove.cli_mapping", "simglove.cli_sim")
+
+
+def _cmd_play(args: argparse.Namespace) -> int:
+    from simglove import playback
+
+    motion = playback.trim(playback.load_motion(args.motion, length_unit=args.unit), args.seconds)
+    physics = {}
+    if args.mode == "physical":
+        physics = {"assist": args.assist}
+    t0 = time.perf_counter()
+    pb = playback.play(motion, mode=args.mode, **physics)
+    wall = time.perf_counter() - t0
+    m = pb.metrics
+    print(f"{args.mode} playback of {motion.name or args.motion}: {m['duration_s']:.2f} s in {wall:.2f} s; "
+          f"foot skate {m['foot_skate_mm_per_frame']:.2f} mm/frame, "
+          f"penetration {m['penetration_max_mm']:.1f} mm")
+    if args.metrics:
+        playback.write_json(m, args.metrics)
+        print(f"metrics -> {args.metrics}")
+    if args.out:
+        playback.export_recording_bvh(pb, args.out)
+        print(f"BVH -> {args.out}")
+    if args.render:
+        n = playback.render_recording(pb, args.render, label=f"{args.mode}: {motion.name}")
+        print(f"video ({n} frames) -> {args.render}")
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from simglove import playback
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    motion = playback.load_motion("builtin:walk")
+    pb = playback.play(motion, mode="kinematic")
+    video = out / "demo.mp4"
+    playback.render_recording(pb, video, label="simglove demo: built-in walk (kinematic)")
+    playback.write_json(pb.metrics, out / "demo_metrics.json")
+    print(f"demo: {video} and {out / 'demo_metrics.json'} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full argument parser (all subcommands)."""
+    p = argparse.ArgumentParser(
+        prog="simglove",
+        description="Edit captured human motion with a data glove; play it back with MuJoCo physics. "
+        "Start with `simglove demo`.",
+    )
+    p.add_argument("--version", action="version", version=f"simglove {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    demo = sub.add_parser("demo", help="run the built-in demo and write its video and report",
+                          description="Play the built-in walk and render it to OUT/demo.mp4.")
+    demo.add_argument("--out", default="videos", help="output folder (default: videos)")
+    demo.set_defaults(func=_cmd_demo)
+
+    play = sub.add_parser("play", help="play a motion on the humanoid (kinematic or physical)",
+                          description="Retarget a motion onto a humanoid sized from it and play it.")
+    play.add_argument("--motion", required=True, help="a BVH file, or builtin:walk")
+    play.add_argument("--mode", choices=("kinematic", "physical"), default="kinematic")
+    play.add_argument("--assist", choices=("off", "auto", "full"), default="auto",
+                      help="root assist for physical playback (default: auto)")
+    play.add_argument("--seconds", type=float, help="play only the first S seconds")
+    play.add_argument("--unit", help="BVH length unit (m, cm, mm, inch, cmu or metres per unit); "
+                      "inferred from the skeleton's height when omitted")
+    play.add_argument("--render", metavar="OUT.mp4", help="render a video")
+    play.add_argument("--metrics", metavar="OUT.json", help="write the metrics as JSON")
+    play.add_argument("--out", metavar="OUT.bvh", help="export what was played as BVH")
+    play.set_defaults(func=_cmd_play)
+
+    for mod in _PLUGINS:
+        try:
+            plugin = importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name != mod:
+                raise
+            continue
+        plugin.register(sub)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``simglove`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args))
+    except SimgloveError as exc:
+        print(f"simglove: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("simglove: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,130 @@
+"""The playback pipeline: motion in, recording out, then metrics, video and BVH.
+
+This is the glue the CLI calls; each step is a library function that can be used on its own.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from simglove.body import Humanoid, humanoid_for
+from simglove.body.export import qpos_to_motion
+from simglove.body.retarget import QposTrajectory, retarget
+from simglove.errors import ValidationError, unknown_choice
+from simglove.metrics import playback_metrics
+from simglove.motion.motion import Motion
+from simglove.sim.kinematic import play_kinematic
+from simglove.sim.record import Recording
+
+BUILTIN_MOTIONS = ("builtin:walk",)
+MODES = ("kinematic", "physical")
+
+
+def load_motion(spec: str, *, length_unit: str | float | None = None) -> Motion:
+    """``builtin:walk`` (optionally ``builtin:walk?speed=1.5&cadence=120``) or a BVH path."""
+    if spec.startswith("builtin:"):
+        from simglove.motion.gait import builtin_walk
+
+        name, _, query = spec.partition("?")
+        if name not in BUILTIN_MOTIONS:
+            raise ValidationError(unknown_choice("built-in motion", name, BUILTIN_MOTIONS))
+        kwargs: dict[str, float] = {}
+        for item in filter(None, query.split("&")):
+            k, _, v = item.partition("=")
+            if k not in ("speed", "cadence", "duration", "fps", "height"):
+                raise ValidationError(unknown_choice("builtin:walk parameter", k,
+                                                     ("speed", "cadence", "duration", "fps", "height")))
+            try:
+                kwargs[k] = float(v)
+            except ValueError:
+                raise ValidationError(f"builtin:walk parameter {k}={v!r} is not a number") from None
+        return builtin_walk(**kwargs)
+    from simglove.motion.bvh import read_bvh
+
+    return read_bvh(spec, length_unit=length_unit).motion
+
+
+def trim(motion: Motion, seconds: float | None) -> Motion:
+    """The first ``seconds`` of ``motion`` (all of it when ``None``)."""
+    if seconds is None:
+        return motion
+    if not np.isfinite(seconds) or seconds <= 0:
+        raise ValidationError(f"--seconds must be positive, got {seconds}")
+    n = min(motion.n_frames, int(np.floor(seconds * motion.fps + 1e-9)) + 1)
+    return motion.slice(0, max(n, 2))
+
+
+@dataclass(frozen=True, eq=False)
+class Playback:
+    """A played motion: the humanoid, its reference trajectory, the recording and its metrics."""
+
+    motion: Motion
+    humanoid: Humanoid
+    reference: QposTrajectory
+    recording: Recording
+    metrics: dict[str, Any]
+
+
+def play(motion: Motion, *, mode: str = "kinematic", mass_kg: float = 70.0, **physics: Any) -> Playback:
+    """Retarget ``motion`` onto its humanoid and play it (``mode``: kinematic or physical)."""
+    if mode not in MODES:
+        raise ValidationError(unknown_choice("mode", mode, MODES))
+    h, roles = humanoid_for(motion, mass_kg=mass_kg)
+    ref = retarget(motion, h, roles)
+    if mode == "kinematic":
+        rec = play_kinematic(h, ref)
+    else:
+        from simglove.sim.physical import play_physical
+
+        rec = play_physical(h, ref, **physics)
+    metrics = playback_metrics(rec, h.hinge_qpos)
+    metrics["ground_offset_m"] = ref.ground_offset
+    return Playback(motion, h, ref, rec, metrics)
+
+
+def render_recording(
+    pb: Playback, path: str | os.PathLike[str], *, fps: float = 30.0, width: int = 640,
+    height: int = 480, progress: bool = True, label: str | None = None,
+) -> int:
+    """Render the recording to an MP4 with the tracking camera; returns the frame count."""
+    from simglove.render import render_sequence
+
+    rec = pb.recording
+    n = int(np.floor(rec.times[-1] * fps + 1e-9)) + 1
+    idx = np.minimum(np.rint(np.arange(n) / fps * rec.fps).astype(int), rec.n_frames - 1)
+
+    def pose(data: Any, i: int) -> list[str] | None:
+        data.qpos[:] = rec.qpos[idx[i]]
+        return [label, f"t = {idx[i] / rec.fps:5.2f} s"] if label else None
+
+    return render_sequence(pb.humanoid.model, n, pose, path, fps=fps, width=width, height=height,
+                           camera="track", progress=progress, desc=f"render {Path(path).name}")
+
+
+def export_recording_bvh(pb: Playback, path: str | os.PathLike[str]) -> None:
+    """Write what was played as BVH (Y up, centimetres, CMU/Mixamo joint names)."""
+    from simglove.motion.bvh import write_bvh
+
+    m = qpos_to_motion(pb.humanoid, pb.recording.qpos, pb.recording.fps, name=pb.motion.name)
+    write_bvh(m, path)
+
+
+def write_json(obj: Any, path: str | os.PathLike[str]) -> None:
+    """Write ``obj`` as indented JSON (numpy scalars and arrays converted)."""
+
+    def default(o: Any) -> Any:
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, np.generic):
+            return o.item()
+        raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(json.dumps(obj, indent=2, default=default) + "\n")

@@ -1,0 +1,1 @@
+"""Playback of motions on the humanoid: kinematic (set qpos) and physical (PD + contact)."""

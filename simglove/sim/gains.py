@@ -1,0 +1,71 @@
+"""PD gains, torque limits and armature per joint group: the one table the humanoid's actuators use.
+
+Starting points are dm_control's CMU humanoid (kp 300 / 200 / 160 / 120 N·m/rad for hip flexion /
+other hip / knee / ankle, torque limit equal to kp); spine, neck, arms and toes are scaled from the same
+family by segment mass. Damping is near critical through MuJoCo's ``dampratio`` on position actuators.
+Gains are for a 70 kg body and scale linearly with body mass (:func:`scaled`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from simglove.canonical import JOINTS
+from simglove.errors import SkeletonError, unknown_choice
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Actuation of one joint group.
+
+    Attributes:
+        kp: position gain, N·m/rad.
+        torque_limit: actuator force range ±, N·m.
+        dampratio: damping as a fraction of critical (MuJoCo position actuator ``dampratio``).
+        armature: rotor inertia added to the joint, kg·m².
+        damping: passive joint damping, N·m·s/rad.
+    """
+
+    kp: float
+    torque_limit: float
+    dampratio: float = 1.0
+    armature: float = 0.02
+    damping: float = 1.0
+
+
+REFERENCE_MASS_KG = 70.0
+
+GAINS: dict[str, Gains] = {
+    "hip_flex": Gains(kp=300.0, torque_limit=300.0),
+    "hip_other": Gains(kp=200.0, torque_limit=200.0),
+    "knee": Gains(kp=160.0, torque_limit=160.0),
+    "ankle": Gains(kp=120.0, torque_limit=120.0),
+    "toe": Gains(kp=30.0, torque_limit=30.0, armature=0.005),
+    "spine": Gains(kp=300.0, torque_limit=300.0),
+    "neck": Gains(kp=60.0, torque_limit=60.0, armature=0.01),
+    "shoulder": Gains(kp=60.0, torque_limit=60.0, armature=0.01),
+    "elbow": Gains(kp=40.0, torque_limit=40.0, armature=0.01),
+}
+
+
+def gains_for(group: str) -> Gains:
+    """The :class:`Gains` of ``group``; the error lists the groups."""
+    try:
+        return GAINS[group]
+    except KeyError:
+        raise SkeletonError(unknown_choice("gain group", group, GAINS)) from None
+
+
+def scaled(g: Gains, body_mass_kg: float) -> Gains:
+    """Gains for a body of ``body_mass_kg`` (torques scale with mass; ratios kept)."""
+    s = body_mass_kg / REFERENCE_MASS_KG
+    return Gains(g.kp * s, g.torque_limit * s, g.dampratio, g.armature * s, g.damping * s)
+
+
+def _check_table() -> None:
+    missing = {js.group for js in JOINTS} - set(GAINS)
+    if missing:
+        raise SkeletonError(f"gain table lacks groups: {sorted(missing)}")
+
+
+_check_table()
