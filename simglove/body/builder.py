@@ -28,7 +28,7 @@ TIMESTEP = 0.002
 
 def _fmt(v: object) -> str:
     a = np.atleast_1d(np.asarray(v, dtype=np.float64))
-    return " ".join(f"{x:.6g}" for x in a)
+    return " ".join(f"{x:.9g}" for x in a)
 
 
 def _sub(parent: ET.Element, tag: str, **attrs: object) -> ET.Element:

@@ -7,6 +7,10 @@ Winter (2009), *Biomechanics and Motor Control of Human Movement*, ch. 4, and Pe
 right leg lags half a cycle. The hip and knee amplitudes are scaled so the stride matches the requested
 speed; the root then moves so that the stance foot stays put (near-zero kinematic foot skate) and the
 lowest stance-foot point stays on the floor.
+
+Known limit: at the default cadence, speeds under about 1.1 m/s shorten the stride so much that the
+terminal-swing foot passes within the metrics' 2 cm contact band, which reads as foot skate; lower the
+cadence with the speed (as people do) to avoid it.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from simglove.motion.skeleton import Skeleton
 HIP_FLEX = [(0, 30), (10, 27), (20, 20), (30, 10), (40, 1), (50, -8), (55, -10), (60, -6), (65, 4),
             (70, 14), (75, 22), (80, 28), (87, 31), (93, 31), (100, 30)]
 KNEE_FLEX = [(0, 5), (6, 13), (13, 18), (20, 15), (30, 8), (40, 5), (46, 7), (52, 13), (57, 26),
-             (62, 44), (67, 59), (72, 66), (77, 64), (83, 52), (89, 30), (95, 10), (100, 5)]
+             (62, 44), (67, 59), (72, 66), (77, 65), (83, 55), (89, 36), (95, 15), (100, 5)]
 ANKLE_DORSI = [(0, 0), (5, -5), (10, -3), (20, 3), (30, 7), (40, 10), (47, 10), (54, 3), (59, -10),
                (63, -15), (67, -6), (71, 3), (76, 8), (85, 7), (93, 2), (100, 0)]
 TOE_EXT = [(0, 0), (40, 0), (48, 8), (55, 22), (61, 30), (66, 28), (72, 12), (80, 0), (100, 0)]
@@ -118,7 +122,8 @@ def _angles(phase: NDArray[np.float64], amp: float) -> dict[str, NDArray[np.floa
     for side, off in (("left", 0.0), ("right", 0.5)):
         ph = np.mod(phase + off, 1.0)
         out[f"{side}_hip_flex"] = hip_mean + amp * (hip(ph) - hip_mean)
-        out[f"{side}_knee"] = np.radians(5.0) + amp * (knee(ph) - np.radians(5.0))
+        # Knee flexion keeps at least its normative swing (toe clearance) when strides shrink.
+        out[f"{side}_knee"] = np.radians(5.0) + max(amp, 1.0) * (knee(ph) - np.radians(5.0))
         out[f"{side}_ankle_flex"] = ankle(ph)
         out[f"{side}_toe"] = toe(ph)
         out[f"{side}_hip_add"] = add(ph)
