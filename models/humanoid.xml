@@ -72,7 +72,7 @@
           <geom name="left_shin" mass="3.031" type="capsule" fromto="0 0 -0.021525 0 0 -0.39606" size="0.0448175" />
           <body name="left_foot" pos="0 0 -0.4305">
             <joint name="left_ankle_flex" type="hinge" axis="0 -1 0" range="-0.872664626 0.523598776" armature="0.02" damping="1" />
-            <joint name="left_ankle_inv" type="hinge" axis="-1 0 0" range="-0.436332313 0.610865238" armature="0.02" damping="1" />
+            <joint name="left_ankle_inv" type="hinge" axis="-0.684068419 0.290369816 -0.669130606" range="-0.523598776 0.610865238" armature="0.02" damping="1" />
             <geom name="left_foot" mass="0.7672" type="box" pos="0.04414375 0 -0.033613125" quat="1 0 0 0" size="0.09585625 0.047403125 0.033613125" rgba=".35 .35 .45 1" friction="1.0 0.02 0.001" />
             <body name="left_toes" pos="0.14 0 -0.042">
               <joint name="left_toe" type="hinge" axis="0 -1 0" range="-0.698131701 1.22173048" armature="0.005" damping="1" />
@@ -92,7 +92,7 @@
           <geom name="right_shin" mass="3.031" type="capsule" fromto="0 0 -0.021525 0 0 -0.39606" size="0.0448175" />
           <body name="right_foot" pos="0 0 -0.4305">
             <joint name="right_ankle_flex" type="hinge" axis="0 -1 0" range="-0.872664626 0.523598776" armature="0.02" damping="1" />
-            <joint name="right_ankle_inv" type="hinge" axis="1 0 0" range="-0.436332313 0.610865238" armature="0.02" damping="1" />
+            <joint name="right_ankle_inv" type="hinge" axis="-0.684068419 -0.290369816 -0.669130606" range="-0.523598776 0.610865238" armature="0.02" damping="1" />
             <geom name="right_foot" mass="0.7672" type="box" pos="0.04414375 0 -0.033613125" quat="1 0 0 0" size="0.09585625 0.047403125 0.033613125" rgba=".35 .35 .45 1" friction="1.0 0.02 0.001" />
             <body name="right_toes" pos="0.14 0 -0.042">
               <joint name="right_toe" type="hinge" axis="0 -1 0" range="-0.698131701 1.22173048" armature="0.005" damping="1" />
@@ -116,7 +116,7 @@
     <position name="left_hip_rot" joint="left_hip_rot" kp="200" dampratio="1" ctrlrange="-0.785398163 0.785398163" forcerange="-200 200" />
     <position name="left_knee" joint="left_knee" kp="160" dampratio="1" ctrlrange="-0.0872664626 2.61799388" forcerange="-160 160" />
     <position name="left_ankle_flex" joint="left_ankle_flex" kp="120" dampratio="1" ctrlrange="-0.872664626 0.523598776" forcerange="-120 120" />
-    <position name="left_ankle_inv" joint="left_ankle_inv" kp="120" dampratio="1" ctrlrange="-0.436332313 0.610865238" forcerange="-120 120" />
+    <position name="left_ankle_inv" joint="left_ankle_inv" kp="120" dampratio="1" ctrlrange="-0.523598776 0.610865238" forcerange="-120 120" />
     <position name="left_toe" joint="left_toe" kp="30" dampratio="1" ctrlrange="-0.698131701 1.22173048" forcerange="-30 30" />
     <position name="left_shoulder_flex" joint="left_shoulder_flex" kp="60" dampratio="1" ctrlrange="-1.04719755 3.14159265" forcerange="-60 60" />
     <position name="left_shoulder_add" joint="left_shoulder_add" kp="60" dampratio="1" ctrlrange="-2.96705973 0.785398163" forcerange="-60 60" />
@@ -127,7 +127,7 @@
     <position name="right_hip_rot" joint="right_hip_rot" kp="200" dampratio="1" ctrlrange="-0.785398163 0.785398163" forcerange="-200 200" />
     <position name="right_knee" joint="right_knee" kp="160" dampratio="1" ctrlrange="-0.0872664626 2.61799388" forcerange="-160 160" />
     <position name="right_ankle_flex" joint="right_ankle_flex" kp="120" dampratio="1" ctrlrange="-0.872664626 0.523598776" forcerange="-120 120" />
-    <position name="right_ankle_inv" joint="right_ankle_inv" kp="120" dampratio="1" ctrlrange="-0.436332313 0.610865238" forcerange="-120 120" />
+    <position name="right_ankle_inv" joint="right_ankle_inv" kp="120" dampratio="1" ctrlrange="-0.523598776 0.610865238" forcerange="-120 120" />
     <position name="right_toe" joint="right_toe" kp="30" dampratio="1" ctrlrange="-0.698131701 1.22173048" forcerange="-30 30" />
     <position name="right_shoulder_flex" joint="right_shoulder_flex" kp="60" dampratio="1" ctrlrange="-1.04719755 3.14159265" forcerange="-60 60" />
     <position name="right_shoulder_add" joint="right_shoulder_add" kp="60" dampratio="1" ctrlrange="-2.96705973 0.785398163" forcerange="-60 60" />

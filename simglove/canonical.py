@@ -8,6 +8,7 @@ y left, z up (the humanoid stands facing +x). Sign conventions, positive meaning
 * ``*_add``: toward the midline (adduction); ankle ``*_inv``: inversion (sole turns inward).
 * ``*_rot``: internal rotation (toes/forearm turn toward the midline); lumbar/neck ``_rot``: turn left.
 * lumbar/neck ``_lat``: bend to the left.
+* ``*_ankle_inv`` turns about the oblique subtalar axis (inversion with adduction).
 
 The mapping (:mod:`simglove.mapping`) refers to joints by these names only; :mod:`simglove.body` turns them
 into MuJoCo ids.
@@ -61,6 +62,22 @@ def _side(side: str) -> float:
     return 1.0 if side == "left" else -1.0
 
 
+#: Subtalar axis: 42 degrees up from the sole and 23 degrees medial from the foot's long axis
+#: (Inman 1976, *The Joints of the Ankle*). Rotation about it couples inversion with adduction
+#: (supination), which lets the foot point where the knee's hinge plane does not.
+SUBTALAR_ELEVATION_DEG = 42.0
+SUBTALAR_DEVIATION_DEG = 23.0
+
+
+def _subtalar(s: float) -> tuple[float, float, float]:
+    """Inversion-positive subtalar axis of the left (``s`` = 1) or right (``s`` = -1) foot."""
+    el, dev = np.radians(SUBTALAR_ELEVATION_DEG), np.radians(SUBTALAR_DEVIATION_DEG)
+    # Pointing forward, medial and up is eversion-positive; inversion is the opposite sense.
+    fwd_med_up = np.array([np.cos(el) * np.cos(dev), -s * np.cos(el) * np.sin(dev), np.sin(el)])
+    a = -fwd_med_up
+    return (float(a[0]), float(a[1]), float(a[2]))
+
+
 def _build_table() -> tuple[JointSpec, ...]:
     j: list[JointSpec] = [
         JointSpec("lumbar_flex", "torso", (0.0, 1.0, 0.0), (-30.0, 60.0), "spine"),
@@ -78,7 +95,7 @@ def _build_table() -> tuple[JointSpec, ...]:
             JointSpec(f"{side}_hip_rot", f"{side}_thigh", (0.0, 0.0, -s), (-45.0, 45.0), "hip_other"),
             JointSpec(f"{side}_knee", f"{side}_shin", (0.0, 1.0, 0.0), (-5.0, 150.0), "knee"),
             JointSpec(f"{side}_ankle_flex", f"{side}_foot", (0.0, -1.0, 0.0), (-50.0, 30.0), "ankle"),
-            JointSpec(f"{side}_ankle_inv", f"{side}_foot", (-s, 0.0, 0.0), (-25.0, 35.0), "ankle"),
+            JointSpec(f"{side}_ankle_inv", f"{side}_foot", _subtalar(s), (-30.0, 35.0), "ankle"),
             JointSpec(f"{side}_toe", f"{side}_toes", (0.0, -1.0, 0.0), (-40.0, 70.0), "toe"),
             JointSpec(
                 f"{side}_shoulder_flex", f"{side}_upper_arm", (0.0, -1.0, 0.0), (-60.0, 180.0), "shoulder"

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from simglove.body.builder import Humanoid
-from simglove.canonical import JOINT_NAMES, JOINTS, SIDES
+from simglove.canonical import JOINT_NAMES, JOINTS, SIDES, joint
 from simglove.motion.motion import Motion
 from simglove.motion.rotations import mat_to_quat, quat_rotate, quat_to_mat
 
@@ -101,30 +101,26 @@ def _rot_y(a: F) -> F:
     return R
 
 
-def _rot_x(a: F) -> F:
-    c, s = np.cos(a), np.sin(a)
-    R = np.zeros((*a.shape, 3, 3))
-    R[..., 0, 0] = 1.0
-    R[..., 1, 1] = c
-    R[..., 1, 2] = -s
-    R[..., 2, 1] = s
-    R[..., 2, 2] = c
-    return R
+def _aim_flex_axis(v0: F, axis: F, target: F) -> tuple[F, F]:
+    """Angles (α about y, then β about unit ``axis``) with ``Ry(α) R_axis(β) v0`` along ``target``.
 
-
-def _aim_two_axis(v0: F, target: F) -> tuple[F, F]:
-    """Angles (α about y, then β about x) with ``Ry(α) Rx(β) v0`` pointing along ``target`` (T, 3)."""
+    ``Ry`` keeps the y component, so β alone must match it: ``A cos β + B sin β + C = t_y`` (Rodrigues);
+    α then turns the result onto the target in the x-z plane. Unreachable targets take the nearest β.
+    """
     t = _unit(target) * np.linalg.norm(v0)
-    a, c, z0 = v0
-    r = np.hypot(c, z0)
-    phi = np.arctan2(z0, c)
-    ac = np.arccos(np.clip(t[:, 1] / r, -1.0, 1.0))
-    b1, b2 = ac - phi, -ac - phi
-    b1 = (b1 + np.pi) % (2 * np.pi) - np.pi
-    b2 = (b2 + np.pi) % (2 * np.pi) - np.pi
+    av = float(axis @ v0)
+    A = v0[1] - axis[1] * av
+    B = float(np.cross(axis, v0)[1])
+    C = axis[1] * av
+    r = np.hypot(A, B)
+    phi = np.arctan2(B, A)
+    ac = np.arccos(np.clip((t[:, 1] - C) / r, -1.0, 1.0))
+    b1 = (phi + ac + np.pi) % (2 * np.pi) - np.pi
+    b2 = (phi - ac + np.pi) % (2 * np.pi) - np.pi
     beta = np.where(np.abs(b1) < np.abs(b2), b1, b2)
-    v1z = c * np.sin(beta) + z0 * np.cos(beta)
-    alpha = np.arctan2(t[:, 0], t[:, 2]) - np.arctan2(a, v1z)
+    v1 = (np.cos(beta)[:, None] * v0 + np.sin(beta)[:, None] * np.cross(axis, v0)
+          + (1 - np.cos(beta))[:, None] * axis * av)
+    alpha = np.arctan2(t[:, 0], t[:, 2]) - np.arctan2(v1[:, 0], v1[:, 2])
     return (alpha + np.pi) % (2 * np.pi) - np.pi, beta
 
 
@@ -150,6 +146,62 @@ def _tip_path(motion: Motion, gpos: F, gquat: F, joint: int) -> F:
     return gpos[:, joint] + quat_rotate(gquat[:, joint], off)
 
 
+def _rodrigues(axis: F, angle: F) -> F:
+    """``(T, 3, 3)`` rotations by ``angle`` about unit world ``axis`` (T, 3)."""
+    K = np.zeros((*axis.shape[:-1], 3, 3))
+    K[..., 0, 1], K[..., 0, 2] = -axis[..., 2], axis[..., 1]
+    K[..., 1, 0], K[..., 1, 2] = axis[..., 2], -axis[..., 0]
+    K[..., 2, 0], K[..., 2, 1] = -axis[..., 1], axis[..., 0]
+    a = angle[..., None, None]
+    return np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * (K @ K)
+
+
+def _solve_leg(
+    q: dict[str, F], s: str, d: object, P: dict[str, F], R_pel: F, pel: F, motion: Motion,
+    gpos: F, gquat: F, roles: dict[str, int],
+) -> None:
+    """Hip (3), knee, ankle (2) and toe angles of one leg.
+
+    The hip twist first puts the ankle in the knee's hinge plane; the ankle's two hinges then aim the foot
+    at the clip's toe joint. The ankle can only reach a few centimetres sideways, so a remaining toe miss
+    is shared with the hip twist by least squares: twisting the leg about the thigh axis moves the toe a
+    lot and, with the knee nearly straight, the ankle hardly at all.
+    """
+    hip = pel + np.einsum("tij,j->ti", R_pel, d.hip[s])
+    d1 = _unit(P[f"{s}_knee"] - hip)
+    knee = hip + d.thigh[s] * d1
+    d2 = _unit(P[f"{s}_ankle"] - knee)
+    R_th, q[f"{s}_knee"] = _hinge_frame(d1, d2, R_pel[:, :, 1], +1.0)
+    toe_src = (P[f"{s}_toe"] if f"{s}_toe" in roles
+               else _tip_path(motion, gpos, gquat, roles[f"{s}_ankle"]))
+    inv_axis = np.array(joint(f"{s}_ankle_inv").axis)
+    for it in range(3):
+        R_sh = R_th @ _rot_y(q[f"{s}_knee"])
+        ankle = knee + d.shin[s] * R_sh[:, :, 2] * -1.0
+        f_s = np.einsum("tji,tj->ti", R_sh, toe_src - ankle)
+        alpha, beta = _aim_flex_axis(d.toe[s], inv_axis, f_s)
+        R_ft = R_sh @ _rot_y(alpha) @ _rodrigues(np.broadcast_to(inv_axis, f_s.shape), beta)
+        toe = ankle + np.einsum("tij,j->ti", R_ft, d.toe[s])
+        if it == 2:
+            break
+        a = np.cross(d1, ankle - hip)
+        b = np.cross(d1, toe - hip)
+        delta = np.sum(b * (toe_src - toe), -1) / (np.sum(a * a, -1) + np.sum(b * b, -1) + 1e-9)
+        R_th = _rodrigues(d1, delta) @ R_th
+    _set_ball(q, f"{s}_thigh", np.einsum("tji,tjk->tik", R_pel, R_th))
+    q[f"{s}_ankle_flex"] = -alpha  # the flexion axis is -y
+    q[f"{s}_ankle_inv"] = beta
+    if f"{s}_toe" in roles:
+        tip = _tip_path(motion, gpos, gquat, roles[f"{s}_toe"])
+        v = np.einsum("tji,tj->ti", R_ft, tip - toe)
+        v0 = d.toe_tip[s]
+        u = _unit(np.array([v0[0], v0[1], 0.0]))  # the toe's horizontal axis; yaw is not a DoF
+        pitch = np.arctan2(v @ u, v[:, 2]) - np.arctan2(v0 @ u, v0[2])
+        q[f"{s}_toe"] = -((pitch + np.pi) % (2 * np.pi) - np.pi)
+    else:
+        q[f"{s}_toe"] = np.zeros(pel.shape[0])
+
+
 def retarget(motion: Motion, humanoid: Humanoid, roles: dict[str, int], *, ground: bool = True) -> QposTrajectory:
     """Joint coordinates of ``humanoid`` following ``motion`` (whose joints ``roles`` names)."""
     d = humanoid.dims
@@ -173,32 +225,7 @@ def retarget(motion: Motion, humanoid: Humanoid, roles: dict[str, int], *, groun
     _set_ball(q, "head", np.einsum("tji,tjk->tik", R_tor, R_head))
 
     for s in SIDES:
-        # Leg.
-        hip = pel + np.einsum("tij,j->ti", R_pel, d.hip[s])
-        d1 = _unit(P[f"{s}_knee"] - hip)
-        knee = hip + d.thigh[s] * d1
-        d2 = _unit(P[f"{s}_ankle"] - knee)
-        R_th, q[f"{s}_knee"] = _hinge_frame(d1, d2, R_pel[:, :, 1], +1.0)
-        _set_ball(q, f"{s}_thigh", np.einsum("tji,tjk->tik", R_pel, R_th))
-        ankle = knee + d.shin[s] * d2
-        R_sh = R_th @ _rot_y(q[f"{s}_knee"])
-        toe_src = P[f"{s}_toe"] if f"{s}_toe" in roles else _tip_path(motion, gpos, gquat, roles[f"{s}_ankle"])
-        f_s = np.einsum("tji,tj->ti", R_sh, toe_src - ankle)
-        alpha, beta = _aim_two_axis(d.toe[s], f_s)
-        sgn = {n: sg for n, sg in zip(_euler_signs(f"{s}_foot")[2], _euler_signs(f"{s}_foot")[1], strict=True)}
-        q[f"{s}_ankle_flex"] = alpha * sgn[f"{s}_ankle_flex"]
-        q[f"{s}_ankle_inv"] = beta * sgn[f"{s}_ankle_inv"]
-        R_ft = R_sh @ _rot_y(alpha) @ _rot_x(beta)
-        if f"{s}_toe" in roles:
-            toe = ankle + np.einsum("tij,j->ti", R_ft, d.toe[s])
-            tip = _tip_path(motion, gpos, gquat, roles[f"{s}_toe"])
-            v = np.einsum("tji,tj->ti", R_ft, tip - toe)
-            v0 = d.toe_tip[s]
-            u = _unit(np.array([v0[0], v0[1], 0.0]))  # the toe's horizontal axis; yaw is not a DoF
-            pitch = np.arctan2(v @ u, v[:, 2]) - np.arctan2(v0 @ u, v0[2])
-            q[f"{s}_toe"] = -((pitch + np.pi) % (2 * np.pi) - np.pi)
-        else:
-            q[f"{s}_toe"] = np.zeros(T)
+        _solve_leg(q, s, d, P, R_pel, pel, motion, gpos, gquat, roles)
         # Arm.
         sh = lumbar + np.einsum("tij,j->ti", R_tor, d.shoulder[s])
         d1 = _unit(P[f"{s}_elbow"] - sh)
@@ -241,3 +268,39 @@ def ground_trajectory(humanoid: Humanoid, traj: QposTrajectory, percentile: floa
     qpos = traj.qpos.copy()
     qpos[:, 2] += off
     return QposTrajectory(qpos=qpos, fps=traj.fps, ground_offset=traj.ground_offset + off)
+
+
+#: Humanoid point (body origin or site) that corresponds to each skeleton role.
+FK_PAIRS: tuple[tuple[str, str, str], ...] = (
+    ("torso", "body", "spine_base"),
+    ("head", "body", "neck"),
+    *(
+        (f"{s}_{b}", kind, f"{s}_{r}")
+        for s in SIDES
+        for b, kind, r in (
+            ("thigh", "body", "hip"), ("shin", "body", "knee"), ("foot", "body", "ankle"),
+            ("toes", "body", "toe"), ("upper_arm", "body", "shoulder"), ("forearm", "body", "elbow"),
+            ("wrist", "site", "wrist"),
+        )
+    ),
+)
+
+
+def fk_errors(
+    motion: Motion, humanoid: Humanoid, roles: dict[str, int], traj: QposTrajectory
+) -> dict[str, tuple[float, float]]:
+    """Per role, (mean, max) distance in metres between MuJoCo's ``mj_kinematics`` positions of the
+    humanoid following ``traj`` and the clip's own forward kinematics (ground offset removed)."""
+    m = humanoid.model
+    data = mujoco.MjData(m)
+    gpos = motion.global_positions()
+    pairs = [(n, k, r) for n, k, r in FK_PAIRS if r in roles]
+    err = np.empty((traj.n_frames, len(pairs)))
+    for t in range(traj.n_frames):
+        data.qpos[:] = traj.qpos[t]
+        data.qpos[2] -= traj.ground_offset
+        mujoco.mj_kinematics(m, data)
+        for i, (name, kind, role) in enumerate(pairs):
+            x = data.xpos[m.body(name).id] if kind == "body" else data.site_xpos[m.site(name).id]
+            err[t, i] = np.linalg.norm(x - gpos[t, roles[role]])
+    return {r: (float(err[:, i].mean()), float(err[:, i].max())) for i, (_, _, r) in enumerate(pairs)}
