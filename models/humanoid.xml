@@ -3,8 +3,8 @@
   <compiler angle="radian" autolimits="true" />
   <option timestep="0.002" integrator="implicitfast" />
   <visual>
-    <global offwidth="1280" offheight="960" azimuth="90" elevation="-15" />
-    <quality shadowsize="2048" />
+    <global offwidth="640" offheight="480" azimuth="90" elevation="-15" />
+    <quality shadowsize="2048" offsamples="0" />
     <headlight ambient=".35 .35 .35" diffuse=".5 .5 .5" specular=".1 .1 .1" />
   </visual>
   <default>
