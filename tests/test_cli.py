@@ -1,0 +1,61 @@
+"""The command line: exit codes, outputs, messages."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from simglove.cli import main
+from simglove.motion.bvh import read_bvh
+
+
+def test_play_kinematic_writes_metrics_and_bvh(tmp_path, capsys) -> None:
+    metrics = tmp_path / "m.json"
+    bvh = tmp_path / "out.bvh"
+    rc = main(["play", "--motion", "builtin:walk", "--seconds", "1.5", "--metrics", str(metrics),
+               "--out", str(bvh)])
+    assert rc == 0
+    m = json.loads(metrics.read_text())
+    assert m["mode"] == "kinematic" and m["duration_s"] == pytest.approx(1.5)
+    assert m["foot_skate_mm_per_frame"] < 5.0
+    back = read_bvh(bvh).motion
+    assert back.n_frames == 91 and back.fps == pytest.approx(60.0)
+    assert "LeftUpLeg" in back.skeleton.names
+    assert "foot skate" in capsys.readouterr().out
+
+
+def test_play_cmu_clip(cmu_clip, tmp_path) -> None:
+    assert main(["play", "--motion", str(cmu_clip), "--seconds", "0.5",
+                 "--metrics", str(tmp_path / "m.json")]) == 0
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["play", "--motion", "/nonexistent.bvh"], "nonexistent"),
+        (["play", "--motion", "builtin:run"], "builtin:walk"),
+        (["play", "--motion", "builtin:walk?speed=fast"], "not a number"),
+        (["play", "--motion", "builtin:walk", "--seconds", "-1"], "positive"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(argv, needle, capsys) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("simglove: error:") and needle in err and "\n" not in err
+
+
+def test_broken_bvh_is_a_clean_error(tmp_path, capsys) -> None:
+    p = tmp_path / "broken.bvh"
+    p.write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n")
+    assert main(["play", "--motion", str(p)]) == 2
+    assert "broken.bvh" in capsys.readouterr().err
+
+
+def test_help_is_friendly(capsys) -> None:
+    with pytest.raises(SystemExit) as e:
+        main(["--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert "demo" in out and "play" in out
+    assert main([]) == 2
