@@ -13,7 +13,7 @@
   </default>
   <asset>
     <texture name="sky" type="skybox" builtin="gradient" rgb1=".55 .7 .85" rgb2=".15 .2 .3" width="64" height="64" />
-    <texture name="grid" type="2d" builtin="checker" rgb1=".82 .82 .8" rgb2=".62 .62 .6" width="256" height="256" mark="edge" markrgb=".5 .5 .5" />
+    <texture name="grid" type="2d" builtin="checker" rgb1=".42 .48 .55" rgb2=".32 .37 .43" width="256" height="256" mark="edge" markrgb=".55 .6 .65" />
     <material name="grid" texture="grid" texrepeat="1 1" texuniform="true" />
   </asset>
   <worldbody>

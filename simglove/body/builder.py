@@ -170,8 +170,8 @@ def humanoid_xml(dims: BodyDims, *, mass_kg: float = DEFAULT_BODY_MASS_KG, name:
     asset = ET.SubElement(root, "asset")
     ET.SubElement(asset, "texture", name="sky", type="skybox", builtin="gradient",
                   rgb1=".55 .7 .85", rgb2=".15 .2 .3", width="64", height="64")
-    ET.SubElement(asset, "texture", name="grid", type="2d", builtin="checker", rgb1=".82 .82 .8",
-                  rgb2=".62 .62 .6", width="256", height="256", mark="edge", markrgb=".5 .5 .5")
+    ET.SubElement(asset, "texture", name="grid", type="2d", builtin="checker", rgb1=".42 .48 .55",
+                  rgb2=".32 .37 .43", width="256", height="256", mark="edge", markrgb=".55 .6 .65")
     ET.SubElement(asset, "material", name="grid", texture="grid", texrepeat="1 1", texuniform="true")
     world = ET.SubElement(root, "worldbody")
     ET.SubElement(world, "light", name="sun", pos="0 0 5", dir="0.3 0.3 -1", directional="true",
