@@ -52,6 +52,26 @@ class DeviceError(GloveError):
     """A glove device is missing, unplugged, or answered garbage."""
 
 
+class InvalidTakeError(TakeFormatError, ValidationError):
+    """A ``GloveTake`` was built from malformed arrays (shape, dtype, NaN, range)."""
+
+
+class DeviceNotFoundError(DeviceError):
+    """No glove device of the requested kind is connected (or it cannot be opened)."""
+
+
+class DeviceUnpluggedError(DeviceError):
+    """A glove that was streaming stopped answering (unplugged, powered off, read error)."""
+
+
+class ReportError(DeviceError):
+    """A device report is malformed: wrong length, wrong report ID, undecodable bytes."""
+
+
+class CalibrationError(GloveError):
+    """A glove calibration is missing, malformed, or a finger did not move during calibration."""
+
+
 class ScenarioError(SimgloveError):
     """A virtual-hand scenario is unknown or malformed."""
 

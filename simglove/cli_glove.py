@@ -1,0 +1,228 @@
+"""Glove subcommands of the ``simglove`` CLI: record, devices, take (info/recover/export-csv),
+calibrate. :func:`register` adds them to the main parser; each handler returns an exit code:
+0 ok, 1 the device failed mid-way (what was recorded is saved), 2 bad input or a device error
+(one ``error:`` line on stderr)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from simglove.errors import SimgloveError
+from simglove.glove.source import FINGERS, GloveSource, SourceStatus, open_source, source_prefixes
+
+
+def _err(msg: str) -> None:
+    print(f"error: {msg}", file=sys.stderr)
+
+
+def _guard(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return fn(args)
+        except SimgloveError as err:
+            _err(str(err))
+            return 2
+
+    run.__name__ = fn.__name__
+    run.__doc__ = fn.__doc__
+    return run
+
+
+def _status(st: SourceStatus) -> None:
+    if st.kind == "disconnected":
+        print(f"\nglove unplugged: {st.message}\nwaiting for it to come back "
+              "(Ctrl-C stops and saves what was recorded)...", file=sys.stderr, flush=True)
+    else:
+        print(f"\nglove reconnected: {st.message}; recording goes on", file=sys.stderr, flush=True)
+
+
+def open_glove(spec: str, *, reconnect: bool = True, **extra: Any) -> GloveSource:
+    """Build the source for ``--glove SPEC``; a P5 gets the user's calibration and reconnects."""
+    prefix = spec.partition(":")[0]
+    kw: dict[str, Any] = dict(extra)
+    if prefix == "p5":
+        from simglove.glove.calibration import load_calibration
+
+        kw.setdefault("calibration", load_calibration("p5"))
+        kw.setdefault("reconnect", reconnect)
+    if prefix in ("p5", "udp"):
+        kw.setdefault("on_status", _status)
+    return open_source(spec, **kw)
+
+
+@_guard
+def cmd_record(args: argparse.Namespace) -> int:
+    """Record a take from a glove, streaming every frame to disk."""
+    from tqdm import tqdm
+
+    from simglove.glove.recorder import record
+
+    if args.seconds is not None and not args.seconds > 0:
+        raise SimgloveError(f"--seconds must be positive, got {args.seconds}")
+    src = open_glove(args.glove, reconnect=not args.no_reconnect)
+    stop = threading.Event()
+    old = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    fmt = "{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.0f} s{postfix}"
+    bar = tqdm(total=args.seconds, desc=f"recording {args.glove}", file=sys.stderr,
+               mininterval=0.5, bar_format=fmt if args.seconds else "{desc}: {postfix}")
+    shown = [0.0]
+
+    def progress(n: int, elapsed: float) -> None:
+        bar.set_postfix_str(f"{n} frames", refresh=False)
+        bar.update(elapsed - shown[0])
+        shown[0] = elapsed
+
+    try:
+        res = record(src, args.out, seconds=args.seconds, stop=stop, on_progress=progress)
+        progress(res.take.n_frames, args.seconds if res.stopped_by == "seconds" else shown[0])
+    finally:
+        bar.close()
+        signal.signal(signal.SIGTERM, old)
+    tk = res.take
+    print(f"saved {tk.n_frames} frames ({tk.duration:.1f} s, {tk.rate_hz:.1f} Hz, "
+          f"tracked {tk.tracked.mean():.0%}) to {res.path}")
+    if res.n_dropped:
+        print(f"warning: {res.n_dropped} frames were dropped because the recorder fell behind",
+              file=sys.stderr)
+    if res.stopped_by == "unplug":
+        _err(f"the glove failed ({res.error}); everything received before that is saved")
+        return 1
+    return 0
+
+
+@_guard
+def cmd_devices(args: argparse.Namespace) -> int:
+    """List HID devices; mark the P5 and its data interface."""
+    from simglove.glove.p5 import list_devices
+
+    devs = list_devices()
+    if not devs:
+        print("no HID devices found (a P5 needs the udev rule; see docs/glove.md)")
+        return 0
+    for d in devs:
+        mark = ""
+        if d["is_p5"]:
+            mark = "  <- P5 data interface (use --glove p5)" if d["p5_data"] else "  <- P5 (mouse)"
+        name = " ".join(s for s in (d.get("manufacturer_string"), d.get("product_string")) if s)
+        print(f"{d['vendor_id']:04x}:{d['product_id']:04x}  if {d.get('interface_number', -1):>2}"
+              f"  {name or '-'}  {d['path'].decode(errors='replace')}{mark}")
+    if not any(d["is_p5"] for d in devs):
+        print("no P5 glove (0d7f:0100) among them")
+    return 0
+
+
+def take_summary(path: str) -> str:
+    """The text of ``simglove take info``."""
+    from simglove.glove.take import load_take
+
+    tk = load_take(path)
+    lines = [
+        f"{path}: {tk.n_frames} frames, {tk.duration:.2f} s, {tk.rate_hz:.2f} Hz "
+        f"(format {tk.format_version})",
+        f"device {tk.device!r}" + (f", source {tk.source!r}" if tk.source else ""),
+        f"tracking {tk.tracked.mean():.1%} of frames; buttons pressed in "
+        f"{np.count_nonzero(tk.buttons):d} frames",
+        "finger   flex min..max   raw min..max   calibration [straight, fist]",
+    ]
+    for i, name in enumerate(FINGERS):
+        lines.append(
+            f"{name:<8} {tk.flex[:, i].min():.2f}..{tk.flex[:, i].max():.2f}      "
+            f"{tk.flex_raw[:, i].min():>4}..{tk.flex_raw[:, i].max():<4}      "
+            f"{tk.calibration[i].tolist()}"
+        )
+    if tk.tracked.any():
+        p = tk.wrist_pos[tk.tracked]
+        lines.append("wrist range (m): " + ", ".join(
+            f"{a} {p[:, k].min():+.3f}..{p[:, k].max():+.3f}" for k, a in enumerate("xyz")))
+    return "\n".join(lines)
+
+
+@_guard
+def cmd_take_info(args: argparse.Namespace) -> int:
+    """Print a take's summary."""
+    print(take_summary(args.path))
+    return 0
+
+
+@_guard
+def cmd_take_recover(args: argparse.Namespace) -> int:
+    """Turn an interrupted recording's journal into a take."""
+    from simglove.glove.recorder import read_journal, recover
+
+    _, _, torn = read_journal(args.partial)
+    tk, path = recover(args.partial, args.out, keep_journal=args.keep)
+    extra = f"; dropped a torn last chunk of {torn} bytes" if torn else ""
+    print(f"recovered {tk.n_frames} frames ({tk.duration:.1f} s) to {path}{extra}")
+    return 0
+
+
+@_guard
+def cmd_take_export_csv(args: argparse.Namespace) -> int:
+    """Export a take as CSV."""
+    from simglove.glove.take import load_take, take_to_csv
+
+    out = Path(args.out) if args.out else Path(args.path).with_suffix(".csv")
+    take_to_csv(load_take(args.path), out)
+    print(f"wrote {out}")
+    return 0
+
+
+@_guard
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Guided bend calibration (open hand, then fist), saved for this user."""
+    from simglove.glove.calibration import run_calibration, save_calibration
+
+    if not args.seconds > 0:
+        raise SimgloveError(f"--seconds must be positive, got {args.seconds}")
+    with open_glove(args.glove, reconnect=False) as src:
+        cal = run_calibration(src, seconds=args.seconds, settle_s=args.settle)
+        device = src.device
+    path = save_calibration(cal, device)
+    for name, (lo, hi) in zip(FINGERS, cal.tolist(), strict=True):
+        print(f"{name:<7} straight {lo:>4}  fist {hi:>4}")
+    print(f"saved calibration for {device!r} to {path}")
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add ``record``, ``devices``, ``take`` and ``calibrate`` to an argparse subparsers object."""
+    specs = ", ".join(f"{p}:..." for p in source_prefixes())
+    p = subparsers.add_parser("record", help="record a glove take (every frame goes to disk)")
+    p.add_argument("--glove", required=True, help=f"p5 or udp:PORT (registered: {specs})")
+    p.add_argument("--out", required=True, help="take file to write (.npz)")
+    p.add_argument("--seconds", type=float, default=None, help="stop after S seconds")
+    p.add_argument("--no-reconnect", action="store_true",
+                   help="stop (and save) when the glove unplugs instead of waiting for it")
+    p.set_defaults(func=cmd_record)
+
+    p = subparsers.add_parser("devices", help="list HID devices and mark a P5 glove")
+    p.set_defaults(func=cmd_devices)
+
+    p = subparsers.add_parser("take", help="inspect, recover or export glove takes")
+    sub = p.add_subparsers(dest="take_command", required=True)
+    q = sub.add_parser("info", help="summary: duration, rate, finger ranges, tracking")
+    q.add_argument("path")
+    q.set_defaults(func=cmd_take_info)
+    q = sub.add_parser("recover", help="rebuild a take from an interrupted recording")
+    q.add_argument("partial", help="the OUT.npz.partial journal")
+    q.add_argument("--out", default=None, help="take to write (default: PARTIAL minus .partial)")
+    q.add_argument("--keep", action="store_true", help="keep the journal afterwards")
+    q.set_defaults(func=cmd_take_recover)
+    q = sub.add_parser("export-csv", help="write the take as CSV")
+    q.add_argument("path")
+    q.add_argument("--out", default=None, help="CSV path (default: PATH with .csv)")
+    q.set_defaults(func=cmd_take_export_csv)
+
+    p = subparsers.add_parser("calibrate", help="guided bend calibration: open hand, then fist")
+    p.add_argument("--glove", default="p5", help="glove source spec (default p5)")
+    p.add_argument("--seconds", type=float, default=3.0, help="seconds recorded per pose")
+    p.add_argument("--settle", type=float, default=1.0, help="seconds to get into each pose")
+    p.set_defaults(func=cmd_calibrate)

@@ -1,0 +1,223 @@
+"""A scriptable fake of the ``hid`` module and a P5 behind it, for tests and demos.
+
+It implements exactly what :mod:`simglove.glove.p5` calls: ``hid.enumerate()``, ``hid.device()``
+and, on the device, ``open_path``, ``open``, ``read(size, timeout_ms)``, ``get_feature_report``,
+``send_feature_report``, ``set_nonblocking`` and ``close``.
+
+A :class:`FakeP5` plays a *script*: each item is a report to deliver (bytes or a list of ints, of
+any length or report ID: garbage is allowed), :class:`Stall` (reads time out for a while) or
+:class:`Unplug` (reads raise ``OSError`` and ``open_path`` fails for ``down_s`` seconds, after
+which the glove is "replugged" and the script continues). After the script, reads time out and
+:attr:`FakeP5.finished` is set.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+from simglove.glove.p5_geometry import DEFAULT_FEATURE6, DEFAULT_FEATURE12
+
+P5_VID, P5_PID = 0x0D7F, 0x0100
+DATA_PATH = b"fake-usb:1-1:1.1"
+MOUSE_PATH = b"fake-usb:1-1:1.0"
+
+
+@dataclass(frozen=True)
+class Stall:
+    """Reads time out (return ``[]``) for ``seconds``."""
+
+    seconds: float
+
+
+@dataclass(frozen=True)
+class Unplug:
+    """The glove disappears for ``down_s`` seconds (``inf``: for good), then comes back."""
+
+    down_s: float = 0.3
+
+
+ScriptItem = bytes | bytearray | Sequence[int] | Stall | Unplug
+
+
+@dataclass
+class FakeP5:
+    """The fake glove's state, shared by every fake device opened on it.
+
+    Args:
+        script: what the glove does, in order (see module docstring).
+        rate_hz: pacing of reports (0: as fast as read).
+        feature6, feature12: bytes answered to GET 6 / GET 0x0C.
+        two_interfaces: also enumerate the mouse interface (interface 0).
+    """
+
+    script: Iterable[ScriptItem] = ()
+    rate_hz: float = 0.0
+    feature6: bytes = DEFAULT_FEATURE6
+    feature12: bytes = DEFAULT_FEATURE12
+    two_interfaces: bool = True
+    mouse_mode: int = 0x01
+    sent: list[bytes] = field(default_factory=list)
+    delivered: int = 0
+    opens: int = 0
+    finished: threading.Event = field(default_factory=threading.Event)
+
+    def __post_init__(self) -> None:
+        self._items = list(self.script)
+        self._pos = 0
+        self._down_until = 0.0
+        self._generation = 0
+        self._lock = threading.Lock()
+        self._next_time = 0.0
+        self._stall_until: float | None = None
+
+    # -- state used by the fake device ----------------------------------------------------------
+    @property
+    def plugged(self) -> bool:
+        return time.monotonic() >= self._down_until
+
+    def unplug(self, down_s: float = float("inf")) -> None:
+        """Unplug now (from any thread); every open device dies."""
+        with self._lock:
+            self._down_until = time.monotonic() + down_s
+            self._generation += 1
+
+    def replug(self) -> None:
+        with self._lock:
+            self._down_until = 0.0
+
+    def _next(self, generation: int, timeout_s: float) -> list[int] | None:
+        """Next report for a device opened at ``generation``; None on timeout; OSError if dead."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            with self._lock:
+                if generation != self._generation or not self.plugged:
+                    raise OSError("read error (fake: device unplugged)")
+                if self._pos >= len(self._items):
+                    self.finished.set()
+                    item: ScriptItem | None = None
+                else:
+                    item = self._items[self._pos]
+                    if isinstance(item, Unplug):
+                        self._pos += 1
+                        self._down_until = time.monotonic() + item.down_s
+                        self._generation += 1
+                        raise OSError("read error (fake: device unplugged)")
+                    if isinstance(item, Stall):
+                        if self._stall_until is None:
+                            self._stall_until = time.monotonic() + item.seconds
+                        if time.monotonic() >= self._stall_until:
+                            self._stall_until = None
+                            self._pos += 1
+                            continue
+                        item = None
+                    else:
+                        now = time.monotonic()
+                        if self.rate_hz > 0 and now < self._next_time:
+                            item = None
+                        else:
+                            self._pos += 1
+                            self.delivered += 1
+                            self._next_time = max(now, self._next_time) + (
+                                1.0 / self.rate_hz if self.rate_hz > 0 else 0.0
+                            )
+                            return list(bytes(item))  # type: ignore[arg-type]
+            if time.monotonic() >= deadline:
+                return None
+            time.sleep(min(0.002, max(0.0, deadline - time.monotonic())))
+
+
+class FakeHidDevice:
+    """Stands in for ``hid.device()`` (the subset of methods the P5 driver calls)."""
+
+    def __init__(self, glove: FakeP5) -> None:
+        self._glove = glove
+        self._path: bytes | None = None
+        self._generation = -1
+        self.nonblocking = False
+
+    def open_path(self, path: bytes) -> None:
+        if path not in (DATA_PATH, MOUSE_PATH):
+            raise OSError(f"open failed (fake: no device at {path!r})")
+        if not self._glove.plugged:
+            raise OSError("open failed (fake: device unplugged)")
+        self._path = path
+        self._generation = self._glove._generation
+        self._glove.opens += 1
+
+    def open(
+        self, vendor_id: int = 0, product_id: int = 0, serial_number: str | None = None
+    ) -> None:
+        if (vendor_id, product_id) != (P5_VID, P5_PID):
+            raise OSError("open failed (fake: no such device)")
+        self.open_path(MOUSE_PATH if self._glove.two_interfaces else DATA_PATH)
+
+    def _check(self) -> None:
+        if self._path is None:
+            raise ValueError("not open")
+        if self._generation != self._glove._generation or not self._glove.plugged:
+            raise OSError("fake: device unplugged")
+
+    def set_nonblocking(self, v: int | bool) -> int:
+        self._check()
+        self.nonblocking = bool(v)
+        return 0
+
+    def read(self, max_length: int, timeout_ms: int = 0) -> list[int]:
+        self._check()
+        if self._path == MOUSE_PATH:
+            time.sleep(timeout_ms / 1000.0)
+            return []
+        timeout_s = 0.0 if self.nonblocking else (timeout_ms / 1000.0 if timeout_ms > 0 else 1e9)
+        out = self._glove._next(self._generation, timeout_s)
+        return [] if out is None else out[:max_length]
+
+    def get_feature_report(self, report_num: int, max_length: int) -> list[int]:
+        self._check()
+        if self._path == MOUSE_PATH:
+            raise OSError("fake: the mouse interface has no feature reports")
+        answers = {6: self._glove.feature6, 0x0C: self._glove.feature12,
+                   5: bytes([5, self._glove.mouse_mode])}
+        if report_num not in answers:
+            raise OSError(f"fake: feature report {report_num} not supported")
+        return list(answers[report_num])[:max_length]
+
+    def send_feature_report(self, buff: Sequence[int] | bytes) -> int:
+        self._check()
+        data = bytes(buff)
+        self._glove.sent.append(data)
+        if data[:1] == b"\x05" and len(data) >= 2:
+            self._glove.mouse_mode = data[1]
+        return len(data)
+
+    def close(self) -> None:
+        self._path = None
+
+
+class FakeHidModule:
+    """Stands in for the ``hid`` module: pass it as ``hid_module=`` to the P5 driver."""
+
+    def __init__(self, glove: FakeP5 | None = None, *, others: Sequence[dict] = ()) -> None:
+        self.glove = glove
+        self.others = list(others)
+
+    def enumerate(self, vendor_id: int = 0, product_id: int = 0) -> list[dict]:
+        found = list(self.others)
+        g = self.glove
+        if g is not None and g.plugged:
+            base = {"vendor_id": P5_VID, "product_id": P5_PID, "serial_number": "",
+                    "release_number": 0x0400, "manufacturer_string": "",
+                    "product_string": "", "usage_page": 0x8C, "usage": 1}
+            if g.two_interfaces:
+                found.append({**base, "path": MOUSE_PATH, "interface_number": 0,
+                              "usage_page": 1, "usage": 2})
+            found.append({**base, "path": DATA_PATH, "interface_number": 1})
+        return [d for d in found if vendor_id in (0, d["vendor_id"])
+                and product_id in (0, d["product_id"])]
+
+    def device(self) -> FakeHidDevice:
+        if self.glove is None:
+            raise OSError("fake: no glove")
+        return FakeHidDevice(self.glove)

@@ -1,0 +1,284 @@
+"""Recording that loses nothing: an append-only journal, finalised atomically into a take.
+
+While recording, frames go to ``OUT.partial`` (the *journal*): a magic line, one JSON metadata line,
+then chunks ``b"CK" + uint32 n + uint32 crc32 + n records`` (little-endian, :data:`RECORD_DTYPE`).
+A chunk is written and flushed to the OS at least every ``flush_s`` (0.1 s), and fsynced at least
+every ``fsync_s`` (0.5 s). A killed process therefore loses at most the last ``flush_s`` of frames
+(none that were reported flushed); a power cut at most ``fsync_s``. At the end the journal is read
+back, saved as ``OUT`` (.npz, atomic rename) and deleted. A journal left behind by a crash is
+turned into a take by :func:`recover` (``simglove take recover OUT.partial``); a torn last chunk is
+detected by its length and CRC and dropped.
+
+``python -m simglove.glove.recorder --source SPEC --out PATH [--seconds S]`` records and prints
+``flushed N`` after every chunk (used by the kill test).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import struct
+import sys
+import threading
+import time
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from simglove.errors import DeviceError, GloveError, SimgloveError, TakeFormatError
+from simglove.glove.source import GloveFrame, GloveSource
+from simglove.glove.take import FORMAT_VERSION, GloveTake, measured_rate, save_take
+
+MAGIC = b"SIMGLOVE-JOURNAL 1\n"
+_CHUNK = struct.Struct("<2sII")
+RECORD_DTYPE = np.dtype(
+    [
+        ("t", "<f8"),
+        ("flex", "<f8", (5,)),
+        ("flex_raw", "<i4", (5,)),
+        ("wrist_pos", "<f8", (3,)),
+        ("wrist_quat", "<f8", (4,)),
+        ("tracked", "u1"),
+        ("buttons", "<i4"),
+    ]
+)
+
+
+def partial_path(out: str | os.PathLike[str]) -> Path:
+    """The journal path of a recording into ``out``."""
+    return Path(f"{out}.partial")
+
+
+class JournalWriter:
+    """Append-only journal of frames (see module docstring). Refuses to overwrite a journal."""
+
+    def __init__(
+        self, path: str | os.PathLike[str], meta: dict, *, flush_s: float = 0.1,
+        fsync_s: float = 0.5,
+    ) -> None:
+        self.path = Path(path)
+        self.flush_s, self.fsync_s = float(flush_s), float(fsync_s)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self._fh = open(self.path, "xb")  # noqa: SIM115 - held open for the recording
+        except FileExistsError:
+            raise GloveError(
+                f"{self.path} exists (an interrupted recording?); recover it with "
+                f"`simglove take recover {self.path}` or delete it"
+            ) from None
+        self._fh.write(MAGIC + json.dumps(meta).encode("utf-8") + b"\n")
+        self._sync()
+        self._buf: list[tuple] = []
+        self.n_frames = 0  # accepted
+        self.n_flushed = 0  # written and flushed to the OS
+        self.n_nonmonotonic = 0
+        self._last_t = -np.inf
+        self._last_flush = self._last_fsync = time.monotonic()
+
+    def _sync(self) -> None:
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self._last_fsync = time.monotonic()
+
+    def append(self, f: GloveFrame) -> None:
+        if not f.t > self._last_t:
+            self.n_nonmonotonic += 1
+            return
+        self._last_t = f.t
+        self._buf.append((f.t, f.flex, f.flex_raw, f.wrist_pos, f.wrist_quat, f.tracked, f.buttons))
+        self.n_frames += 1
+        self.tick()
+
+    def tick(self) -> bool:
+        """Flush if due; returns whether a chunk was written."""
+        now = time.monotonic()
+        wrote = False
+        if self._buf and now - self._last_flush >= self.flush_s:
+            self.flush()
+            wrote = True
+        if now - self._last_fsync >= self.fsync_s:
+            self._sync()
+        return wrote
+
+    def flush(self, fsync: bool = False) -> None:
+        if self._buf:
+            payload = np.array(self._buf, dtype=RECORD_DTYPE).tobytes()
+            self._fh.write(_CHUNK.pack(b"CK", len(self._buf), zlib.crc32(payload)) + payload)
+            self._fh.flush()
+            self.n_flushed += len(self._buf)
+            self._buf.clear()
+        self._last_flush = time.monotonic()
+        if fsync:
+            self._sync()
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            self.flush(fsync=True)
+            self._fh.close()
+
+
+def read_journal(path: str | os.PathLike[str]) -> tuple[dict, np.ndarray, int]:
+    """``(metadata, records, n_torn_bytes)`` of a journal; a torn or corrupt tail is dropped."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise TakeFormatError(f"{path}: cannot read journal ({err.strerror})") from None
+    if not data.startswith(MAGIC):
+        raise TakeFormatError(f"{path}: not a simglove recording journal")
+    end = data.find(b"\n", len(MAGIC))
+    try:
+        meta = json.loads(data[len(MAGIC):end])
+    except json.JSONDecodeError as err:
+        raise TakeFormatError(f"{path}: journal metadata is not JSON ({err})") from None
+    pos, chunks = end + 1, []
+    while pos + _CHUNK.size <= len(data):
+        tag, n, crc = _CHUNK.unpack_from(data, pos)
+        size = n * RECORD_DTYPE.itemsize
+        payload = data[pos + _CHUNK.size : pos + _CHUNK.size + size]
+        if tag != b"CK" or len(payload) != size or zlib.crc32(payload) != crc:
+            break
+        chunks.append(np.frombuffer(payload, dtype=RECORD_DTYPE))
+        pos += _CHUNK.size + size
+    records = np.concatenate(chunks) if chunks else np.zeros(0, dtype=RECORD_DTYPE)
+    return meta, records, len(data) - pos
+
+
+def journal_take(path: str | os.PathLike[str]) -> GloveTake:
+    """The take held by a journal (frames out of time order, if any, are dropped)."""
+    meta, rec, _ = read_journal(path)
+    if len(rec) == 0:
+        raise TakeFormatError(f"{path}: the journal holds no frames")
+    keep = np.concatenate([[True], rec["t"][1:] > np.maximum.accumulate(rec["t"])[:-1]])
+    rec = rec[keep]
+    try:
+        return GloveTake(
+            t=rec["t"], flex=rec["flex"], flex_raw=rec["flex_raw"], wrist_pos=rec["wrist_pos"],
+            wrist_quat=rec["wrist_quat"], tracked=rec["tracked"].astype(bool),
+            buttons=rec["buttons"], rate_hz=measured_rate(rec["t"], meta.get("rate_hz", 60.0)),
+            device=meta.get("device", "unknown"), calibration=meta.get("calibration"),
+            source=meta.get("source", ""), format_version=meta.get("format_version", 1),
+        )
+    except SimgloveError as err:
+        raise TakeFormatError(f"{path}: {err}") from None
+
+
+def recover(partial: str | os.PathLike[str], out: str | os.PathLike[str] | None = None, *,
+            keep_journal: bool = False) -> tuple[GloveTake, Path]:
+    """Turn a journal into a take at ``out`` (default: the journal path minus ``.partial``)."""
+    partial = Path(partial)
+    if out is None:
+        name = str(partial)
+        out = Path(name[: -len(".partial")] if name.endswith(".partial") else name + ".npz")
+    take = journal_take(partial)
+    path = save_take(take, out)
+    if not keep_journal:
+        partial.unlink()
+    return take, path
+
+
+@dataclass
+class RecordResult:
+    """What :func:`record` did. ``stopped_by``: seconds, stop, interrupt, unplug, end."""
+
+    take: GloveTake
+    path: Path
+    stopped_by: str
+    error: str = ""
+    n_dropped: int = 0
+
+
+def record(
+    source: GloveSource,
+    out: str | os.PathLike[str],
+    *,
+    seconds: float | None = None,
+    stop: threading.Event | None = None,
+    on_progress: Callable[[int, float], None] | None = None,
+    on_flush: Callable[[int], None] | None = None,
+    flush_s: float = 0.1,
+    fsync_s: float = 0.5,
+) -> RecordResult:
+    """Record ``source`` into ``out`` until ``seconds`` pass, ``stop`` is set, Ctrl-C, or the
+    source ends or fails; every frame received is in the take (see module docstring)."""
+    out = Path(out)
+    stop = stop or threading.Event()
+    stopped_by, error = "end", ""
+    with source:
+        meta = {"format_version": FORMAT_VERSION, "device": source.device,
+                "rate_hz": source.rate_hz, "calibration": np.asarray(source.calibration).tolist(),
+                "source": source.source_info or source.device,
+                "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        writer = JournalWriter(partial_path(out), meta, flush_s=flush_s, fsync_s=fsync_s)
+        start = time.monotonic()
+        last_report = start
+        reported = 0
+        try:
+            while True:
+                if stop.is_set():
+                    stopped_by = "stop"
+                    break
+                elapsed = time.monotonic() - start
+                if seconds is not None and elapsed >= seconds:
+                    stopped_by = "seconds"
+                    break
+                frame = source.read(timeout=0.05)
+                if frame is not None:
+                    writer.append(frame)
+                elif source.ended:
+                    break
+                writer.tick()
+                if on_flush is not None and writer.n_flushed != reported:
+                    reported = writer.n_flushed
+                    on_flush(reported)
+                if on_progress is not None and time.monotonic() - last_report >= 0.5:
+                    last_report = time.monotonic()
+                    on_progress(writer.n_frames, elapsed)
+        except DeviceError as err:
+            stopped_by, error = "unplug", str(err)
+        except KeyboardInterrupt:
+            stopped_by = "interrupt"
+        finally:
+            writer.close()
+            if on_flush is not None:
+                on_flush(writer.n_flushed)
+        n_dropped = int(getattr(source, "n_dropped", 0))
+    if writer.n_frames == 0:
+        writer.path.unlink(missing_ok=True)
+        raise DeviceError(f"no frames arrived from {source.device}; nothing was recorded"
+                          + (f" ({error})" if error else ""))
+    take, path = recover(writer.path, out)
+    return RecordResult(take, path, stopped_by, error, n_dropped)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Minimal recorder process (used by the kill test): prints ``ready`` and ``flushed N``."""
+    ap = argparse.ArgumentParser(prog="python -m simglove.glove.recorder")
+    ap.add_argument("--source", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--seconds", type=float, default=None)
+    args = ap.parse_args(argv)
+    from simglove.glove.source import open_source
+
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        src = open_source(args.source)
+        src.open()  # bind / connect before saying "ready"
+        print("ready", flush=True)
+        res = record(src, args.out, seconds=args.seconds, stop=stop,
+                     on_flush=lambda n: print(f"flushed {n}", flush=True))
+    except SimgloveError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    print(f"saved {res.take.n_frames} {res.path}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,329 @@
+"""The :class:`GloveTake`: the one glove data format, its ``.npz`` file and its CSV export.
+
+Every key, dtype, shape and unit is documented in ``docs/glove.md``. Files are read with
+``allow_pickle=False`` and validated on load; a malformed file raises
+:class:`~simglove.errors.TakeFormatError` naming the file and the problem.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from simglove.errors import InvalidTakeError, TakeFormatError
+from simglove.glove.source import FINGERS, P5_DEFAULT_CALIBRATION, GloveFrame
+
+#: Version of the take layout written by this code; older versions are read, newer ones refused.
+FORMAT_VERSION = 1
+#: Value of the ``kind`` key, so a stray ``.npz`` is recognised as "not a take".
+TAKE_KIND = "simglove.glove_take"
+_QUAT_TOL = 1e-6
+_FLEX_TOL = 1e-9
+
+#: ``(key, dtype, trailing shape)`` of the per-frame arrays, in file and CSV order.
+ARRAY_KEYS: tuple[tuple[str, type, tuple[int, ...]], ...] = (
+    ("t", np.float64, ()),
+    ("flex", np.float64, (5,)),
+    ("flex_raw", np.int32, (5,)),
+    ("wrist_pos", np.float64, (3,)),
+    ("wrist_quat", np.float64, (4,)),
+    ("tracked", np.bool_, ()),
+    ("buttons", np.int32, ()),
+)
+_KINDS = {np.float64: "fiu", np.int32: "iuf", np.bool_: "biuf"}
+
+
+def _array(name: str, value: ArrayLike, dtype: type, shape: tuple[int, ...]) -> NDArray:
+    a = np.asarray(value)
+    if a.dtype.kind not in _KINDS[dtype]:
+        raise InvalidTakeError(f"{name} must have a {np.dtype(dtype).name} dtype, got {a.dtype}")
+    if a.shape != shape:
+        raise InvalidTakeError(f"{name} must have shape {shape}, got {a.shape}")
+    if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+        idx = np.argwhere(~np.isfinite(a))[0]
+        raise InvalidTakeError(f"{name} has NaN/inf at index {tuple(int(i) for i in idx)}")
+    if dtype is not np.float64 and a.dtype.kind == "f" and np.any(a != np.round(a)):
+        raise InvalidTakeError(f"{name} must hold integers, got non-integer values")
+    if dtype is np.bool_ and np.any((a != 0) & (a != 1)):
+        raise InvalidTakeError(f"{name} must hold booleans (0/1)")
+    out = np.array(a, dtype=dtype)
+    out.setflags(write=False)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class GloveTake:
+    """A glove recording: per-frame arrays plus metadata. Arrays are read-only after validation.
+
+    Attributes:
+        t: ``(T,)`` float64 seconds from take start, strictly increasing.
+        flex: ``(T, 5)`` float64 bend in [0, 1] (0 straight, 1 fist), thumb..little.
+        flex_raw: ``(T, 5)`` int32 sensor counts (P5: 0..63).
+        wrist_pos: ``(T, 3)`` float64 metres, take frame (Z up, X toward the tower, Y left).
+        wrist_quat: ``(T, 4)`` float64 unit wxyz, take frame.
+        tracked: ``(T,)`` bool, wrist pose valid this frame. Untracked frames repeat the last valid
+            pose (origin and identity before the first valid one).
+        buttons: ``(T,)`` int32 button bit field.
+        rate_hz: nominal or measured frame rate, Hz (informative: ``t`` is the truth).
+        device: device label (``"p5"``, ``"udp:9000"``, ``"virtual:..."``).
+        calibration: ``(5, 2)`` int32 raw [straight, fist] counts per finger that produced ``flex``.
+        source: free-form provenance (host, user, scenario, notes).
+        format_version: layout version (:data:`FORMAT_VERSION`).
+    """
+
+    t: NDArray[np.float64]
+    flex: NDArray[np.float64]
+    flex_raw: NDArray[np.int32]
+    wrist_pos: NDArray[np.float64]
+    wrist_quat: NDArray[np.float64]
+    tracked: NDArray[np.bool_]
+    buttons: NDArray[np.int32]
+    rate_hz: float
+    device: str
+    calibration: NDArray[np.int32]
+    source: str = ""
+    format_version: int = FORMAT_VERSION
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t)
+        if t.ndim != 1 or t.shape[0] == 0:
+            raise InvalidTakeError(f"t must have shape (T>0,), got {t.shape}")
+        T = t.shape[0]
+        for name, dtype, shape in ARRAY_KEYS:
+            object.__setattr__(self, name, _array(name, getattr(self, name), dtype, (T, *shape)))
+        dt = np.diff(self.t)
+        if np.any(dt <= 0.0):
+            i = int(np.argmax(dt <= 0.0))
+            raise InvalidTakeError(
+                f"t must be strictly increasing; t[{i + 1}] = {self.t[i + 1]!r} <= t[{i}] = "
+                f"{self.t[i]!r}"
+            )
+        if np.any(self.flex < -_FLEX_TOL) or np.any(self.flex > 1.0 + _FLEX_TOL):
+            frame = int(np.argwhere((self.flex < 0.0) | (self.flex > 1.0))[0, 0])
+            raise InvalidTakeError(f"flex must lie in [0, 1]; frame {frame} is {self.flex[frame]}")
+        norms = np.linalg.norm(self.wrist_quat, axis=1)
+        if np.any(np.abs(norms - 1.0) > _QUAT_TOL):
+            frame = int(np.argmax(np.abs(norms - 1.0) > _QUAT_TOL))
+            raise InvalidTakeError(
+                f"wrist_quat must be unit quaternions; frame {frame} has norm {norms[frame]:.6f}"
+            )
+        cal = _array("calibration", self.calibration, np.int32, (5, 2))
+        if np.any(cal[:, 0] == cal[:, 1]):
+            bad = [FINGERS[i] for i in np.flatnonzero(cal[:, 0] == cal[:, 1])]
+            raise InvalidTakeError(f"calibration straight == fist for finger(s) {', '.join(bad)}")
+        object.__setattr__(self, "calibration", cal)
+        rate = float(self.rate_hz)
+        if not math.isfinite(rate) or rate <= 0.0:
+            raise InvalidTakeError(f"rate_hz must be positive and finite, got {self.rate_hz!r}")
+        object.__setattr__(self, "rate_hz", rate)
+        version = int(self.format_version)
+        if not 1 <= version <= FORMAT_VERSION:
+            raise InvalidTakeError(
+                f"format_version {version} is not supported (readable: 1..{FORMAT_VERSION})"
+            )
+        object.__setattr__(self, "format_version", version)
+        object.__setattr__(self, "device", str(self.device))
+        object.__setattr__(self, "source", str(self.source))
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first to the last frame."""
+        return float(self.t[-1] - self.t[0])
+
+    @classmethod
+    def from_frames(
+        cls,
+        frames: Sequence[GloveFrame],
+        *,
+        rate_hz: float | None = None,
+        device: str = "unknown",
+        calibration: ArrayLike = P5_DEFAULT_CALIBRATION,
+        source: str = "",
+    ) -> GloveTake:
+        """Stack frames into a take. ``rate_hz=None`` measures it as ``1 / median(dt)``.
+
+        Untracked frames get the last valid wrist pose (origin / identity before the first).
+        """
+        if len(frames) == 0:
+            raise InvalidTakeError("cannot build a take from zero frames")
+        try:
+            arrays = frames_to_arrays(frames)
+        except (ValueError, TypeError) as err:
+            raise InvalidTakeError(f"frames do not stack into take arrays ({err})") from None
+        if rate_hz is None:
+            rate_hz = measured_rate(arrays["t"], default=60.0)
+        return cls(
+            **arrays, rate_hz=rate_hz, device=device, calibration=calibration, source=source
+        )
+
+
+def measured_rate(t: NDArray[np.float64], default: float) -> float:
+    """``1 / median(diff(t))`` (robust to reconnect gaps); ``default`` below 2 frames."""
+    if len(t) < 2:
+        return float(default)
+    return float(1.0 / np.median(np.diff(t)))
+
+
+def hold_last_pose(
+    pos: NDArray[np.float64], quat: NDArray[np.float64], tracked: NDArray[np.bool_]
+) -> None:
+    """In place: untracked rows repeat the last tracked row (origin / identity before the first)."""
+    idx = np.where(tracked, np.arange(len(tracked)), -1)
+    np.maximum.accumulate(idx, out=idx)
+    before = idx < 0
+    src = np.maximum(idx, 0)
+    pos[:] = pos[src]
+    quat[:] = quat[src]
+    pos[before] = 0.0
+    quat[before] = (1.0, 0.0, 0.0, 0.0)
+
+
+def frames_to_arrays(frames: Sequence[GloveFrame]) -> dict[str, NDArray]:
+    """Per-frame arrays (:data:`ARRAY_KEYS`) from frames, with :func:`hold_last_pose` applied."""
+    tracked = np.array([f.tracked for f in frames], dtype=bool)
+    pos = np.array([f.wrist_pos for f in frames], dtype=np.float64).reshape(-1, 3)
+    quat = np.array([f.wrist_quat for f in frames], dtype=np.float64).reshape(-1, 4)
+    hold_last_pose(pos, quat, tracked)
+    return {
+        "t": np.array([f.t for f in frames], dtype=np.float64),
+        "flex": np.array([f.flex for f in frames], dtype=np.float64).reshape(-1, 5),
+        "flex_raw": np.array([f.flex_raw for f in frames], dtype=np.int32).reshape(-1, 5),
+        "wrist_pos": pos,
+        "wrist_quat": quat,
+        "tracked": tracked,
+        "buttons": np.array([f.buttons for f in frames], dtype=np.int32),
+    }
+
+
+def take_frames(take: GloveTake) -> list[GloveFrame]:
+    """The take as a list of frames (for sources replaying it)."""
+    return [
+        GloveFrame(
+            float(take.t[i]), take.flex_raw[i], take.flex[i], take.wrist_pos[i],
+            take.wrist_quat[i], bool(take.tracked[i]), int(take.buttons[i]),
+        )
+        for i in range(take.n_frames)
+    ]
+
+
+def _metadata(take: GloveTake) -> dict[str, object]:
+    return {
+        "kind": TAKE_KIND,
+        "format_version": take.format_version,
+        "rate_hz": take.rate_hz,
+        "device": take.device,
+        "source": take.source,
+        "calibration": take.calibration.tolist(),
+    }
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a fsynced temporary file and ``os.replace``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_take(take: GloveTake, path: str | os.PathLike[str]) -> Path:
+    """Write ``take`` to ``path`` (``.npz``, no pickles) atomically; returns the path."""
+    path = Path(path)
+    buf = io.BytesIO()
+    arrays = {name: getattr(take, name) for name, _, _ in ARRAY_KEYS}
+    np.savez(
+        buf,
+        kind=np.array(TAKE_KIND),
+        format_version=np.array(take.format_version, dtype=np.int32),
+        rate_hz=np.array(take.rate_hz, dtype=np.float64),
+        device=np.array(take.device),
+        source=np.array(take.source),
+        calibration=take.calibration,
+        **arrays,
+    )
+    _atomic_write(path, buf.getvalue())
+    return path
+
+
+def _scalar(data: dict[str, NDArray], key: str, kinds: str, path: Path) -> object:
+    a = data[key]
+    if a.shape != () or a.dtype.kind not in kinds:
+        raise TakeFormatError(
+            f"{path}: key {key!r} must be a scalar of kind {kinds!r}, got {a.dtype} {a.shape}"
+        )
+    return a.item()
+
+
+def load_take(path: str | os.PathLike[str]) -> GloveTake:
+    """Read and validate a take written by :func:`save_take` (or following docs/glove.md)."""
+    path = Path(path)
+    if not path.is_file():
+        raise TakeFormatError(f"{path}: no such take file")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            data = {k: npz[k] for k in npz.files}
+    except (OSError, ValueError, EOFError) as err:
+        raise TakeFormatError(f"{path}: not a readable .npz take ({err})") from None
+    needed = ["kind", "format_version", "rate_hz", "device", "calibration"]
+    missing = [k for k in needed + [k for k, _, _ in ARRAY_KEYS] if k not in data]
+    if missing:
+        raise TakeFormatError(f"{path}: missing key(s) {', '.join(missing)}")
+    if _scalar(data, "kind", "U", path) != TAKE_KIND:
+        raise TakeFormatError(f"{path}: kind is {data['kind'].item()!r}, expected {TAKE_KIND!r}")
+    version = int(_scalar(data, "format_version", "iu", path))  # type: ignore[call-overload]
+    if version > FORMAT_VERSION:
+        raise TakeFormatError(
+            f"{path}: format_version {version} is newer than this simglove reads ({FORMAT_VERSION})"
+        )
+    try:
+        return GloveTake(
+            **{k: data[k] for k, _, _ in ARRAY_KEYS},
+            rate_hz=_scalar(data, "rate_hz", "fiu", path),  # type: ignore[arg-type]
+            device=str(_scalar(data, "device", "U", path)),
+            calibration=data["calibration"],
+            source=str(_scalar(data, "source", "U", path)) if "source" in data else "",
+            format_version=version,
+        )
+    except InvalidTakeError as err:
+        raise TakeFormatError(f"{path}: {err}") from None
+
+
+def __getattr__(name: str) -> Any:
+    """``take_to_csv`` / ``take_from_csv`` (defined in :mod:`simglove.glove.take_csv`)."""
+    if name in ("take_to_csv", "take_from_csv", "csv_columns"):
+        from simglove.glove import take_csv
+
+        return getattr(take_csv, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+__all__ = [
+    "ARRAY_KEYS",
+    "FORMAT_VERSION",
+    "TAKE_KIND",
+    "GloveTake",
+    "frames_to_arrays",
+    "hold_last_pose",
+    "load_take",
+    "measured_rate",
+    "save_take",
+    "take_frames",
+]

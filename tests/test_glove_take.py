@@ -1,0 +1,257 @@
+"""GloveTake: validation, .npz and CSV round trips, file sources, the registry, calibration."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from simglove.cli_glove import register
+from simglove.errors import CalibrationError, GloveError, InvalidTakeError, TakeFormatError
+from simglove.glove.calibration import (
+    calibration_path,
+    load_calibration,
+    run_calibration,
+    save_calibration,
+)
+from simglove.glove.source import GloveFrame, GloveSource, open_source, register_source
+from simglove.glove.take import (
+    FORMAT_VERSION,
+    GloveTake,
+    load_take,
+    save_take,
+    take_from_csv,
+    take_to_csv,
+)
+from simglove.motion.rotations import quat_normalize
+
+CAL = np.array([[2, 60], [1, 61], [0, 63], [5, 50], [3, 58]])
+
+
+def random_take(n: int = 120, seed: int = 0) -> GloveTake:
+    rng = np.random.default_rng(seed)
+    raw = rng.integers(0, 64, (n, 5))
+    return GloveTake(
+        t=np.cumsum(rng.uniform(0.01, 0.03, n)),
+        flex=np.clip((raw - CAL[:, 0]) / (CAL[:, 1] - CAL[:, 0]), 0, 1),
+        flex_raw=raw,
+        wrist_pos=rng.normal(size=(n, 3)) * 0.1,
+        wrist_quat=quat_normalize(rng.normal(size=(n, 4))),
+        tracked=rng.uniform(size=n) > 0.2,
+        buttons=rng.integers(0, 16, n),
+        rate_hz=50.0,
+        device="p5",
+        calibration=CAL,
+        source="unit test, \"quoted\"\nand a newline",
+    )
+
+
+def assert_same(a: GloveTake, b: GloveTake) -> None:
+    for key in ("t", "flex", "flex_raw", "wrist_pos", "wrist_quat", "tracked", "buttons",
+                "calibration"):
+        x, y = getattr(a, key), getattr(b, key)
+        assert x.dtype == y.dtype, key
+        np.testing.assert_array_equal(x, y, err_msg=key)
+    assert (a.rate_hz, a.device, a.source, a.format_version) == (
+        b.rate_hz, b.device, b.source, b.format_version)
+
+
+def test_npz_round_trip(tmp_path: Path) -> None:
+    take = random_take()
+    path = save_take(take, tmp_path / "sub" / "t.npz")
+    back = load_take(path)
+    assert_same(take, back)
+    assert back.n_frames == 120 and back.duration == pytest.approx(take.t[-1] - take.t[0])
+    assert not back.flex.flags.writeable
+    with np.load(path, allow_pickle=False) as z:
+        assert z["format_version"] == FORMAT_VERSION and str(z["kind"]) == "simglove.glove_take"
+
+
+def test_csv_round_trip(tmp_path: Path) -> None:
+    take = random_take(seed=3)
+    path = take_to_csv(take, tmp_path / "t.csv")
+    header = path.read_text().splitlines()[1]
+    assert header.startswith("t,flex_thumb,") and header.endswith("tracked,buttons")
+    assert_same(take, take_from_csv(path))
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"t": "reverse"}, "strictly increasing"),
+        ({"flex": "nan"}, "NaN"),
+        ({"flex": "big"}, r"\[0, 1\]"),
+        ({"wrist_quat": "scale"}, "unit quaternions"),
+        ({"flex_raw": "float"}, "integers"),
+        ({"wrist_pos": "shape"}, "shape"),
+        ({"rate_hz": 0.0}, "rate_hz"),
+        ({"calibration": [[0, 0]] * 5}, "straight == fist"),
+        ({"format_version": 99}, "format_version"),
+    ],
+)
+def test_validation(change: dict, match: str) -> None:
+    take = random_take(10)
+    kw = {k: getattr(take, k) for k in ("t", "flex", "flex_raw", "wrist_pos", "wrist_quat",
+                                        "tracked", "buttons", "rate_hz", "device", "calibration")}
+    key, how = next(iter(change.items()))
+    v = kw.get(key)
+    kw[key] = {
+        "reverse": lambda: v[::-1], "nan": lambda: np.where(np.eye(10, 5) > 0, np.nan, v),
+        "big": lambda: v + 2.0, "scale": lambda: v * 2.0, "float": lambda: v + 0.5,
+        "shape": lambda: v[:, :2],
+    }[how]() if isinstance(how, str) else how
+    with pytest.raises(InvalidTakeError, match=match):
+        GloveTake(**kw)
+
+
+def test_empty_take_is_refused() -> None:
+    with pytest.raises(InvalidTakeError, match="T>0"):
+        random_take(0)
+    with pytest.raises(InvalidTakeError, match="zero frames"):
+        GloveTake.from_frames([])
+
+
+def corrupt(tmp_path: Path, name: str, **arrays: object) -> Path:
+    take = random_take(10)
+    data = {k: getattr(take, k) for k in ("t", "flex", "flex_raw", "wrist_pos", "wrist_quat",
+                                          "tracked", "buttons", "calibration")}
+    data.update(kind=np.array("simglove.glove_take"), format_version=np.array(1),
+                rate_hz=np.array(50.0), device=np.array("p5"), source=np.array(""))
+    for k, v in arrays.items():
+        if v is None:
+            del data[k]
+        else:
+            data[k] = v
+    path = tmp_path / name
+    np.savez(path, **data)  # type: ignore[arg-type]
+    return path
+
+
+@pytest.mark.parametrize(
+    "arrays, match",
+    [
+        ({"flex": None}, "missing key"),
+        ({"kind": np.array("something else")}, "kind"),
+        ({"format_version": np.array(7)}, "newer"),
+        ({"t": np.arange(10.0)[::-1].copy()}, "strictly increasing"),
+        ({"device": np.array([1, 2], dtype=object)}, "not a readable|scalar"),
+        ({"tracked": np.full(10, 3)}, "booleans"),
+        ({"rate_hz": np.array("fast")}, "rate_hz"),
+    ],
+)
+def test_load_rejects_malformed(tmp_path: Path, arrays: dict, match: str) -> None:
+    path = corrupt(tmp_path, "bad.npz", **arrays)
+    with pytest.raises(TakeFormatError, match=match):
+        load_take(path)
+
+
+def test_load_rejects_non_npz(tmp_path: Path) -> None:
+    (tmp_path / "x.npz").write_bytes(b"garbage")
+    with pytest.raises(TakeFormatError, match="not a readable"):
+        load_take(tmp_path / "x.npz")
+    with pytest.raises(TakeFormatError, match="no such"):
+        load_take(tmp_path / "missing.npz")
+    (tmp_path / "x.csv").write_text("t,flex\n1,2\n")
+    with pytest.raises(TakeFormatError, match="metadata"):
+        take_from_csv(tmp_path / "x.csv")
+
+
+def test_from_frames_holds_last_pose() -> None:
+    q1 = np.array([0.0, 1.0, 0.0, 0.0])
+    frames = [
+        GloveFrame(0.0, np.zeros(5), np.zeros(5), np.ones(3), q1, False, 0),
+        GloveFrame(0.1, np.zeros(5), np.zeros(5), np.full(3, 2.0), q1, True, 0),
+        GloveFrame(0.2, np.zeros(5), np.zeros(5), np.full(3, 9.0), np.array([1.0, 0, 0, 0]),
+                   False, 1),
+    ]
+    take = GloveTake.from_frames(frames, device="x")
+    assert take.wrist_pos.tolist() == [[0, 0, 0], [2, 2, 2], [2, 2, 2]]
+    assert take.wrist_quat.tolist() == [[1, 0, 0, 0], q1.tolist(), q1.tolist()]
+    assert take.rate_hz == pytest.approx(10.0)
+
+
+def test_file_source_and_registry(tmp_path: Path) -> None:
+    take = random_take(30)
+    path = save_take(take, tmp_path / "a.npz")
+    for spec in (str(path), f"file:{path}"):
+        with open_source(spec) as src:
+            frames = list(src)
+        assert len(frames) == 30 and src.calibration.tolist() == CAL.tolist()
+        np.testing.assert_array_equal([f.flex_raw for f in frames], take.flex_raw)
+    with pytest.raises(GloveError, match="valid options"):
+        open_source("bogus:1")
+
+    class Null(GloveSource):
+        def read(self, timeout: float | None = None) -> GloveFrame | None:
+            return None
+
+        @property
+        def ended(self) -> bool:
+            return True
+
+    register_source("nulltest", lambda arg, **kw: Null())
+    assert list(open_source("nulltest:x")) == []
+    with pytest.raises(GloveError):
+        register_source("bad:prefix", lambda arg: Null())
+
+
+def test_calibration_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("SIMGLOVE_CONFIG_DIR", str(tmp_path / "cfg"))
+    assert calibration_path() == tmp_path / "cfg" / "calibration.json"
+    assert load_calibration("p5").tolist() == [[0, 63]] * 5
+    save_calibration(CAL, "p5")
+    save_calibration(CAL[::-1], "udp:9000")
+    assert load_calibration("p5").tolist() == CAL.tolist()
+    assert load_calibration("udp:9000").tolist() == CAL[::-1].tolist()
+    monkeypatch.delenv("SIMGLOVE_CONFIG_DIR")
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "xdg"))
+    assert calibration_path() == tmp_path / "xdg" / "simglove" / "calibration.json"
+    (tmp_path / "xdg" / "simglove").mkdir(parents=True)
+    calibration_path().write_text("{nope")
+    with pytest.raises(CalibrationError, match="unreadable"):
+        load_calibration()
+
+
+class Scripted(GloveSource):
+    """Open hand until ``fist_now`` is set or ``open_s`` seconds passed since the first read."""
+
+    def __init__(self, fist: list[int], open_s: float = 1e9) -> None:
+        self.fist, self.open_s, self.fist_now = fist, open_s, False
+        self.t0: float | None = None
+        self.device = "scripted"
+
+    def read(self, timeout: float | None = None) -> GloveFrame | None:
+        now = time.monotonic()
+        self.t0 = now if self.t0 is None else self.t0
+        time.sleep(0.001)
+        fist = self.fist_now or now - self.t0 > self.open_s
+        raw = self.fist if fist else [4, 2, 1, 3, 5]
+        return GloveFrame(now - self.t0, np.array(raw), np.zeros(5), np.zeros(3),
+                          np.array([1.0, 0, 0, 0]), False, 0)
+
+
+def test_guided_calibration(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("SIMGLOVE_CONFIG_DIR", str(tmp_path))
+    said: list[str] = []
+    src = Scripted([50, 55, 60, 40, 45])
+
+    def say(msg: str) -> None:
+        said.append(msg)
+        src.fist_now = src.fist_now or "FIST" in msg
+
+    cal = run_calibration(src, seconds=0.05, settle_s=0.0, say=say)
+    assert cal.tolist() == [[4, 50], [2, 55], [1, 60], [3, 40], [5, 45]]
+    assert "OPEN" in said[0] and "FIST" in said[2]
+    with pytest.raises(CalibrationError, match="thumb"):
+        run_calibration(Scripted([4, 2, 1, 3, 5]), seconds=0.05, settle_s=0.0, say=said.append)
+    register_source("scripted", lambda arg, **kw: Scripted([40] * 5, open_s=float(arg)))
+    ap = argparse.ArgumentParser()
+    register(ap.add_subparsers(dest="cmd", required=True))
+    # phases: settle 0-0.3, open 0.3-0.45 | settle 0.45-0.75, fist 0.75-0.9; hand closes at 0.6
+    args = ap.parse_args(["calibrate", "--glove", "scripted:0.6", "--seconds", "0.15",
+                          "--settle", "0.3"])
+    assert args.func(args) == 0
+    assert load_calibration("scripted").tolist() == [[4, 40], [2, 40], [1, 40], [3, 40], [5, 40]]

@@ -1,0 +1,201 @@
+"""Recording that loses nothing: journal chunks, torn tails, recover, the kill test, the CLI."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from simglove.cli_glove import register
+from simglove.errors import GloveError, TakeFormatError
+from simglove.glove.file import FileSource
+from simglove.glove.recorder import (
+    JournalWriter,
+    journal_take,
+    partial_path,
+    read_journal,
+    record,
+    recover,
+)
+from simglove.glove.source import GloveFrame
+from simglove.glove.take import GloveTake, load_take
+from simglove.glove.udp import send_frame
+
+REPO = Path(__file__).resolve().parents[1]
+META = {"format_version": 1, "device": "test", "rate_hz": 50.0,
+        "calibration": [[0, 63]] * 5, "source": "unit test"}
+
+
+def frame(i: int) -> GloveFrame:
+    raw = np.full(5, i % 64)
+    return GloveFrame(i * 0.02, raw, raw / 63, np.array([i, 0, 0.0]), np.array([1.0, 0, 0, 0]),
+                      i % 2 == 0, i % 8)
+
+
+def synthetic_take(n: int = 200) -> GloveTake:
+    return GloveTake.from_frames([frame(i) for i in range(n)], rate_hz=50.0, device="test")
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="simglove")
+    register(ap.add_subparsers(dest="command", required=True))
+    return ap
+
+
+def cli(*argv: str) -> int:
+    args = parser().parse_args(list(argv))
+    return int(args.func(args))
+
+
+def test_journal_round_trip_and_torn_tail(tmp_path: Path) -> None:
+    path = tmp_path / "j.partial"
+    w = JournalWriter(path, META, flush_s=0.0)
+    for i in range(100):
+        w.append(frame(i))
+    w.append(frame(50))  # time went backwards: dropped and counted
+    w.close()
+    assert w.n_frames == 100 and w.n_flushed == 100 and w.n_nonmonotonic == 1
+    meta, rec, torn = read_journal(path)
+    assert meta["device"] == "test" and len(rec) == 100 and torn == 0
+    data = path.read_bytes()
+    path.write_bytes(data[:-50])  # a torn last chunk (killed mid-write)
+    _, rec2, torn2 = read_journal(path)
+    assert len(rec2) == 99 and torn2 > 0
+    take = journal_take(path)
+    assert take.n_frames == 99 and take.tracked[::2].all()
+    with pytest.raises(GloveError, match="recover"):
+        JournalWriter(path, META)  # never overwrites a journal
+
+
+def test_journal_rejects_garbage(tmp_path: Path) -> None:
+    bad = tmp_path / "x.partial"
+    bad.write_bytes(b"hello")
+    with pytest.raises(TakeFormatError, match="not a simglove"):
+        read_journal(bad)
+    empty = tmp_path / "e.partial"
+    JournalWriter(empty, META).close()
+    with pytest.raises(TakeFormatError, match="no frames"):
+        journal_take(empty)
+
+
+def test_record_file_source_and_recover(tmp_path: Path) -> None:
+    take = synthetic_take()
+    out = tmp_path / "rec.npz"
+    res = record(FileSource(take), out)
+    assert res.stopped_by == "end" and not partial_path(out).exists()
+    got = load_take(out)
+    np.testing.assert_array_equal(got.flex_raw, take.flex_raw)
+    np.testing.assert_array_equal(got.t, take.t)
+    assert got.rate_hz == pytest.approx(50.0)
+
+
+def test_record_seconds_and_stop(tmp_path: Path) -> None:
+    src = FileSource(synthetic_take(), realtime=True, loop=True)
+    t0 = time.monotonic()
+    res = record(src, tmp_path / "a.npz", seconds=0.5)
+    assert res.stopped_by == "seconds" and 0.4 < time.monotonic() - t0 < 2.0
+    assert 5 <= res.take.n_frames <= 30  # 50 Hz for 0.5 s, paced by the wall clock
+    stop = threading.Event()
+    stop.set()
+    with pytest.raises(GloveError, match="no frames"):
+        record(FileSource(synthetic_take(), realtime=True), tmp_path / "b.npz", stop=stop)
+    assert not partial_path(tmp_path / "b.npz").exists()
+
+
+def free_udp_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return int(port)
+
+
+def test_kill_recording_subprocess_then_recover(tmp_path: Path) -> None:
+    port = free_udp_port()
+    out = tmp_path / "killed.npz"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "simglove.glove.recorder", "--source", f"udp:{port}",
+         "--out", str(out)], stdout=subprocess.PIPE, text=True, env=env, cwd=REPO,
+    )
+    flushed = 0
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        assert proc.stdout is not None
+        assert proc.stdout.readline().strip() == "ready"
+        lines: list[str] = []
+        reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")))
+        reader.daemon = True
+        reader.start()
+        i = 0
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end:
+            send_frame(sock, ("127.0.0.1", port), i * 0.005, [(i % 100) / 100] * 5)
+            i += 1
+            time.sleep(0.002)
+            counts = [int(x.split()[1]) for x in list(lines) if x.startswith("flushed")]
+            if counts and counts[-1] >= 150:
+                break
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+        reader.join(timeout=2)
+        counts = [int(x.split()[1]) for x in lines if x.startswith("flushed")]
+        flushed = counts[-1] if counts else 0
+    finally:
+        sock.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGKILL
+    assert flushed >= 150
+    assert not out.exists() and partial_path(out).exists()
+    assert cli("take", "recover", str(partial_path(out))) == 0
+    take = load_take(out)
+    assert flushed <= take.n_frames <= i
+    np.testing.assert_allclose(np.diff(take.t), 0.005, atol=1e-9)  # no frame missing in between
+
+
+def test_cli_record_udp_info_export(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    port = free_udp_port()
+    out = tmp_path / "u.npz"
+
+    def sender() -> None:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        time.sleep(0.2)
+        for i in range(40):
+            send_frame(s, ("127.0.0.1", port), i / 100, [0.5] * 5, [0.0, 0.0, 0.1], [1, 0, 0, 0])
+            time.sleep(0.005)
+        s.close()
+
+    th = threading.Thread(target=sender)
+    th.start()
+    assert cli("record", "--glove", f"udp:{port}", "--out", str(out), "--seconds", "1.0") == 0
+    th.join()
+    take = load_take(out)
+    assert 10 <= take.n_frames <= 40 and take.device == f"udp:{port}"
+    assert cli("take", "info", str(out)) == 0
+    text = capsys.readouterr().out
+    assert "frames" in text and "tracking 100.0%" in text and "thumb" in text
+    assert cli("take", "export-csv", str(out)) == 0
+    assert out.with_suffix(".csv").is_file()
+    assert cli("take", "info", str(tmp_path / "missing.npz")) == 2
+    assert "error:" in capsys.readouterr().err
+    assert cli("record", "--glove", "nope:1", "--out", str(tmp_path / "n.npz")) == 2
+
+
+def test_recover_default_name(tmp_path: Path) -> None:
+    path = tmp_path / "x.npz.partial"
+    w = JournalWriter(path, META)
+    for i in range(10):
+        w.append(frame(i))
+    w.close()
+    take, out = recover(path)
+    assert out == tmp_path / "x.npz" and take.n_frames == 10 and not path.exists()

@@ -1,0 +1,103 @@
+"""The ``udp:PORT`` source on loopback: valid, malformed and out-of-order datagrams."""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from simglove.errors import DeviceNotFoundError, GloveError
+from simglove.glove.source import GloveFrame, open_source
+from simglove.glove.udp import DatagramError, UdpSource, parse_datagram, send_frame
+
+MALFORMED = [
+    b"not json",
+    b"\xff\xfe",
+    b"[1, 2, 3]",
+    json.dumps({"flex": [0.1] * 5}).encode(),
+    json.dumps({"t": "soon", "flex": [0.1] * 5}).encode(),
+    json.dumps({"t": 1.0, "flex": [0.1] * 4}).encode(),
+    json.dumps({"t": 1.0, "flex": [0.1, 0.2, 0.3, 0.4, 1.5]}).encode(),
+    b'{"t": 1.0, "flex": [0.1, 0.2, 0.3, 0.4, NaN]}',
+    json.dumps({"t": 1.0, "flex": [0.1] * 5, "wrist_pos": [0, 0, 0]}).encode(),
+    json.dumps({"t": 1.0, "flex": [0.1] * 5, "wrist_pos": [0, 0, 0],
+                "wrist_quat": [2, 0, 0, 0]}).encode(),
+    json.dumps({"t": 1.0, "flex": [0.1] * 5, "buttons": -1}).encode(),
+    json.dumps({"t": 1.0, "flex": [0.1] * 5, "tracked": True}).encode(),
+    b"{" + b" " * 3000 + b"}",
+]
+
+
+def collect(src: UdpSource, n: int, limit_s: float = 3.0) -> list[GloveFrame]:
+    frames: list[GloveFrame] = []
+    end = time.monotonic() + limit_s
+    while len(frames) < n and time.monotonic() < end:
+        f = src.read(timeout=0.05)
+        if f is not None:
+            frames.append(f)
+    return frames
+
+
+def test_parse_datagram_rejects_each_malformed_kind() -> None:
+    for data in MALFORMED:
+        with pytest.raises(DatagramError):
+            parse_datagram(data)
+    ok = parse_datagram(b'{"t": 2, "flex": [0, 0.5, 1, 0, 0], "wrist_pos": [0.1, 0, 0], '
+                        b'"wrist_quat": [0, 0, 0, 1.0001]}')
+    assert ok["tracked"] and ok["wrist_quat"] == pytest.approx([0, 0, 0, 1])
+
+
+def test_loopback_with_malformed_and_out_of_order() -> None:
+    src = UdpSource(0)
+    with src:
+        addr = src.address
+        assert addr[0] == "127.0.0.1" and addr[1] > 0
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+        def sender() -> None:
+            for i in range(50):
+                t = 100.0 + i * 0.01
+                pose = ([0.01 * i, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]) if i % 3 else (None, None)
+                send_frame(sock, addr, t, [i / 49.0] * 5, *pose, buttons=i % 4)
+                if i % 10 == 5:
+                    sock.sendto(MALFORMED[i // 10], addr)
+                    send_frame(sock, addr, t - 0.005, [0.0] * 5)  # late: out of order
+                    send_frame(sock, addr, t, [0.0] * 5)  # duplicate time
+                time.sleep(0.001)
+
+        th = threading.Thread(target=sender)
+        th.start()
+        frames = collect(src, 50)
+        th.join()
+        time.sleep(0.05)
+        sock.close()
+    assert len(frames) == 50
+    t = np.array([f.t for f in frames])
+    np.testing.assert_allclose(t, np.arange(50) * 0.01, atol=1e-9)
+    assert src.n_malformed == 5 and src.n_out_of_order == 10 and src.n_received == 65
+    assert frames[10].flex == pytest.approx([10 / 49.0] * 5)
+    assert frames[10].flex_raw.tolist() == [round(1000 * 10 / 49.0)] * 5
+    assert [f.tracked for f in frames[:4]] == [False, True, True, False]
+    np.testing.assert_array_equal(frames[3].wrist_pos, frames[2].wrist_pos)  # held
+    assert frames[7].buttons == 3
+    assert src.device == f"udp:{addr[1]}"
+
+
+def test_open_source_spec_and_busy_port() -> None:
+    a = open_source("udp:0")
+    assert isinstance(a, UdpSource)
+    with a, pytest.raises(DeviceNotFoundError, match="cannot listen"):
+        UdpSource(a.port).open()
+    with pytest.raises(GloveError, match="port number"):
+        open_source("udp:abc")
+
+
+def test_reader_never_blocks_consumer() -> None:
+    with UdpSource(0) as src:
+        t0 = time.monotonic()
+        assert src.read(timeout=0.05) is None
+        assert time.monotonic() - t0 < 0.5
