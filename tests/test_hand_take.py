@@ -110,7 +110,8 @@ def test_stance_holds(takes: dict[str, HandPerformance]) -> None:
 
 def test_hop_fingers_together_and_off_in_flight(takes: dict[str, HandPerformance]) -> None:
     p = takes["hop"]
-    ci, cm = p.contacts["index"], p.contacts["middle"]
+    end = p.scenario.duration_s - 0.1  # a landing cut by the take's end is not a landing
+    ci, cm = (c[c[:, 0] < end] for c in (p.contacts["index"], p.contacts["middle"]))
     assert len(ci) == len(cm) >= 10
     np.testing.assert_allclose(ci[:, 0], cm[:, 0], atol=0.06)  # land together
     np.testing.assert_allclose(ci[:, 1], cm[:, 1], atol=0.06)  # push off together

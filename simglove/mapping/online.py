@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import itertools
+
+import numpy as np
+
 from simglove.errors import MappingError
 from simglove.mapping.curves import Direction
 
@@ -113,3 +117,121 @@ class PhaseTracker:
         if self._start is None or not d or d <= 0.0:
             return 0.0
         return min(1.0, max(0.0, (self._t - self._start[0]) / d))
+
+
+class DelayedPhase:
+    """A finger's phase known exactly up to its extrema, at a fixed, documented delay.
+
+    A causal tracker only learns of a tip after the finger has come back down by the hysteresis, and
+    it learns late by a varying amount. Instead, this answers for the moment ``delay`` frames ago:
+    the finger signal is smoothed by a centred ``window``-frame moving average (which needs
+    ``(window - 1) / 2`` frames of the future), a :class:`PhaseTracker` with a small hysteresis runs on
+    it in real time, and since it dates each tip and pit (when it flips, it knows when the extremum
+    was), the direction at the delayed moment is right whenever the flip came within ``delay`` frames
+    of the extremum. Defaults (7-frame window, 8-frame delay, 1.2 counts): 133 ms at 60 Hz.
+    O(1) per frame.
+
+    Attributes (after :meth:`push`): ``x`` the smoothed flex and ``t`` the time (s) of the delayed
+    moment, ``direction``, ``progress`` (in [0, 1], time into the half-cycle over the last same-
+    direction duration), ``cycle_range`` (the tracker's, for Eq. 1), ``ready`` (enough frames seen).
+    """
+
+    def __init__(self, *, window: int = 7, delay: int = 8, hysteresis_counts: float = 1.2,
+                 counts: int = 63, fs: float = 60.0) -> None:
+        if window < 1 or window % 2 == 0 or delay < (window - 1) // 2:
+            raise MappingError("delayed phase: window must be odd and delay >= (window - 1) / 2")
+        self.window, self.delay = window, delay
+        self.tracker = PhaseTracker(hysteresis_counts=hysteresis_counts, counts=counts, fs=fs)
+        self._raw = [0.0] * window
+        self._traw = [0.0] * window
+        self._sum = 0.0
+        n = delay + 1
+        self._xs = [0.0] * n  # smoothed values by centre frame, ring
+        self._ts = [0.0] * n
+        self._k = 0
+        self._flips: list[tuple[float, Direction]] = []  # (extremum time, direction after it)
+        #: Recent extrema of the smoothed signal, ``(t, x, kind)`` with kind +1 tip / -1 pit, oldest first.
+        self.extrema: list[tuple[float, float, int]] = []
+        self._typical: tuple[float, float] | None = None
+        self.x = 0.0
+        self.t = 0.0
+        self.direction: Direction = "rising"
+        self.progress = 0.0
+        self.ready = False
+
+    @property
+    def cycle_range(self) -> tuple[float, float] | None:
+        return self.tracker.cycle_range
+
+    def typical_range(self) -> tuple[float, float] | None:
+        """Median pit and median tip value over the last four of each, ignoring twitches (extrema
+        pairs closer than a third of the median spacing); None until two of each are known. Cached:
+        recomputed only when a new extremum arrives."""
+        return self._typical
+
+    def _typical_range(self, n: int = 4) -> tuple[float, float] | None:
+        ex = self.extrema
+        if len(ex) < 4:
+            return None
+        gaps = [b[0] - a[0] for a, b in itertools.pairwise(ex)]
+        g = float(np.median(gaps))
+        keep = [e for i, e in enumerate(ex)
+                if (i == 0 or gaps[i - 1] > g / 3) and (i == len(ex) - 1 or gaps[i] > g / 3)]
+        tips = [x for _, x, k in keep if k > 0][-n:]
+        pits = [x for _, x, k in keep if k < 0][-n:]
+        if len(tips) < 2 or len(pits) < 2:
+            return None
+        return float(np.median(pits)), float(np.median(tips))
+
+    def push(self, x: float, t: float) -> None:
+        """Feed the newest frame (flex, time in s)."""
+        w, k = self.window, self._k
+        j = k % w
+        self._sum += x - self._raw[j]
+        self._raw[j], self._traw[j] = x, t
+        self._k = k = k + 1
+        half = (w - 1) // 2
+        n_avail = min(k, w)
+        xs = self._sum / n_avail
+        tc = self._traw[(k - 1 - half) % w] if k > half else self._traw[0]
+        tr = self.tracker
+        tr.update(xs, tc)
+        if tr.flipped:
+            ext = tr.last_tip if tr.phase == "falling" else tr.last_pit
+            if ext is not None:
+                self._flips.append((ext[0], tr.phase))
+                self.extrema.append((ext[0], ext[1], 1 if tr.phase == "falling" else -1))
+                if len(self._flips) > 6:
+                    del self._flips[0]
+                if len(self.extrema) > 12:
+                    del self.extrema[0]
+                self._typical = self._typical_range()
+        n = len(self._xs)
+        c = (k - 1 - half) % n  # ring slot of this centre frame
+        self._xs[c], self._ts[c] = xs, tc
+        d = (k - 1 - self.delay) % n
+        self.ready = k > self.delay
+        if not self.ready:
+            self.x, self.t = xs, tc
+            return
+        self.x, self.t = self._xs[d], self._ts[d]
+        self._phase_at(self.t)
+
+    def _phase_at(self, ti: float) -> None:
+        start, direction, last_same = None, self.direction, None
+        flips = self._flips
+        for i in range(len(flips) - 1, -1, -1):
+            if flips[i][0] <= ti:
+                start, direction = flips[i]
+                if i >= 2:  # the previous half-cycle of this direction: flips[i-2] -> flips[i-1]
+                    last_same = flips[i - 1][0] - flips[i - 2][0]
+                break
+        self.direction = direction
+        if start is None:
+            self.progress = 0.0
+            return
+        dur = last_same
+        if dur is None or dur <= 0:
+            p = self.tracker.period
+            dur = 0.5 * p if p else 0.5
+        self.progress = min(1.0, max(0.0, (ti - start) / dur))

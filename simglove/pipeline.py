@@ -1,0 +1,108 @@
+"""The editing pipeline end to end: base motion → mimic take → capture → performance → edited motion.
+
+Glue between the rooms (motion, body, hand, glove, mapping, sim); every step is a library call the CLI,
+the demo and the regression command share.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from simglove.body import Humanoid, humanoid_for
+from simglove.body.export import qpos_to_motion
+from simglove.body.retarget import QposTrajectory, retarget
+from simglove.canonical import JOINT_NAMES
+from simglove.glove.take import GloveTake, load_take
+from simglove.mapping.capture import BaseSignals, Capture, capture
+from simglove.mapping.model import Mapping
+from simglove.mapping.perform import Performance, perform_take
+from simglove.motion.motion import Motion
+from simglove.motion.rotations import quat_rotate
+
+F = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class Base:
+    """A base motion prepared for editing: its humanoid, trajectory and capture signals."""
+
+    motion: Motion
+    humanoid: Humanoid
+    trajectory: QposTrajectory
+    signals: BaseSignals
+
+
+def prepare_base(motion: Motion, *, mass_kg: float = 70.0) -> Base:
+    """Retarget ``motion`` onto its humanoid and extract the capture-stage signals."""
+    h, roles = humanoid_for(motion, mass_kg=mass_kg)
+    traj = retarget(motion, h, roles)
+    sig = BaseSignals(t=np.arange(traj.n_frames) / traj.fps, hinges=traj.qpos[:, h.hinge_qpos],
+                      root_pos=traj.qpos[:, 0:3], root_quat=traj.qpos[:, 3:7], name=motion.name)
+    return Base(motion, h, traj, sig)
+
+
+def mimic_reference(base: Base):  # noqa: ANN201  (a simglove.hand.MimicReference)
+    """What the animator sees of the base motion: hip flexion per leg, the root path and heading."""
+    from simglove.hand import MimicReference
+
+    s = base.signals
+    fwd = quat_rotate(s.root_quat, np.array([1.0, 0.0, 0.0]))
+    return MimicReference(t=s.t, left_hip_flex=s.angle("left_hip_flex"),
+                          right_hip_flex=s.angle("right_hip_flex"), root_pos=s.root_pos,
+                          root_yaw=np.unwrap(np.arctan2(fwd[:, 1], fwd[:, 0])), name=base.motion.name)
+
+
+def glove_take(spec: str, *, base: Base | None = None, seed: int | None = None,
+               duration_s: float | None = None) -> GloveTake:
+    """A take from ``PATH.npz`` or ``virtual:SCENARIO`` (a mimic scenario mimics ``base``)."""
+    if spec.startswith("virtual:"):
+        from simglove.hand import load_scenario, synthesize_take
+
+        sc = load_scenario(spec.split(":", 1)[1])
+        ref = mimic_reference(base) if (base is not None and sc.mode == "mimic") else None
+        return synthesize_take(sc, reference=ref, seed=seed, duration_s=duration_s).take
+    return load_take(spec.removeprefix("file:"))
+
+
+def capture_stage(base: Base, take: GloveTake, **kwargs: object) -> Capture:
+    """The capture stage on a prepared base motion."""
+    return capture(base.signals, take, **kwargs)  # type: ignore[arg-type]
+
+
+def poses_to_qpos(h: Humanoid, poses: F) -> F:
+    """``(T, nq)`` humanoid coordinates from mapper poses (root 7 + hinges in JOINT_NAMES order)."""
+    q = np.zeros((poses.shape[0], h.model.nq))
+    q[:, 0:7] = poses[:, 0:7]
+    q[:, h.hinge_qpos] = poses[:, 7:]
+    return q
+
+
+@dataclass(frozen=True, eq=False)
+class Edit:
+    """An edited motion: the performance, its humanoid trajectory and the exportable Motion."""
+
+    performance: Performance
+    trajectory: QposTrajectory
+    motion: Motion
+
+
+def edit(base: Base, mapping: Mapping, take: GloveTake, *, seconds: float | None = None) -> Edit:
+    """The reproduction stage: ``take`` through ``mapping`` onto ``base``'s humanoid."""
+    perf = perform_take(mapping, take, seconds=seconds)
+    fps = take.rate_hz
+    # Resample onto a uniform clock: glove frames carry measured times, BVH needs a fixed frame time.
+    t_u = np.arange(int(np.floor(perf.t[-1] * fps + 1e-9)) + 1) / fps
+    poses = np.stack([np.interp(t_u, perf.t, perf.poses[:, i]) for i in range(perf.poses.shape[1])], 1)
+    poses[:, 3:7] /= np.linalg.norm(poses[:, 3:7], axis=1, keepdims=True)
+    traj = QposTrajectory(qpos=poses_to_qpos(base.humanoid, poses), fps=fps)
+    motion = qpos_to_motion(base.humanoid, traj.qpos, fps, name=f"edited({base.motion.name})")
+    return Edit(perf, traj, motion)
+
+
+def hinge(traj_or_poses: F, name: str, h: Humanoid | None = None) -> F:
+    """One canonical hinge's angle series from mapper poses (or humanoid qpos when ``h`` is given)."""
+    i = JOINT_NAMES.index(name)
+    return traj_or_poses[:, h.hinge_qpos[i]] if h is not None else traj_or_poses[:, 7 + i]
