@@ -3,9 +3,8 @@
 ``simglove hand --scenario NAME|FILE.toml [--motion M.bvh|builtin:walk] --out take.npz
 [--render hand.mp4]``. Exit codes: 0 ok, 2 bad input (one ``error:`` line on stderr).
 
-``--motion`` puts the performer in mimic mode. A BVH needs :data:`MOTION_LOADER`, a hook the motion
-code sets (``spec -> MimicReference``); without it only ``builtin:walk`` (the virtual hand's own
-synthetic walk reference) is available.
+``--motion`` (a BVH or ``builtin:walk``) puts the performer in mimic mode: it watches that motion
+retargeted onto its humanoid (:func:`simglove.pipeline.mimic_reference`).
 """
 
 from __future__ import annotations
@@ -13,27 +12,17 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Callable
 from typing import Any
 
-from simglove.errors import ScenarioError, SimgloveError
-
-#: ``spec -> MimicReference`` for ``--motion``; set by the motion/body code. ``None``: only
-#: ``builtin:walk`` is understood.
-MOTION_LOADER: Callable[[str], Any] | None = None
+from simglove.errors import SimgloveError
 
 
 def _reference(spec: str, duration: float | None) -> Any:
-    from simglove.hand.mimic import MimicReference
+    from simglove.pipeline import mimic_reference, prepare_base
+    from simglove.playback import load_motion, trim
 
-    if MOTION_LOADER is not None:
-        return MOTION_LOADER(spec)
-    if spec == "builtin:walk":
-        return MimicReference.synthetic(duration_s=(duration or 12.0) + 0.5)
-    raise ScenarioError(
-        f"--motion {spec!r}: no motion loader is installed in this build (only builtin:walk "
-        "works without one)"
-    )
+    motion = trim(load_motion(spec), None if duration is None else duration + 0.5)
+    return mimic_reference(prepare_base(motion))
 
 
 def run_hand(args: argparse.Namespace) -> int:

@@ -7,10 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import simglove.cli_hand as cli_hand
 from simglove.cli import main
 from simglove.glove.take import load_take
-from simglove.hand import MimicReference, render_performance, synthesize_take
+from simglove.hand import render_performance, synthesize_take
 from simglove.render import read_video
 
 
@@ -33,22 +32,23 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.Capture
     assert len(err) == 1 and "walk" in err[0]
     assert main(["hand", "--scenario", "walk", "--motion", "clip.bvh",
                  "--out", str(tmp_path / "x.npz")]) == 2
-    assert "builtin:walk" in capsys.readouterr().err
+    assert "clip.bvh" in capsys.readouterr().err
 
 
-def test_motion_loader_hook(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    seen = []
-
-    def loader(spec: str) -> MimicReference:
-        seen.append(spec)
-        return MimicReference.synthetic(duration_s=2.5)
-
-    monkeypatch.setattr(cli_hand, "MOTION_LOADER", loader)
+def test_mimic_a_real_clip(tmp_path: Path, cmu_clip: Path) -> None:
     out = tmp_path / "m.npz"
-    assert main(["hand", "--scenario", "walk", "--motion", "clip.bvh", "--out", str(out)]) == 0
-    assert seen == ["clip.bvh"]
+    assert main(["hand", "--scenario", "mimic-walk", "--motion", str(cmu_clip), "--out", str(out)]) == 0
     take = load_take(out)
-    assert "mode=mimic" in take.source and take.duration == pytest.approx(2.5, abs=0.05)
+    assert "mode=mimic" in take.source
+    assert 2.0 < take.duration < 2.7  # the clip's length: the CMU walks are 2.3 and 2.6 s
+
+
+def test_mimic_the_builtin_walk(tmp_path: Path) -> None:
+    out = tmp_path / "w.npz"
+    assert main(["hand", "--scenario", "walk", "--motion", "builtin:walk", "--duration", "3",
+                 "--out", str(out)]) == 0
+    take = load_take(out)
+    assert "mode=mimic" in take.source and take.duration == pytest.approx(3.0, abs=0.05)
 
 
 def test_render_needs_states(tmp_path: Path) -> None:

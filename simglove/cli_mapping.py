@@ -1,0 +1,123 @@
+"""``simglove capture`` and ``simglove perform``: the paper's two stages on the command line."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from simglove.errors import MappingError
+
+
+def _base(spec: str):
+    from simglove.pipeline import prepare_base
+    from simglove.playback import load_motion
+
+    return prepare_base(load_motion(spec))
+
+
+def _take(spec: str, base, seconds: float | None, seed: int | None):
+    """A take from a file or the virtual hand, or recorded live from ``p5`` / ``udp:PORT``."""
+    from simglove.pipeline import glove_take
+
+    if spec.startswith(("virtual:", "file:")) or spec.endswith(".npz"):
+        return glove_take(spec, base=base, seed=seed, duration_s=seconds)
+    from simglove.glove.source import open_source
+    from simglove.glove.take import GloveTake
+
+    if seconds is None:
+        raise MappingError(f"--glove {spec}: a live glove needs --seconds (how long to perform)")
+    frames = []
+    with open_source(spec) as src:
+        t_end = time.monotonic() + seconds
+        print(f"performing on {spec} for {seconds:g} s ...")
+        while time.monotonic() < t_end:
+            fr = src.read(timeout=0.5)
+            if fr is not None:
+                frames.append(fr)
+        if len(frames) < 16:
+            raise MappingError(f"--glove {spec}: only {len(frames)} frames arrived in {seconds:g} s")
+        return GloveTake.from_frames(frames, rate_hz=src.rate_hz, device=src.device,
+                                     calibration=src.calibration, source=f"live {spec}")
+
+
+def cmd_capture(args: argparse.Namespace) -> int:
+    from simglove.mapping.model import save_mapping
+    from simglove.mapping.topology import Topology
+    from simglove.pipeline import capture_stage
+
+    t0 = time.perf_counter()
+    base = _base(args.motion)
+    take = _take(args.glove, base, None, args.seed)
+    topo = Topology.from_file(args.topology) if args.topology else None
+    cap = capture_stage(base, take, topology=topo, provenance={"base_motion_spec": args.motion,
+                                                               "glove_spec": args.glove})
+    save_mapping(cap.mapping, args.out)
+    for f, r in cap.mapping.sync.items():
+        print(f"{f}: {r['matched']} extrema matched, {r['half_cycles']} half-cycles, "
+              f"lag {r['mean_lag_s']:.3f} s, sync score {r['score']:.2f}")
+    print(f"mapping -> {args.out} ({time.perf_counter() - t0:.1f} s)")
+    if args.plots:
+        from simglove.mapping.plots import capture_figures
+
+        paths = capture_figures(cap, take, base.signals, args.plots)
+        print(f"{len(paths)} figures -> {args.plots}")
+    return 0
+
+
+def cmd_perform(args: argparse.Namespace) -> int:
+    from simglove.mapping.model import load_mapping
+    from simglove.motion.bvh import write_bvh
+    from simglove.pipeline import edit
+
+    mapping = load_mapping(args.mapping)
+    spec = args.motion or mapping.provenance.get("base_motion_spec")
+    if not spec:
+        raise MappingError("the mapping does not name its base motion; pass --motion")
+    base = _base(spec)
+    take = _take(args.glove, base, args.seconds, args.seed)
+    ed = edit(base, mapping, take, seconds=args.seconds)
+    write_bvh(ed.motion, args.out)
+    lat = ed.performance.latency_s * 1e6
+    print(f"edited motion ({ed.motion.n_frames} frames, {ed.motion.duration:.1f} s) -> {args.out}; "
+          f"mapper {np.percentile(lat, 50):.0f}/{np.percentile(lat, 99):.0f} us per frame (p50/p99) "
+          f"+ {ed.performance.t[0] * -1000:.0f} ms fixed delay")
+    if args.take_out:
+        from simglove.glove.take import save_take
+
+        save_take(take, args.take_out)
+    if args.plots:
+        from simglove.mapping.plots import fig_trajectories
+
+        Path(args.plots).mkdir(parents=True, exist_ok=True)
+        p = fig_trajectories(base.signals, ed.performance.t, ed.performance.poses,
+                             Path(args.plots) / "fig9-trajectories.png", title=args.glove)
+        print(f"figure -> {p}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add ``capture`` and ``perform`` to the ``simglove`` command."""
+    c = sub.add_parser("capture", help="capture stage: learn the finger → joint mapping from a mimic take",
+                       description="The animator (or the virtual hand) mimics a base motion; fit the "
+                       "per-phase B-spline mappings and save them as JSON.")
+    c.add_argument("--motion", required=True, help="base motion: a BVH file or builtin:walk")
+    c.add_argument("--glove", required=True, help="the mimic take: take.npz or virtual:mimic-walk")
+    c.add_argument("--out", required=True, metavar="mapping.json")
+    c.add_argument("--plots", metavar="DIR", help="write the Fig. 5/6-style figures here")
+    c.add_argument("--topology", metavar="FILE", help="finger → joint table (JSON/TOML); default the paper's")
+    c.add_argument("--seed", type=int, help="seed of the virtual hand")
+    c.set_defaults(func=cmd_capture)
+    p = sub.add_parser("perform", help="reproduction stage: a new hand performance → edited motion (BVH)",
+                       description="Map a glove performance through a mapping onto the base motion.")
+    p.add_argument("--mapping", required=True, metavar="mapping.json")
+    p.add_argument("--glove", required=True, help="take.npz, virtual:SCENARIO, p5 or udp:PORT")
+    p.add_argument("--out", required=True, metavar="edited.bvh")
+    p.add_argument("--seconds", type=float, help="perform only (or, live, for) S seconds")
+    p.add_argument("--motion", help="base motion (default: the one the mapping was captured with)")
+    p.add_argument("--take-out", metavar="take.npz", help="also save the performed take")
+    p.add_argument("--plots", metavar="DIR", help="write the Fig. 9-style trajectories here")
+    p.add_argument("--seed", type=int, help="seed of the virtual hand")
+    p.set_defaults(func=cmd_perform)
