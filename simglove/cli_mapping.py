@@ -11,11 +11,11 @@ import numpy as np
 from simglove.errors import MappingError
 
 
-def _base(spec: str):
+def _base(spec: str, loop_seconds: float | None = None):
     from simglove.pipeline import prepare_base
     from simglove.playback import load_motion
 
-    return prepare_base(load_motion(spec))
+    return prepare_base(load_motion(spec), loop_seconds=loop_seconds)
 
 
 def _take(spec: str, base, seconds: float | None, seed: int | None):
@@ -49,7 +49,7 @@ def cmd_capture(args: argparse.Namespace) -> int:
     from simglove.pipeline import capture_stage
 
     t0 = time.perf_counter()
-    base = _base(args.motion)
+    base = _base(args.motion, args.loop)
     take = _take(args.glove, base, None, args.seed)
     topo = Topology.from_file(args.topology) if args.topology else None
     cap = capture_stage(base, take, topology=topo, provenance={"base_motion_spec": args.motion,
@@ -109,6 +109,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     c.add_argument("--plots", metavar="DIR", help="write the Fig. 5/6-style figures here")
     c.add_argument("--topology", metavar="FILE", help="finger → joint table (JSON/TOML); default the paper's")
     c.add_argument("--seed", type=int, help="seed of the virtual hand")
+    c.add_argument("--loop", type=float, default=20.0, metavar="S",
+                   help="play a shorter base clip in a loop to S seconds while mimicking (default 20)")
     c.set_defaults(func=cmd_capture)
     p = sub.add_parser("perform", help="reproduction stage: a new hand performance → edited motion (BVH)",
                        description="Map a glove performance through a mapping onto the base motion.")

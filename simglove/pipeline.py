@@ -35,16 +35,46 @@ class Base:
     signals: BaseSignals
 
 
-def prepare_base(motion: Motion, *, mass_kg: float = 70.0) -> Base:
-    """Retarget ``motion`` onto its humanoid and extract the capture-stage signals."""
+def loop_trajectory(h: Humanoid, traj: QposTrajectory, min_seconds: float) -> QposTrajectory:
+    """Play a short clip in a loop, as an animator watching it would see it: whole gait cycles from
+    the first to the last pit of the left hip's flexion, repeated (the root carried on by one loop's
+    travel each time) until at least ``min_seconds`` long. Longer trajectories are returned as is."""
+    from scipy.signal import find_peaks
+
+    from simglove.errors import MappingError
+
+    if traj.n_frames / traj.fps >= min_seconds:
+        return traj
+    hip = traj.qpos[:, h.hinge_qpos[JOINT_NAMES.index("left_hip_flex")]]
+    pits, _ = find_peaks(-hip, distance=max(1, int(0.5 * traj.fps)), prominence=np.radians(10.0))
+    if pits.size < 2:
+        raise MappingError("base motion: fewer than two gait cycles' worth of hip flexion to loop; "
+                           "a capture needs a periodic motion")
+    a, b = int(pits[0]), int(pits[-1])
+    seg = traj.qpos[a:b]
+    step = traj.qpos[b, 0:2] - traj.qpos[a, 0:2]
+    n = int(np.ceil(min_seconds * traj.fps / (b - a)))
+    reps = [seg.copy() for _ in range(n)]
+    for k, r in enumerate(reps):
+        r[:, 0:2] += k * step
+    return QposTrajectory(qpos=np.concatenate(reps), fps=traj.fps, ground_offset=traj.ground_offset)
+
+
+def prepare_base(motion: Motion, *, mass_kg: float = 70.0, loop_seconds: float | None = None) -> Base:
+    """Retarget ``motion`` onto its humanoid and extract the capture-stage signals.
+
+    ``loop_seconds``: play a shorter clip in a loop to at least this long (:func:`loop_trajectory`).
+    """
     h, roles = humanoid_for(motion, mass_kg=mass_kg)
     traj = retarget(motion, h, roles)
+    if loop_seconds is not None:
+        traj = loop_trajectory(h, traj, loop_seconds)
     sig = BaseSignals(t=np.arange(traj.n_frames) / traj.fps, hinges=traj.qpos[:, h.hinge_qpos],
                       root_pos=traj.qpos[:, 0:3], root_quat=traj.qpos[:, 3:7], name=motion.name)
     return Base(motion, h, traj, sig)
 
 
-def mimic_reference(base: Base):  # noqa: ANN201  (a simglove.hand.MimicReference)
+def mimic_reference(base: Base):
     """What the animator sees of the base motion: hip flexion per leg, the root path and heading."""
     from simglove.hand import MimicReference
 
@@ -106,3 +136,17 @@ def hinge(traj_or_poses: F, name: str, h: Humanoid | None = None) -> F:
     """One canonical hinge's angle series from mapper poses (or humanoid qpos when ``h`` is given)."""
     i = JOINT_NAMES.index(name)
     return traj_or_poses[:, h.hinge_qpos[i]] if h is not None else traj_or_poses[:, 7 + i]
+
+
+def identity_rms(base: Base, cap: Capture, perf: Performance, take: GloveTake) -> dict[str, float]:
+    """RMS error (degrees) per mapped joint between a performance of the capture take itself and the
+    base motion, aligned by the capture's time warp (the mapper's fixed delay already removed).
+    Only the span the sync matched counts."""
+    out = {}
+    tp = perf.t + float(take.t[0])
+    for f, sync in cap.sync.items():
+        m = (tp > sync.t_finger[0]) & (tp < sync.t_finger[-1])
+        for j in cap.mapping.topology.joints_of(f):
+            ref = np.interp(sync.warp(tp[m]), base.signals.t, base.signals.angle(j))
+            out[j] = float(np.degrees(np.sqrt(np.mean((perf.poses[m, 7 + JOINT_NAMES.index(j)] - ref) ** 2))))
+    return out

@@ -316,10 +316,13 @@ def _windowed(ta: FloatArray, xa: FloatArray, p: float, nh: int, s: SmoothingSet
     length = s.window_periods * p
     centres = ta[0] + 0.5 * length * np.arange(math.ceil((ta[-1] - ta[0]) / (0.5 * length)) + 1)
     sl = _slices(ta, centres, length)
+    # A window hanging off the end with too few samples is dropped; its neighbours cover its span.
+    keep = [j for j, (lo, hi) in enumerate(sl) if hi - lo > 2 * nh + 4]
+    if not keep:
+        raise MappingError(f"too few samples for {nh} harmonics in any {length:.2f} s window")
+    centres, sl = centres[keep], [sl[j] for j in keep]
     designs, blends, den, periods = [], [], np.zeros_like(ta), np.full(centres.size, p)
     for j, ((lo, hi), c) in enumerate(zip(sl, centres, strict=True)):
-        if hi - lo <= 2 * nh + 4:
-            raise MappingError(f"window at {c:.2f} s: too few samples for {nh} harmonics")
         if s.local_period:
             periods[j] = _local_period(ta[lo:hi], xa[lo:hi], p, nh, c, s.trend)
         designs.append(_design(ta[lo:hi], periods[j], nh, c, s.trend))
