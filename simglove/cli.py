@@ -39,7 +39,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
         playback.write_json(m, args.metrics)
         print(f"metrics -> {args.metrics}")
     if args.out:
-        playback.export_recording_bvh(pb, args.out)
+        playback.export_recording_bvh(pb.humanoid, pb.recording, args.out, motion.name)
         print(f"BVH -> {args.out}")
     if args.render:
         n = playback.render_recording(pb, args.render, label=f"{args.mode}: {motion.name}")
@@ -48,17 +48,16 @@ def _cmd_play(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from simglove import playback
+    import shutil
+
+    from simglove.demo import run_demo
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    motion = playback.load_motion("builtin:walk")
-    pb = playback.play(motion, mode="kinematic")
-    video = out / "demo.mp4"
-    playback.render_recording(pb, video, label="simglove demo: built-in walk (kinematic)")
-    playback.write_json(pb.metrics, out / "demo_metrics.json")
-    print(f"demo: {video} and {out / 'demo_metrics.json'} in {time.perf_counter() - t0:.1f} s")
+    data = run_demo(out, args.scenario, assist=args.assist, seconds=args.seconds)
+    single = out / "compare.mp4"
+    if single.exists():  # the top-level clip a newcomer looks for first
+        shutil.copyfile(single, out.parent / f"{out.name}.mp4")
+    print(f"open {out / 'report.md'} ({data['wall_s']:.0f} s)")
     return 0
 
 
@@ -72,9 +71,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"simglove {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
-    demo = sub.add_parser("demo", help="run the built-in demo and write its video and report",
-                          description="Play the built-in walk and render it to OUT/demo.mp4.")
-    demo.add_argument("--out", default="videos", help="output folder (default: videos)")
+    demo = sub.add_parser(
+        "demo", help="run the whole pipeline on the built-in walk with the virtual hand",
+        description="Built-in walk -> the virtual hand mimics it -> capture -> the hand performs a "
+        "scenario -> edited motion -> kinematic and physical playback. Writes mapping.json, the takes, "
+        "edited.bvh, physical.bvh, kinematic/physical/compare/hand .mp4 and report.md into OUT, and "
+        "OUT.mp4 (the side-by-side comparison).")
+    demo.add_argument("--out", default="videos/demo", help="output folder (default: videos/demo)")
+    demo.add_argument("--scenario", default="hop", choices=("hop", "run", "zigzag", "big-strides", "all"),
+                      help="what the hand performs (default: hop)")
+    demo.add_argument("--assist", choices=("off", "auto", "full"), default="auto",
+                      help="root assist of the physical playback (default: auto)")
+    demo.add_argument("--seconds", type=float, help="length of the performance (default: the scenario's)")
     demo.set_defaults(func=_cmd_demo)
 
     play = sub.add_parser("play", help="play a motion on the humanoid (kinematic or physical)",

@@ -107,12 +107,13 @@ def render_recording(
                            camera="track", progress=progress, desc=f"render {Path(path).name}")
 
 
-def export_recording_bvh(pb: Playback, path: str | os.PathLike[str]) -> None:
+def export_recording_bvh(
+    humanoid: Humanoid, rec: Recording, path: str | os.PathLike[str], name: str = ""
+) -> None:
     """Write what was played as BVH (Y up, centimetres, CMU/Mixamo joint names)."""
     from simglove.motion.bvh import write_bvh
 
-    m = qpos_to_motion(pb.humanoid, pb.recording.qpos, pb.recording.fps, name=pb.motion.name)
-    write_bvh(m, path)
+    write_bvh(qpos_to_motion(humanoid, rec.qpos, rec.fps, name=name), path)
 
 
 def write_json(obj: Any, path: str | os.PathLike[str]) -> None:
