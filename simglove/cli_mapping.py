@@ -123,3 +123,39 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--plots", metavar="DIR", help="write the Fig. 9-style trajectories here")
     p.add_argument("--seed", type=int, help="seed of the virtual hand")
     p.set_defaults(func=cmd_perform)
+    register_regress(sub)
+
+
+def cmd_regress(args: argparse.Namespace) -> int:
+    from simglove.playback import write_json
+    from simglove.regress import SCENARIOS, THRESHOLDS, run_regression
+
+    scen = tuple(args.scenarios.split(",")) if args.scenarios else SCENARIOS
+    runs, bad = run_regression(args.seeds, scenarios=scen, seconds=args.seconds,
+                               physics=not args.no_physics)
+    keys = [k for k in runs[0] if k not in ("scenario", "seed")]
+    print("scenario     seed " + " ".join(f"{k[:18]:>18}" for k in keys))
+    for r in runs:
+        print(f"{r['scenario']:12s} {r['seed']:4d} " + " ".join(f"{r[k]:18.3g}" for k in keys))
+    if args.out:
+        write_json({"runs": runs, "violations": bad,
+                    "thresholds": [t.__dict__ for t in THRESHOLDS]}, args.out)
+    if bad:
+        print(f"REGRESSION: {len(bad)} threshold(s) crossed:")
+        for b in bad:
+            print("  " + b)
+        return 1
+    print(f"all {len(runs)} runs within thresholds")
+    return 0
+
+
+def register_regress(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    r = sub.add_parser("regress", help="headless regression: every scenario through the pipeline",
+                       description="Capture with the virtual hand, perform every scenario, play it "
+                       "physically, and fail (exit 1) when a metric crosses its documented threshold.")
+    r.add_argument("--seeds", type=int, default=1, help="seeds per scenario (default 1)")
+    r.add_argument("--scenarios", help="comma-separated subset (default: all)")
+    r.add_argument("--seconds", type=float, help="shorten each performance to S seconds")
+    r.add_argument("--no-physics", action="store_true", help="skip the physical playback")
+    r.add_argument("--out", metavar="OUT.json", help="write all figures as JSON")
+    r.set_defaults(func=cmd_regress)
