@@ -124,6 +124,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--seed", type=int, help="seed of the virtual hand")
     p.set_defaults(func=cmd_perform)
     register_regress(sub)
+    register_live(sub)
 
 
 def cmd_regress(args: argparse.Namespace) -> int:
@@ -159,3 +160,58 @@ def register_regress(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     r.add_argument("--no-physics", action="store_true", help="skip the physical playback")
     r.add_argument("--out", metavar="OUT.json", help="write all figures as JSON")
     r.set_defaults(func=cmd_regress)
+
+
+def cmd_live(args: argparse.Namespace) -> int:
+    import os
+
+    from simglove.glove.source import open_source
+    from simglove.mapping.model import load_mapping
+    from simglove.sim.live import run_live
+
+    mapping = load_mapping(args.mapping)
+    spec = args.motion or mapping.provenance.get("base_motion_spec")
+    if not spec:
+        raise MappingError("the mapping does not name its base motion; pass --motion")
+    base = _base(spec)
+    if args.glove.startswith("virtual:"):
+        import simglove.hand  # noqa: F401  (registers the virtual: source)
+
+        src = open_source(args.glove, realtime=True)
+    else:
+        src = open_source(args.glove)
+    if args.viewer and not os.environ.get("DISPLAY"):
+        print("no display: --viewer ignored, printing statistics instead")
+        args.viewer = False
+    print(f"live: {args.glove} -> {mapping.provenance.get('base_motion', 'humanoid')} "
+          f"(assist {args.assist}); Ctrl-C stops")
+    try:
+        stats = run_live(mapping, base.humanoid, src, assist=args.assist, seconds=args.seconds,
+                         viewer=args.viewer, record=args.record)
+    except KeyboardInterrupt:
+        print("stopped")
+        return 0
+    print(stats.line())
+    if args.record:
+        print(f"take -> {args.record}")
+    if args.stats:
+        from simglove.playback import write_json
+
+        write_json(stats.summary(), args.stats)
+    return 0
+
+
+def register_live(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    lv = sub.add_parser("live", help="drive the simulated humanoid from a glove in real time",
+                        description="Glove frames -> streaming mapper -> PD targets -> MuJoCo, paced by the "
+                        "glove. With a display, --viewer opens MuJoCo's viewer; headless, rolling "
+                        "statistics are printed.")
+    lv.add_argument("--mapping", required=True, metavar="mapping.json")
+    lv.add_argument("--glove", required=True, help="p5, udp:PORT or virtual:SCENARIO (paced in real time)")
+    lv.add_argument("--viewer", action="store_true", help="show MuJoCo's viewer (needs a display)")
+    lv.add_argument("--record", metavar="take.npz", help="keep the take (crash-safe journal)")
+    lv.add_argument("--seconds", type=float, help="stop after S seconds")
+    lv.add_argument("--assist", choices=("off", "auto", "full"), default="auto")
+    lv.add_argument("--motion", help="base motion (default: the mapping's)")
+    lv.add_argument("--stats", metavar="OUT.json", help="write the final statistics as JSON")
+    lv.set_defaults(func=cmd_live)

@@ -1,0 +1,192 @@
+"""Live driving: glove frames → streaming mapper → PD targets → MuJoCo, in real time.
+
+One loop, paced by the glove: each frame is mapped to a pose, the pose's hinge angles become the PD
+targets, the root assist (if any) pulls toward the pose's root, and the physics advances by the frame's
+interval. Statistics roll as it runs: frame rate, latency from a frame's arrival to the simulated pose
+(p50, p99; the mapper's fixed delay is reported beside it), deadline misses (a frame whose processing took
+longer than the frame interval), falls (the humanoid is put back on its feet at the mapped pose and the
+run goes on) and the assist's share.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from simglove.body.builder import Humanoid
+from simglove.glove.source import GloveSource
+from simglove.mapping.model import Mapping
+from simglove.mapping.perform import StreamingMapper
+from simglove.sim.assist import ASSIST_ACTUATORS, AssistConfig, RootAssist
+from simglove.sim.falls import FallDetector, check_numerics, tilt_from_xmat
+
+#: Longest frame gap (s) the physics bridges in one go (a stalled glove does not fast-forward time).
+MAX_GAP_S = 0.1
+
+
+@dataclass
+class LiveStats:
+    """Rolling figures of a live session."""
+
+    frames: int = 0
+    misses: int = 0
+    falls: int = 0
+    assist_frames: int = 0
+    sim_s: float = 0.0
+    wall_s: float = 0.0
+    latency_s: list[float] = field(default_factory=list)
+    mapper_delay_s: float = 0.0
+
+    def summary(self) -> dict[str, float]:
+        lat = np.array(self.latency_s[-2000:] or [0.0]) * 1000.0
+        return {
+            "frames": self.frames,
+            "rate_hz": self.frames / self.wall_s if self.wall_s > 0 else 0.0,
+            "latency_ms_p50": float(np.percentile(lat, 50)),
+            "latency_ms_p99": float(np.percentile(lat, 99)),
+            "mapper_delay_ms": self.mapper_delay_s * 1000.0,
+            "deadline_misses": self.misses,
+            "falls": self.falls,
+            "assist_share": self.assist_frames / max(self.frames, 1),
+            "real_time_factor": self.sim_s / self.wall_s if self.wall_s > 0 else 0.0,
+        }
+
+    def line(self) -> str:
+        s = self.summary()
+        return (f"{s['frames']:6d} frames {s['rate_hz']:5.1f} Hz | latency {s['latency_ms_p50']:.2f}/"
+                f"{s['latency_ms_p99']:.2f} ms p50/p99 (+{s['mapper_delay_ms']:.0f} ms mapper delay) | "
+                f"misses {s['deadline_misses']} | falls {s['falls']} | "
+                f"assist {100 * s['assist_share']:.0f} %")
+
+
+class LiveSim:
+    """The humanoid's physics advanced one glove frame at a time."""
+
+    def __init__(self, humanoid: Humanoid, *, assist: str = "auto") -> None:
+        from simglove.sim.physical import physics_model
+
+        self.h = humanoid
+        self.cfg = AssistConfig(mode=assist)
+        self.m = physics_model(humanoid, self.cfg)
+        self.d = mujoco.MjData(self.m)
+        self.nh = len(humanoid.hinge_qpos)
+        first = self.m.actuator(ASSIST_ACTUATORS[0]).id
+        self.assist = RootAssist(self.cfg, float(np.sum(self.m.body_mass)), first)
+        self.falls = FallDetector()
+        self._torso = self.m.body("torso").id
+        self._prev_tilt = 0.0
+        self._zero_v = np.zeros(6)
+
+    def reset(self, pose_qpos: np.ndarray) -> None:
+        """Put the humanoid at ``pose_qpos (nq,)`` at rest, its lowest foot point on the floor."""
+        from simglove.body.retarget import foot_lowest_z
+
+        q = pose_qpos.copy()
+        q[2] -= float(foot_lowest_z(self.h, q[None])[0].min())
+        mujoco.mj_resetData(self.m, self.d)
+        self.d.qpos[:] = q
+        self.d.act[: self.nh] = q[self.h.hinge_qpos]
+        mujoco.mj_forward(self.m, self.d)
+        self.falls = FallDetector()
+
+    def advance(self, pose_qpos: np.ndarray, dt: float) -> bool:
+        """Targets from ``pose_qpos``; step ``dt`` seconds. Returns whether the humanoid fell."""
+        m, d = self.m, self.d
+        d.act[: self.nh] = pose_qpos[self.h.hinge_qpos]
+        d.ctrl[: self.nh] = 0.0
+        tilt = tilt_from_xmat(d.xmat[self._torso])
+        if self.assist.enabled:
+            if self.cfg.mode == "auto":
+                risk = self.assist.risk(tilt, (tilt - self._prev_tilt) / max(dt, 1e-3), 0.0,
+                                        float(d.qpos[2]), float(d.qvel[2]), float(pose_qpos[2]))
+                self.assist.schedule(risk, dt)
+            self.assist.apply(m, d, pose_qpos[:7], self._zero_v)
+        self._prev_tilt = tilt
+        n = max(1, round(dt / m.opt.timestep))
+        mujoco.mj_step(m, d, nstep=n)
+        check_numerics(d, float(d.time))
+        return self.falls.update(float(d.time), float(d.qpos[2]), float(pose_qpos[2]), tilt)
+
+
+def run_live(
+    mapping: Mapping, humanoid: Humanoid, source: GloveSource, *, assist: str = "auto",
+    seconds: float | None = None, viewer: bool = False, record: str | None = None,
+    report_every_s: float = 2.0, say: Callable[[str], None] = print,
+    stop: Callable[[], bool] | None = None,
+) -> LiveStats:
+    """Drive the humanoid from ``source`` until it ends, ``seconds`` pass, or ``stop()`` says so."""
+    from simglove.pipeline import poses_to_qpos
+
+    mapper = StreamingMapper(mapping, rate_hz=getattr(source, "rate_hz", 60.0) or 60.0)
+    sim = LiveSim(humanoid, assist=assist)
+    stats = LiveStats(mapper_delay_s=mapper.delay_s)
+    journal = None
+    view = None
+    started = False
+    last_t = None
+    t_wall0 = time.perf_counter()
+    last_report = t_wall0
+    with source:
+        if record:
+            from simglove.glove.recorder import JournalWriter, partial_path
+
+            meta = {"rate_hz": getattr(source, "rate_hz", 60.0), "device": getattr(source, "device", "live"),
+                    "calibration": np.asarray(source.calibration).tolist(), "source": "simglove live"}
+            journal = JournalWriter(partial_path(record), meta)
+        if viewer:
+            import mujoco.viewer
+
+            view = mujoco.viewer.launch_passive(sim.m, sim.d)
+        try:
+            while not (stop is not None and stop()):
+                if seconds is not None and time.perf_counter() - t_wall0 > seconds:
+                    break
+                fr = source.read(timeout=0.25)
+                if fr is None:
+                    if source.ended:
+                        break
+                    continue
+                t_in = time.perf_counter()
+                if journal is not None:
+                    journal.append(fr)
+                pose = mapper.step(fr.t, fr.flex, fr.wrist_pos, fr.tracked)
+                q = poses_to_qpos(humanoid, pose[None])[0]
+                if not started:
+                    sim.reset(q)
+                    started, last_t = True, fr.t
+                    continue
+                dt = min(max(fr.t - last_t, 0.0), MAX_GAP_S)
+                last_t = fr.t
+                if sim.advance(q, dt):
+                    stats.falls += 1
+                    sim.reset(q)
+                stats.sim_s += dt
+                stats.frames += 1
+                stats.assist_frames += sim.assist.weight > 0
+                lat = time.perf_counter() - t_in
+                stats.latency_s.append(lat)
+                if lat > dt > 0:
+                    stats.misses += 1
+                if view is not None:
+                    if not view.is_running():
+                        break
+                    view.sync()
+                now = time.perf_counter()
+                stats.wall_s = now - t_wall0
+                if now - last_report >= report_every_s:
+                    say(stats.line())
+                    last_report = now
+        finally:
+            stats.wall_s = time.perf_counter() - t_wall0
+            if view is not None:
+                view.close()
+            if journal is not None:
+                from simglove.glove.recorder import recover
+
+                journal.close()
+                recover(journal.path, record)
+    return stats

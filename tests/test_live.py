@@ -1,0 +1,76 @@
+"""Live driving, headless: the virtual glove paced in real time, and a UDP stream on loopback."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+import pytest
+
+from simglove.glove.take import load_take
+from simglove.glove.udp import UdpSource, send_frame
+from simglove.hand import VirtualSource, synthesize_take
+from simglove.motion.gait import builtin_walk
+from simglove.pipeline import capture_stage, glove_take, prepare_base
+from simglove.sim.live import run_live
+
+
+@pytest.fixture(scope="module")
+def mapped():
+    base = prepare_base(builtin_walk(duration=20.0))
+    cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
+    return base, cap.mapping
+
+
+def test_live_virtual_glove_in_real_time(mapped, tmp_path) -> None:
+    base, mapping = mapped
+    out = tmp_path / "live.npz"
+    src = VirtualSource("walk", realtime=True, duration_s=3.0)
+    lines: list[str] = []
+    stats = run_live(mapping, base.humanoid, src, record=str(out), say=lines.append, report_every_s=1.0)
+    s = stats.summary()
+    assert s["frames"] >= 170  # 3 s at 60 Hz, the first frame only places the body
+    assert stats.sim_s == pytest.approx(3.0, abs=0.1)
+    assert s["real_time_factor"] == pytest.approx(1.0, abs=0.25)  # paced by the glove, not faster
+    assert s["latency_ms_p99"] < 50.0 and s["deadline_misses"] <= 0.05 * s["frames"]
+    assert s["mapper_delay_ms"] == pytest.approx(133.3, abs=1.0)
+    assert lines and "latency" in lines[0]
+    take = load_take(out)
+    assert take.n_frames == s["frames"] + 1
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_live_udp_stream(mapped) -> None:
+    base, mapping = mapped
+    take = synthesize_take("walk", duration_s=2.5).take
+    port = _free_port()
+    finished: list[float] = []
+
+    def sender() -> None:
+        time.sleep(0.3)  # let the live loop open its socket
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        t0 = time.monotonic()
+        for k in range(take.n_frames):
+            wait = t0 + float(take.t[k]) - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+            send_frame(sock, ("127.0.0.1", port), float(take.t[k]), take.flex[k].tolist(),
+                       take.wrist_pos[k].tolist(), take.wrist_quat[k].tolist())
+        sock.close()
+        finished.append(time.monotonic())
+
+    th = threading.Thread(target=sender, daemon=True)
+    th.start()
+    stats = run_live(mapping, base.humanoid, UdpSource(port), seconds=8.0, say=lambda _: None,
+                     stop=lambda: bool(finished) and time.monotonic() > finished[0] + 0.5)
+    th.join(timeout=5)
+    s = stats.summary()
+    assert s["frames"] >= 0.9 * take.n_frames
+    assert stats.sim_s == pytest.approx(take.duration, abs=0.2)
+    assert s["latency_ms_p99"] < 50.0
