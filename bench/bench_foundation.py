@@ -21,13 +21,13 @@ def _best(fn, repeat: int = 3) -> float:
 
 
 def run() -> list[dict]:
+    import mujoco  # after simglove, which selects the headless GL backend
+
     from simglove.body import humanoid_for
     from simglove.body.retarget import retarget
     from simglove.motion.gait import builtin_walk
     from simglove.render import make_renderer, render_rgb
     from simglove.sim.kinematic import play_kinematic
-
-    import mujoco  # after simglove, which selects the headless GL backend
 
     m = builtin_walk(duration=20.0)
     h, roles = humanoid_for(m)

@@ -11,7 +11,7 @@ import os
 if not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "egl")
 
-from simglove.errors import SimgloveError  # noqa: E402
+from simglove.errors import SimgloveError
 
 __all__ = ["SimgloveError", "__version__"]
 __version__ = "0.1.0"

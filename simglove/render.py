@@ -11,12 +11,11 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import TracebackType
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from simglove.errors import RenderError
-
-import mujoco
 
 
 def make_renderer(

@@ -44,7 +44,7 @@ def _joint(ed, name: str) -> np.ndarray:
 
 
 def test_capture_syncs_a_noisy_take_with_twitches(walk) -> None:
-    base, take, cap = walk
+    _base, _take, cap = walk
     for r in cap.mapping.sync.values():
         assert r["score"] > 0.7 and r["half_cycles"] >= 30
         assert r["mean_lag_s"] == pytest.approx(0.15, abs=0.1)  # the mimic's reaction lag, plus profile
@@ -71,7 +71,7 @@ def test_identity_on_a_cmu_walk(cmu_clip) -> None:
 
 
 def test_mapping_json_round_trip(walk, tmp_path) -> None:
-    _, take, cap = walk
+    _, _take, cap = walk
     p = save_mapping(cap.mapping, tmp_path / "m.json")
     back = load_mapping(p)
     x = np.linspace(0.2, 0.6, 50)
@@ -148,7 +148,7 @@ def test_zigzag_turns_the_heading_with_the_wrist(walk) -> None:
 
 
 def test_streaming_mapper_rescales_out_of_domain(walk) -> None:
-    base, _, cap = walk
+    _base, _, cap = walk
     sm = StreamingMapper(cap.mapping)
     hop = glove_take("virtual:big-strides")
     for k in range(hop.n_frames):

@@ -202,7 +202,9 @@ def _solve_leg(
         q[f"{s}_toe"] = np.zeros(pel.shape[0])
 
 
-def retarget(motion: Motion, humanoid: Humanoid, roles: dict[str, int], *, ground: bool = True) -> QposTrajectory:
+def retarget(
+    motion: Motion, humanoid: Humanoid, roles: dict[str, int], *, ground: bool = True
+) -> QposTrajectory:
     """Joint coordinates of ``humanoid`` following ``motion`` (whose joints ``roles`` names)."""
     d = humanoid.dims
     gpos, gquat = motion.skeleton.forward_kinematics(motion.root_pos, motion.rotations)
