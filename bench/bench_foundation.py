@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+import simglove  # noqa: F401  (selects the headless GL backend before mujoco is imported)
+
 
 def _best(fn, repeat: int = 3) -> float:
     best = np.inf

@@ -14,7 +14,7 @@ FPS = 60.0
 def _box_feet(T: int, z: float = 0.0) -> np.ndarray:
     """(T, 2, 8, 3) two flat 20 x 8 cm feet with their soles at height z, 30 cm apart."""
     c = np.array([[x, y, h] for x in (-0.1, 0.1) for y in (-0.04, 0.04) for h in (0.0, 0.06)])
-    feet = np.stack([[*c, 0, 0.15, 0], [*c, 0, -0.15, 0]])
+    feet = np.stack([c + np.array([0, 0.15, 0]), c + np.array([0, -0.15, 0])])
     out = np.repeat(feet[None], T, axis=0)
     out[..., 2] += z
     return out
