@@ -4,7 +4,7 @@
   <option timestep="0.002" integrator="implicitfast" />
   <visual>
     <global offwidth="640" offheight="480" azimuth="90" elevation="-15" />
-    <quality shadowsize="2048" offsamples="0" />
+    <quality shadowsize="2048" offsamples="0" numslices="16" numstacks="8" />
     <headlight ambient=".35 .35 .35" diffuse=".5 .5 .5" specular=".1 .1 .1" />
   </visual>
   <default>

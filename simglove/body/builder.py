@@ -160,9 +160,10 @@ def humanoid_xml(dims: BodyDims, *, mass_kg: float = DEFAULT_BODY_MASS_KG, name:
     ET.SubElement(root, "option", timestep=str(TIMESTEP), integrator="implicitfast")
     vis = ET.SubElement(root, "visual")
     # Offscreen buffer sized for the default 640x480 video (make_renderer grows it on demand) and no
-    # multisampling: on a CPU renderer (llvmpipe) 4x MSAA and a larger buffer cost 3-5x the frame time.
+    # multisampling: on a CPU renderer (llvmpipe) 4x MSAA and a larger buffer cost 3-5x the frame time;
+    # 16 x 8 capsule facets instead of 28 x 16 save another 15 % and look the same at 640 x 480.
     ET.SubElement(vis, "global", offwidth="640", offheight="480", azimuth="90", elevation="-15")
-    ET.SubElement(vis, "quality", shadowsize="2048", offsamples="0")
+    ET.SubElement(vis, "quality", shadowsize="2048", offsamples="0", numslices="16", numstacks="8")
     ET.SubElement(vis, "headlight", ambient=".35 .35 .35", diffuse=".5 .5 .5", specular=".1 .1 .1")
     default = ET.SubElement(root, "default")
     ET.SubElement(default, "geom", contype="1", conaffinity="0", condim="3", rgba=".75 .6 .5 1")
