@@ -43,6 +43,17 @@ def _take(spec: str, base, seconds: float | None, seed: int | None):
                                      calibration=src.calibration, source=f"live {spec}")
 
 
+def _mapping_and_base(args: argparse.Namespace):
+    """The mapping file and its base motion (``--motion`` overrides the one it was captured with)."""
+    from simglove.mapping.model import load_mapping
+
+    mapping = load_mapping(args.mapping)
+    spec = args.motion or mapping.provenance.get("base_motion_spec")
+    if not spec:
+        raise MappingError("the mapping does not name its base motion; pass --motion")
+    return mapping, _base(spec)
+
+
 def cmd_capture(args: argparse.Namespace) -> int:
     from simglove.mapping.model import save_mapping
     from simglove.mapping.topology import Topology
@@ -68,15 +79,10 @@ def cmd_capture(args: argparse.Namespace) -> int:
 
 
 def cmd_perform(args: argparse.Namespace) -> int:
-    from simglove.mapping.model import load_mapping
     from simglove.motion.bvh import write_bvh
     from simglove.pipeline import edit
 
-    mapping = load_mapping(args.mapping)
-    spec = args.motion or mapping.provenance.get("base_motion_spec")
-    if not spec:
-        raise MappingError("the mapping does not name its base motion; pass --motion")
-    base = _base(spec)
+    mapping, base = _mapping_and_base(args)
     take = _take(args.glove, base, args.seconds, args.seed)
     ed = edit(base, mapping, take, seconds=args.seconds)
     write_bvh(ed.motion, args.out)
@@ -166,14 +172,9 @@ def cmd_live(args: argparse.Namespace) -> int:
     import os
 
     from simglove.glove.source import open_source
-    from simglove.mapping.model import load_mapping
     from simglove.sim.live import run_live
 
-    mapping = load_mapping(args.mapping)
-    spec = args.motion or mapping.provenance.get("base_motion_spec")
-    if not spec:
-        raise MappingError("the mapping does not name its base motion; pass --motion")
-    base = _base(spec)
+    mapping, base = _mapping_and_base(args)
     if args.glove.startswith("virtual:"):
         import simglove.hand  # noqa: F401  (registers the virtual: source)
 
