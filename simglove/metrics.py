@@ -13,7 +13,18 @@ boxes), resampled to :data:`METRIC_RATE_HZ` so clips at different frame rates co
 * ``float_mean_mm``: over frames in which a foot is in the contact band, the mean height of the lowest foot
   point above :data:`TOUCH_HEIGHT_M` (a support foot hovering instead of touching).
 * flight: frames in which no foot point is within :data:`FLIGHT_HEIGHT_M` of the floor; contiguous runs
-  are flight phases.
+  are flight phases (``flight_time_*_ms`` per phase: one per hop or run step).
+* ``foot_skate_touch_mm_per_frame`` / ``skate_ratio_touch``: the same skate figures for corners within
+  :data:`TOUCH_HEIGHT_M` (touching, not merely near the floor): a swing foot skimming the 2 cm band at
+  walking speed counts in the 2 cm figures but not here.
+
+Beyond the feet (same definitions for kinematic and physical playback):
+
+* lean (:func:`lean_metrics`): the whole body's lean in turns, against the lean a steady turn needs,
+  ``tan θ = v·ω/g``.
+* tracking (:func:`tracking_metrics`): joint RMS (deg), root-relative MPJPE (mm) against a reference.
+* assist, falls, real-time factor (:func:`physical_metrics`), and the reference's inverse-dynamics root
+  residual (:func:`reference_metrics`).
 """
 
 from __future__ import annotations
@@ -55,6 +66,37 @@ def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
 
 
+def _skate(f: F, band: float) -> tuple[float, float]:
+    """Skate (mm per 60 Hz frame) and skate ratio of resampled feet ``f (T, n_feet, K, 3)`` for corners
+    within ``band`` m of the floor in both frames of a pair."""
+    if f.shape[0] < 2:
+        return 0.0, 0.0
+    per_foot = _skate_per_frame(f, band)
+    in_contact = ~np.isnan(per_foot)
+    if not in_contact.any():
+        return 0.0, 0.0
+    fast = in_contact & (np.nan_to_num(per_foot) * METRIC_RATE_HZ > SKATE_SPEED_M_S)
+    return float(np.nanmean(per_foot) * 1000.0), float(fast.any(axis=1).mean())
+
+
+def _skate_per_frame(f: F, band: float) -> F:
+    """``(T-1, n_feet)`` mean horizontal displacement (m) of each foot's corners within ``band`` in both
+    frames of each adjacent pair; NaN where a foot has none."""
+    pc = f[..., 2] < band
+    both = pc[1:] & pc[:-1]
+    disp = np.linalg.norm(f[1:, ..., :2] - f[:-1, ..., :2], axis=-1)
+    n = both.sum(-1)
+    return np.where(n > 0, (disp * both).sum(-1) / np.maximum(n, 1), np.nan)
+
+
+def foot_series(feet: F, fps: float) -> dict[str, F]:
+    """Per-foot time series for plots, at :data:`METRIC_RATE_HZ`: ``t (N,)`` s, ``height (N, n_feet)``
+    lowest point (m), ``skate (N-1, n_feet)`` in-contact displacement (mm/frame, NaN out of contact)."""
+    f = resample(feet, fps)
+    return {"t": np.arange(f.shape[0]) / METRIC_RATE_HZ, "height": f[..., 2].min(axis=-1),
+            "skate": _skate_per_frame(f, CONTACT_HEIGHT_M) * 1000.0}
+
+
 def foot_metrics(feet: F, fps: float) -> dict[str, Any]:
     """Foot contact figures from ``feet (T, n_feet, K, 3)`` points (m) sampled at ``fps`` Hz."""
     if feet.ndim != 4 or feet.shape[-1] != 3 or feet.shape[0] == 0:
@@ -69,21 +111,10 @@ def foot_metrics(feet: F, fps: float) -> dict[str, Any]:
         "penetration_max_mm": float(max(0.0, -z.min()) * 1000.0),
         "contact_share": [float(c) for c in contact.mean(axis=0)],
     }
-    if f.shape[0] >= 2:
-        pc = z < CONTACT_HEIGHT_M
-        both = pc[1:] & pc[:-1]
-        disp = np.linalg.norm(f[1:, ..., :2] - f[:-1, ..., :2], axis=-1)
-        n = both.sum(-1)
-        foot_disp = np.where(n > 0, (disp * both).sum(-1) / np.maximum(n, 1), np.nan)
-        in_contact = n > 0
-        out["foot_skate_mm_per_frame"] = (
-            float(np.nanmean(foot_disp[in_contact]) * 1000.0) if in_contact.any() else 0.0
-        )
-        fast = in_contact & (np.nan_to_num(foot_disp) * METRIC_RATE_HZ > SKATE_SPEED_M_S)
-        out["skate_ratio"] = float(fast.any(axis=1).mean())
-    else:
-        out["foot_skate_mm_per_frame"] = 0.0
-        out["skate_ratio"] = 0.0
+    for band, suffix in ((CONTACT_HEIGHT_M, ""), (TOUCH_HEIGHT_M, "_touch")):
+        skate, ratio = _skate(f, band)
+        out[f"foot_skate{suffix}_mm_per_frame"] = skate
+        out[f"skate_ratio{suffix}"] = ratio
     lowest = low.min(axis=1)
     band = contact.any(axis=1)
     out["float_mean_mm"] = (
@@ -95,6 +126,7 @@ def foot_metrics(feet: F, fps: float) -> dict[str, Any]:
     out["flight_phases"] = len(phases)
     out["flight_time_mean_ms"] = float(durs.mean() * 1000.0) if len(durs) else 0.0
     out["flight_time_max_ms"] = float(durs.max() * 1000.0) if len(durs) else 0.0
+    out["flight_time_min_ms"] = float(durs.min() * 1000.0) if len(durs) else 0.0
     out["flight_share"] = float(flight.mean())
     return out
 
@@ -114,4 +146,221 @@ def playback_metrics(rec: Any, hinge_qpos: NDArray[np.int64]) -> dict[str, Any]:
     out["jitter_rad_per_s2"] = jitter(rec.qpos[:, hinge_qpos], rec.fps)
     out["duration_s"] = float((rec.n_frames - 1) / rec.fps)
     out["mode"] = rec.mode
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# Lean in turns, tracking, assist, falls, reference residual
+# --------------------------------------------------------------------------------------------------
+
+#: Smoothing window (s) of the lean: about one gait cycle, so the side-to-side sway of each step cancels.
+LEAN_WINDOW_S = 1.0
+#: A frame is *in a turn* when the heading turns faster than this (rad/s) ...
+TURN_RATE_RAD_S = 0.15
+#: ... while the body moves faster than this (m/s).
+TURN_SPEED_M_S = 0.3
+GRAVITY = 9.81
+
+
+def lean_series(com: F, feet: F, fps: float) -> dict[str, F]:
+    """Whole-body lean and the lean a steady turn needs, at :data:`METRIC_RATE_HZ`.
+
+    The lean is the angle from vertical, in the plane across the heading, of the line from the feet's
+    mean position to the whole-body centre of mass, both averaged over a triangular window of twice
+    :data:`LEAN_WINDOW_S` (the first and last :data:`LEAN_WINDOW_S` are not counted as turns); positive
+    is leaning left. The expected lean is ``atan(v·ω/g)`` with ``v`` the horizontal COM speed and ``ω``
+    the heading's yaw rate (positive turning left), so leaning into a turn agrees in sign.
+
+    Returns:
+        ``t (N,)`` s, ``lean``, ``expected`` (rad, ``(N,)``), ``speed`` (m/s), ``yaw_rate`` (rad/s),
+        ``turning (N,)`` bool.
+    """
+    from scipy.ndimage import uniform_filter1d
+
+    c = resample(com, fps)
+    f = resample(feet, fps)
+    N = c.shape[0]
+    n = max(1, round(LEAN_WINDOW_S * METRIC_RATE_HZ))
+
+    def smooth(x: F) -> F:  # a triangular window (a box applied twice): the step sway cancels
+        return uniform_filter1d(uniform_filter1d(x, n, axis=0, mode="nearest"), n, axis=0, mode="nearest")
+
+    cs = smooth(c)
+    support = smooth(f[..., :2].mean(axis=(1, 2)))
+    ground = smooth(f[..., 2].min(axis=(1, 2)))
+    if N < 3:
+        z = np.zeros(N)
+        return {"t": np.arange(N) / METRIC_RATE_HZ, "lean": z, "expected": z, "speed": z,
+                "yaw_rate": z, "turning": np.zeros(N, dtype=bool)}
+    v = np.gradient(cs[:, :2], 1.0 / METRIC_RATE_HZ, axis=0)
+    speed = np.linalg.norm(v, axis=1)
+    heading = np.unwrap(np.arctan2(v[:, 1], v[:, 0]))
+    yaw_rate = np.gradient(heading, 1.0 / METRIC_RATE_HZ)
+    left = np.stack([-np.sin(heading), np.cos(heading)], axis=1)
+    lateral = np.sum((cs[:, :2] - support) * left, axis=1)
+    lean = np.arctan2(lateral, np.maximum(cs[:, 2] - ground, 1e-3))
+    expected = np.arctan(speed * yaw_rate / GRAVITY)
+    turning = (np.abs(yaw_rate) > TURN_RATE_RAD_S) & (speed > TURN_SPEED_M_S)
+    edge = n  # the smoothing window's ends are not trusted
+    turning[:edge] = False
+    turning[max(N - edge, 0):] = False
+    return {"t": np.arange(N) / METRIC_RATE_HZ, "lean": lean, "expected": expected, "speed": speed,
+            "yaw_rate": yaw_rate, "turning": turning}
+
+
+def lean_metrics(com: F, feet: F, fps: float) -> dict[str, Any]:
+    """Lean figures of ``com (T, 3)`` and ``feet (T, n_feet, K, 3)`` (:func:`lean_series`).
+
+    ``lean_in_turn_deg`` and ``lean_expected_deg`` are means over the frames in a turn, signed so that
+    leaning into the turn is positive, ``lean_ratio`` their quotient; ``lean_error_rms_deg`` is the RMS
+    of lean minus expected there; ``turn_share`` the share of frames in a turn. Without turns the
+    figures are 0 (``lean_ratio`` None).
+    """
+    s = lean_series(com, feet, fps)
+    m = s["turning"]
+    out: dict[str, Any] = {"turn_share": float(m.mean()) if m.size else 0.0}
+    if not m.any():
+        out.update(lean_in_turn_deg=0.0, lean_expected_deg=0.0, lean_ratio=None, lean_error_rms_deg=0.0)
+        return out
+    sign = np.sign(s["yaw_rate"][m])
+    out["lean_in_turn_deg"] = float(np.degrees(np.mean(s["lean"][m] * sign)))
+    out["lean_expected_deg"] = float(np.degrees(np.mean(s["expected"][m] * sign)))
+    out["lean_ratio"] = (out["lean_in_turn_deg"] / out["lean_expected_deg"]
+                         if abs(out["lean_expected_deg"]) > 1e-9 else None)
+    out["lean_error_rms_deg"] = float(np.degrees(np.sqrt(np.mean((s["lean"][m] - s["expected"][m]) ** 2))))
+    return out
+
+
+def tracking_metrics(qpos: F, xpos: F, ref_qpos: F, ref_xpos: F, hinge_qpos: NDArray[np.int64],
+                     ) -> dict[str, Any]:
+    """How closely a playback followed a reference, frame by frame (both ``(T, ...)``, same rate).
+
+    Returns ``tracking_rms_deg`` (joint angle error, all hinges and frames), ``tracking_worst_deg`` and
+    its ``tracking_worst_joint`` (index into the hinges), ``mpjpe_mm`` (mean body-origin error after
+    aligning the pelvis, the usual root-relative MPJPE), ``mpjpe_global_mm`` (without aligning) and
+    ``root_drift_mm`` (mean horizontal pelvis error).
+    """
+    T = min(qpos.shape[0], ref_qpos.shape[0])
+    if T == 0:
+        raise ValidationError("tracking needs at least one frame")
+    dq = qpos[:T, hinge_qpos] - ref_qpos[:T, hinge_qpos]
+    per_joint = np.sqrt(np.mean(dq**2, axis=0))
+    rel = (xpos[:T, 1:] - xpos[:T, 1:2]) - (ref_xpos[:T, 1:] - ref_xpos[:T, 1:2])
+    return {
+        "tracking_rms_deg": float(np.degrees(np.sqrt(np.mean(dq**2)))),
+        "tracking_worst_deg": float(np.degrees(per_joint.max())),
+        "tracking_worst_joint": int(np.argmax(per_joint)),
+        "mpjpe_mm": float(np.mean(np.linalg.norm(rel[:, 1:], axis=-1)) * 1000.0),
+        "mpjpe_global_mm": float(np.mean(np.linalg.norm(xpos[:T, 1:] - ref_xpos[:T, 1:], axis=-1)) * 1000),
+        "root_drift_mm": float(np.mean(np.linalg.norm(xpos[:T, 1, :2] - ref_xpos[:T, 1, :2], axis=-1))
+                               * 1000.0),
+    }
+
+
+def assist_metrics(extras: dict[str, F], mass_kg: float, fps: float) -> dict[str, Any]:
+    """Assist figures from a physical recording's ``extras`` (``assist_force``, ``assist_torque``,
+    ``assist_weight``), body mass (kg) and frame rate (Hz).
+
+    Force as a fraction of body weight m·g (``_mg``: RMS, peak, mean vertical support), torque in N·m (RMS,
+    peak), the share of frames and seconds with the assist active (weight > 0), the impulse in body-
+    weight-seconds. All zero without assist logs (kinematic playback).
+    """
+    keys = ("assist_force_rms_mg", "assist_force_peak_mg", "assist_support_mean_mg",
+            "assist_torque_rms_nm", "assist_torque_peak_nm", "assist_active_share", "assist_active_s",
+            "assist_impulse_mg_s")
+    if "assist_force" not in extras:
+        return dict.fromkeys(keys, 0.0)
+    mg = mass_kg * GRAVITY
+    f = np.asarray(extras["assist_force"])
+    fn = np.linalg.norm(f, axis=1)
+    tn = np.linalg.norm(np.asarray(extras["assist_torque"]), axis=1)
+    active = np.asarray(extras["assist_weight"]) > 0
+    return {
+        "assist_force_rms_mg": float(np.sqrt(np.mean(fn**2)) / mg),
+        "assist_force_peak_mg": float(fn.max() / mg),
+        "assist_support_mean_mg": float(np.mean(f[:, 2]) / mg),
+        "assist_torque_rms_nm": float(np.sqrt(np.mean(tn**2))),
+        "assist_torque_peak_nm": float(tn.max()),
+        "assist_active_share": float(active.mean()),
+        "assist_active_s": float(active.sum() / fps),
+        "assist_impulse_mg_s": float(fn.sum() / fps / mg),
+    }
+
+
+#: Fall causes in a recording's ``extras["fallen"]`` codes (0: standing).
+FALL_CAUSES = {1: "pelvis height", 2: "trunk tilt", 3: "held up by the assist"}
+
+
+def fall_metrics(extras: dict[str, F], fps: float) -> dict[str, Any]:
+    """``fell`` (bool), ``fall_time_s`` (first fallen frame, or None) and ``fall_cause`` from a physical
+    recording's ``extras["fallen"]`` (per-frame cause codes, :data:`FALL_CAUSES`)."""
+    fallen = np.asarray(extras.get("fallen", np.zeros(1)))
+    idx = np.flatnonzero(fallen > 0)
+    if idx.size == 0:
+        return {"fell": False, "fall_time_s": None, "fall_cause": None}
+    code = int(fallen[idx[0]])
+    return {"fell": True, "fall_time_s": float(idx[0] / fps), "fall_cause": FALL_CAUSES.get(code, "fall")}
+
+
+def _body_positions(humanoid: Any, qpos: F) -> F:
+    """``(T, nbody, 3)`` body origins of ``qpos`` by forward kinematics."""
+    import mujoco
+
+    m = humanoid.model
+    d = mujoco.MjData(m)
+    out = np.empty((qpos.shape[0], m.nbody, 3))
+    for t in range(qpos.shape[0]):
+        d.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(m, d)
+        out[t] = d.xpos
+    return out
+
+
+def physical_metrics(rec: Any, reference: Any, humanoid: Any) -> dict[str, Any]:
+    """Everything :func:`playback_metrics` gives, plus lean, tracking against ``reference`` (a
+    :class:`~simglove.body.retarget.QposTrajectory`, floor drift removed as the physics did), assist,
+    fall and real-time-factor figures of a physical :class:`~simglove.sim.record.Recording`."""
+    out = playback_metrics(rec, humanoid.hinge_qpos)
+    out.update(lean_metrics(rec.com, rec.feet, rec.fps))
+    T = rec.n_frames
+    ref_q = np.array(reference.qpos[:T], dtype=np.float64)
+    if "floor" in rec.extras:
+        ref_q[:, 2] -= rec.extras["floor"][:T]
+    out.update(tracking_metrics(rec.qpos, rec.xpos, ref_q, _body_positions(humanoid, ref_q),
+                                humanoid.hinge_qpos))
+    from simglove.canonical import JOINT_NAMES
+
+    out["tracking_worst_joint"] = JOINT_NAMES[out["tracking_worst_joint"]]
+    out.update(assist_metrics(rec.extras, humanoid.total_mass, rec.fps))
+    out.update(fall_metrics(rec.extras, rec.fps))
+    wall = rec.extras.get("wall_s")
+    if wall is not None and len(wall) and wall[-1] > 0:
+        out["wall_s"] = float(wall[-1])
+        out["real_time_factor"] = float(out["duration_s"] / wall[-1])
+    return out
+
+
+def reference_metrics(humanoid: Any, reference: Any) -> dict[str, Any]:
+    """How unphysical a kinematic reference is: its inverse-dynamics root residual
+    (:func:`simglove.sim.physical.inverse_dynamics`, floor at z = 0 as played kinematically), the force
+    no feasible foot contact supplies, as a fraction of m·g (RMS, peak, share of frames over 10 %), and
+    the residual torque (N·m, RMS)."""
+    from simglove.sim.physical import inverse_dynamics
+
+    idyn = inverse_dynamics(humanoid, np.asarray(reference.qpos), float(reference.fps))
+    mg = humanoid.total_mass * GRAVITY
+    fr = np.linalg.norm(idyn.residual[:, :3], axis=1) / mg
+    tr = np.linalg.norm(idyn.residual[:, 3:], axis=1)
+    return {
+        "root_residual_rms_mg": float(np.sqrt(np.mean(fr**2))),
+        "root_residual_peak_mg": float(fr.max()),
+        "root_residual_over_10pct_share": float(np.mean(fr > 0.1)),
+        "root_residual_torque_rms_nm": float(np.sqrt(np.mean(tr**2))),
+    }
+
+
+def motion_metrics(rec: Any, humanoid: Any) -> dict[str, Any]:
+    """:func:`playback_metrics` plus :func:`lean_metrics`: the figures any playback has."""
+    out = playback_metrics(rec, humanoid.hinge_qpos)
+    out.update(lean_metrics(rec.com, rec.feet, rec.fps))
     return out

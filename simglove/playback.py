@@ -83,7 +83,12 @@ def play(motion: Motion, *, mode: str = "kinematic", mass_kg: float = 70.0, **ph
         from simglove.sim.physical import play_physical
 
         rec = play_physical(h, ref, **physics)
-    metrics = playback_metrics(rec, h.hinge_qpos)
+    if mode == "physical":
+        from simglove.metrics import physical_metrics
+
+        metrics = physical_metrics(rec, ref, h)
+    else:
+        metrics = playback_metrics(rec, h.hinge_qpos)
     metrics["ground_offset_m"] = ref.ground_offset
     return Playback(motion, h, ref, rec, metrics)
 
@@ -99,9 +104,13 @@ def render_recording(
     n = int(np.floor(rec.times[-1] * fps + 1e-9)) + 1
     idx = np.minimum(np.rint(np.arange(n) / fps * rec.fps).astype(int), rec.n_frames - 1)
 
+    from simglove.sim.compare import assist_caption
+
     def pose(data: Any, i: int) -> list[str] | None:
         data.qpos[:] = rec.qpos[idx[i]]
-        return [label, f"t = {idx[i] / rec.fps:5.2f} s"] if label else None
+        lines = [label] if label else []
+        lines += assist_caption(rec, int(idx[i]), pb.humanoid.total_mass)
+        return [*lines, f"t = {idx[i] / rec.fps:5.2f} s"] if lines else None
 
     return render_sequence(pb.humanoid.model, n, pose, path, fps=fps, width=width, height=height,
                            camera="track", progress=progress, desc=f"render {Path(path).name}")

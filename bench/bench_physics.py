@@ -1,0 +1,148 @@
+"""Benchmark of physical playback: real-time factor, and cost against a bare ``mj_step`` loop.
+
+The motion is the built-in walk, 20 s at 60 Hz, played physically (no render) with the assist ``auto``
+(the default) and ``off``. The *bare loop* runs the same model over the same trajectory: for every
+recorded frame it restores that frame's state (positions, velocities, targets, assist controls) and
+then calls ``mujoco.mj_step`` once per physics step in a plain Python loop, timing only those calls. So
+both sides integrate the same contacts and constraints; the ratio is what playback adds (preparation,
+inverse dynamics, ticks, records). Run ``python bench/bench_physics.py``; ``run()`` returns the rows.
+"""
+
+from __future__ import annotations
+
+import time
+
+import mujoco
+import numpy as np
+
+import simglove  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+from simglove.body import retarget_motion
+from simglove.motion.gait import builtin_walk
+from simglove.sim.assist import ASSIST_ACTUATORS, AssistConfig
+from simglove.sim.physical import physics_model, play_physical
+from simglove.sim.record import Recording
+
+DURATION_S = 20.0
+
+
+def bare_loop_s(model: mujoco.MjModel, rec: Recording, nh: int) -> tuple[float, int]:
+    """Seconds spent in a plain per-step ``mj_step`` loop over ``rec``'s trajectory, and the steps."""
+    d = mujoco.MjData(model)
+    dt = model.opt.timestep
+    first = model.actuator(ASSIST_ACTUATORS[0]).id
+    model.actuator_biasprm[first:first + 6, 2] = 0.0
+    steps = np.rint(np.arange(rec.n_frames) / rec.fps / dt).astype(np.int64)
+    tgt = rec.extras["target"]
+    total = 0.0
+    n_total = 0
+    for j in range(rec.n_frames - 1):
+        n = int(steps[j + 1] - steps[j])
+        d.qpos[:] = rec.qpos[j]
+        d.qvel[:] = rec.extras["qvel"][j]
+        d.act[:nh] = tgt[j]
+        d.ctrl[:nh] = (tgt[j + 1] - tgt[j]) / (n * dt)
+        d.ctrl[first:first + 3] = rec.extras["assist_force"][j]
+        t0 = time.perf_counter()
+        for _ in range(n):
+            mujoco.mj_step(model, d)
+        total += time.perf_counter() - t0
+        n_total += n
+    return total, n_total
+
+
+def _best_of(f, n: int = 2):
+    best = None
+    for _ in range(n):
+        t0 = time.perf_counter()
+        out = f()
+        w = time.perf_counter() - t0
+        if best is None or w < best[0]:
+            best = (w, out)
+    return best
+
+
+def run() -> list[dict]:
+    h, ref = retarget_motion(builtin_walk(duration=DURATION_S))
+    rows: list[dict] = []
+    for assist in ("auto", "off"):
+        wall, rec = _best_of(lambda a=assist: play_physical(h, ref, assist=a, stop_on_fall=False))
+        sim_s = (rec.n_frames - 1) / rec.fps
+        bare = min(bare_loop_s(physics_model(h, AssistConfig(mode=assist)), rec, len(h.hinge_qpos))[0]
+                   for _ in range(2))
+        rows += [
+            {"name": f"physical playback, assist {assist}: real-time factor", "value": sim_s / wall,
+             "unit": "x", "target": ">= 30"},
+            {"name": f"physical playback, assist {assist}: cost / bare mj_step loop", "value": wall / bare,
+             "unit": "x", "target": "<= 1.3"},
+            {"name": "  bare mj_step loop on the same trajectory: real-time factor",
+             "value": sim_s / bare, "unit": "x", "target": "-"},
+        ]
+    return rows
+
+
+#: The acceptance set: (label, motion spec) played 20 s (CMU clips: their whole length, ~2.5 s).
+SUITE = (
+    ("walk", "probe:walk?duration=20"),
+    ("walk fast (1.8 m/s, 130/min)", "builtin:walk?duration=20&speed=1.8&cadence=130"),
+    ("walk slow (1.1 m/s, 100/min)", "builtin:walk?duration=20&speed=1.1&cadence=100"),
+    ("turn (r = 3 m)", "probe:turn?duration=20"),
+    ("zigzag", "probe:zigzag?duration=20"),
+    ("hop", "probe:hop?duration=20"),
+    ("run (2.2 m/s)", "probe:run?duration=20"),
+)
+
+#: (metric, column label) of the suite table.
+SUITE_COLUMNS = (
+    ("fell", "fell"), ("foot_skate_touch_mm_per_frame", "skate touch"),
+    ("foot_skate_mm_per_frame", "skate 2cm"), ("penetration_max_mm", "pen mm"),
+    ("flight_time_mean_ms", "flight ms"), ("tracking_rms_deg", "track deg"), ("mpjpe_mm", "MPJPE"),
+    ("lean_in_turn_deg", "lean"), ("lean_expected_deg", "lean exp"),
+    ("assist_active_share", "assist act"), ("assist_force_rms_mg", "F rms mg"),
+    ("assist_force_peak_mg", "F pk mg"), ("assist_support_mean_mg", "Fz mean mg"),
+    ("assist_torque_rms_nm", "T rms Nm"), ("assist_torque_peak_nm", "T pk Nm"),
+    ("root_residual_rms_mg", "ID resid mg"), ("real_time_factor", "RTF"),
+)
+
+
+def suite(assist: str = "auto", mocap: str | None = None) -> list[tuple[str, dict, dict]]:
+    """Play the acceptance set (and the shared CMU walks when ``mocap`` names their folder) kinematically
+    and physically; returns ``(label, kinematic metrics, physical metrics)`` per motion."""
+    from pathlib import Path
+
+    from simglove.sim.compare import compare, load_any
+
+    specs = list(SUITE)
+    if mocap:
+        specs += [(f"CMU {p.stem}", str(p)) for p in sorted(Path(mocap).glob("*.bvh"))]
+    out = []
+    for label, spec in specs:
+        motion = load_any(spec)
+        if label.startswith("CMU"):
+            motion = motion.slice(1)  # frame 0 is a T-pose
+        c = compare(motion, assist=assist)
+        out.append((label, c.metrics["kinematic"], c.metrics["physical"]))
+    return out
+
+
+def suite_table(rows: list[tuple[str, dict, dict]]) -> str:
+    """Markdown table of :func:`suite`: a kinematic and a physical line per motion."""
+    from simglove.sim.compare import _fmt
+
+    head = "| motion | playback | " + " | ".join(c for _, c in SUITE_COLUMNS) + " |"
+    lines = [head, "|---|---|" + "---|" * len(SUITE_COLUMNS)]
+    for label, mk, mp in rows:
+        for name, m in (("kinematic", mk), ("physical", mp)):
+            cells = " | ".join(_fmt(m.get(k)) for k, _ in SUITE_COLUMNS)
+            lines.append(f"| {label} | {name} | {cells} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    import sys
+
+    if "--suite" in sys.argv:
+        mocap = next((a.split("=", 1)[1] for a in sys.argv if a.startswith("--mocap=")), None)
+        print(suite_table(suite(mocap=mocap)))
+    else:
+        for row in run():
+            print(f"{row['name']:<62} {row['value']:8.2f} {row['unit']:<3} (target {row['target']})")

@@ -1,0 +1,689 @@
+"""Physical playback: the humanoid's PD servos track the reference hinge angles under gravity and
+contact; the root is free (not actuated) and only the measured root assist (:mod:`simglove.sim.assist`)
+may push it.
+
+Hinge targets are ``q_ref + (kv/kp)·q̇_ref + τ_ff/kp``: the reference angle, a velocity lead (so the
+servo's damping acts on the velocity *error*) and a gravity feed-forward from :func:`inverse_dynamics`;
+the servo's ``forcerange`` caps the torque. The physics model (:func:`physics_model`) integrates each
+target from its rate, so MuJoCo interpolates the clip-rate targets to the 2 ms physics rate itself and
+the loop steps whole segments per call: a segment runs from one frame record to the next, cut so that
+control ticks (numerics, falls, assist) are at most :data:`CONTROL_DT` apart. Frames are recorded at the
+reference's rate (the state at the nearest physics step, within ±1 ms). Before playing, the clip's floor
+drift is removed (:func:`floor_drift`).
+
+See ``docs/physics.md`` for the gains table, thresholds and measured figures.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+import weakref
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+from scipy.ndimage import gaussian_filter1d
+from scipy.optimize import nnls
+
+from simglove.body.builder import Humanoid
+from simglove.body.retarget import QposTrajectory
+from simglove.canonical import SIDES
+from simglove.errors import SimulationError, ValidationError, unknown_choice
+from simglove.metrics import CONTACT_HEIGHT_M, physical_metrics  # noqa: F401 (re-exported)
+from simglove.sim.assist import (
+    ASSIST_ACTUATORS,
+    ASSIST_PARTS,
+    GRAVITY,
+    AssistConfig,
+    RootAssist,
+    add_assist_actuators,
+)
+from simglove.sim.falls import MAX_SPEED, FallDetector, check_numerics, tilt_from_xmat
+from simglove.sim.record import Recording
+
+F = NDArray[np.float64]
+
+#: Control tick (s): numerics checks, fall detection and the assist update.
+CONTROL_DT = 0.02
+#: Rate (Hz) of the slow preparation (feet heights, trunk tilt, feed-forward inverse dynamics), then
+#: interpolated: posture and support change over tenths of a second.
+PREP_RATE_HZ = 20.0
+#: Contact ``solref`` (time constant s, damping ratio) of every geom in the physics model: stiff enough
+#: that a heel strike sinks millimetres, not centimetres; 2 timesteps, MuJoCo's recommended floor.
+CONTACT_SOLREF = (0.004, 1.0)
+#: Gaussian smoothing (s, sigma) of the reference velocities before differencing to accelerations.
+SMOOTH_S = 0.02
+#: Friction coefficient the inverse dynamics may use at each foot corner (below the model's 1.0).
+ID_FRICTION = 0.8
+#: Window (s) of the floor estimate's opening (:func:`floor_drift`): longer than a flight phase.
+FLOOR_WINDOW_S = 0.4
+#: Gaussian smoothing (s, sigma) of the floor estimate.
+FLOOR_SMOOTH_S = 0.1
+#: Contact band (m) of the feed-forward's inverse dynamics: wider than the metrics' band, since a foot
+#: the clip shows hovering a few centimetres is still the one the body stands on.
+FF_BAND_M = 0.03
+#: ... and no more than this (m) above the frame's lowest foot corner (the stance foot bears the load).
+FF_BAND_ABOVE_LOWEST_M = 0.015
+#: Height scale (m) over which the inverse dynamics' preference for a foot corner falls off.
+HOVER_SCALE_M = 0.005
+#: A foot counts as touching the floor (``extras["contact"]``) when a corner is this low (m).
+CONTACT_TOUCH_M = 0.001
+#: After a fall, keep simulating this long (s) so the video shows it, then stop.
+AFTER_FALL_S = 0.5
+FEEDFORWARD_MODES = ("off", "gravity", "relative", "id")
+
+_BOTTOM = np.array([[x, y, -1.0] for x in (-1.0, 1.0) for y in (-1.0, 1.0)])
+_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
+
+
+def reference_velocities(model: mujoco.MjModel, qpos: F, fps: float, smooth_s: float = SMOOTH_S) -> F:
+    """``(T, nv)`` generalised velocities of ``qpos (T, nq)`` at ``fps``: central differences through
+    ``mj_differentiatePos`` (free-joint angular velocity in the local frame), Gaussian-smoothed."""
+    T = qpos.shape[0]
+    qv = np.zeros((T, model.nv))
+    if T < 2:
+        return qv
+    for i in range(T):
+        a, b = max(i - 1, 0), min(i + 1, T - 1)
+        mujoco.mj_differentiatePos(model, qv[i], (b - a) / fps, qpos[a], qpos[b])
+    if smooth_s > 0:
+        qv = gaussian_filter1d(qv, smooth_s * fps, axis=0, mode="nearest")
+    return qv
+
+
+@dataclass(frozen=True, eq=False)
+class InverseDynamics:
+    """What the reference asks of the body, frame by frame (frame ``i`` at ``t = i / fps``).
+
+    Attributes:
+        qvel, qacc: ``(T, nv)`` smoothed reference velocities and accelerations.
+        qfrc: ``(T, nv)`` generalised force the motion needs without contacts (``mj_inverse``).
+        contact_force: ``(T, 2, 3)`` best feasible floor force on the left / right foot, N (world).
+        residual: ``(T, 6)`` part of the free joint's need no feasible contact force supplies: force (N,
+            world) and torque (N·m, root frame). Zero for a physically consistent motion.
+        hinge_torque: ``(T, nv)`` joint torques with those contact forces (root entries = residual).
+    """
+
+    qvel: F
+    qacc: F
+    qfrc: F
+    contact_force: F
+    residual: F
+    hinge_torque: F
+
+
+def _nonneg_lsq(A: F, b: F, reg: F) -> F:
+    """Exact ``argmin |A x - b|² + |reg ⊙ x|²`` subject to ``x >= 0`` (SciPy NNLS), ``A (m, n)``."""
+    n = A.shape[1]
+    M = np.vstack([A, np.diag(reg)])
+    return nnls(M, np.concatenate([b, np.zeros(n)]), maxiter=10 * n)[0]
+
+
+def _nonneg_lsq_batch(A: F, b: F, w_inv: F, passes: int = 6) -> F:
+    """Approximate batched ``argmin |A x - b|² + |x|²_W`` subject to ``x >= 0``.
+
+    ``A (T, m, n)``, ``b (T, m)``, ``w_inv (T, n)`` the inverse regulariser weights (0 removes a
+    column). Active-set passes of the closed-form regularised solution ``x = W⁻¹Aᵀ(AW⁻¹Aᵀ + I)⁻¹b``:
+    columns that come out negative are dropped and the rest solved again; what is still negative after
+    ``passes`` is clipped. Close to the exact NNLS and vectorised over frames.
+    """
+    act = w_inv > 0
+    eye = np.eye(A.shape[1])
+    x = np.zeros(w_inv.shape)
+    for _ in range(passes):
+        Wi = np.where(act, w_inv, 0.0)
+        G = (A * Wi[:, None, :]) @ A.transpose(0, 2, 1) + eye
+        y = np.linalg.solve(G, b[..., None])
+        x = Wi * (A.transpose(0, 2, 1) @ y)[..., 0]
+        neg = x < 0
+        if not neg.any():
+            break
+        act &= ~neg
+    return np.maximum(x, 0.0)
+
+
+def _unconstrained_model(humanoid: Humanoid) -> mujoco.MjModel:
+    m = humanoid.new_model()
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    return m
+
+
+def inverse_dynamics(
+    humanoid: Humanoid, qpos: F, fps: float, *, band: float = CONTACT_HEIGHT_M,
+    band_above_lowest: float = np.inf, friction: float = ID_FRICTION, smooth_s: float = SMOOTH_S,
+    motion: str = "id", exact: bool = True, qvel: F | None = None, frames: NDArray[np.int64] | None = None,
+) -> InverseDynamics:
+    """Inverse dynamics of a kinematic trajectory with the best feasible foot contact forces.
+
+    ``mj_inverse`` (constraints disabled) gives the generalised force the motion needs. Each bottom
+    corner of a foot box within ``band`` m of the floor (and within ``band_above_lowest`` m of the
+    frame's lowest corner) may push with a force inside a friction pyramid (coefficient ``friction``);
+    non-negative least squares picks the forces that best supply the free joint's need, lightly
+    regularised so double support shares the load, and biased toward the lowest corners
+    (:data:`HOVER_SCALE_M`). What is left is the residual: the force an invisible hand would have to
+    apply.
+
+    Args:
+        humanoid: the humanoid.
+        qpos: ``(T, nq)`` trajectory at ``fps``.
+        motion: ``id`` (the full motion), ``relative`` (root velocity and acceleration zeroed: the limbs
+            move, the pelvis does not accelerate) or ``gravity`` (static: velocities and accelerations
+            zeroed; gravity compensation with the clip's contacts).
+        exact: exact NNLS per frame (metrics) or the vectorised active-set approximation (feed-forward).
+        qvel: ``(T, nv)`` velocities when already known (else :func:`reference_velocities`).
+        frames: evaluate only these frame indices (the result has one row per index).
+    """
+    if motion not in ("id", "relative", "gravity"):
+        raise ValidationError(unknown_choice("inverse-dynamics motion", motion,
+                                             ("id", "relative", "gravity")))
+    m = _cached(humanoid, (-1.0, -1.0), lambda: _unconstrained_model(humanoid))
+    d = mujoco.MjData(m)
+    nv = m.nv
+    if qvel is None:
+        qvel = reference_velocities(m, qpos, fps, smooth_s)
+    qacc = np.gradient(qvel, 1.0 / fps, axis=0) if qpos.shape[0] > 1 else np.zeros_like(qvel)
+    idx = np.arange(qpos.shape[0]) if frames is None else np.asarray(frames, dtype=np.int64)
+    qpos, qvel, qacc = qpos[idx], qvel[idx], qacc[idx]
+    T = idx.shape[0]
+    qv_id, qa_id = qvel.copy(), qacc.copy()
+    if motion == "gravity":
+        qv_id[:] = 0.0
+        qa_id[:] = 0.0
+    elif motion == "relative":
+        qv_id[:, :6] = 0.0
+        qa_id[:, :6] = 0.0
+    geoms = np.array([g for s in SIDES for g in humanoid.foot_geoms[s]], dtype=np.int64)
+    G = geoms.shape[0]
+    side = np.repeat(np.arange(2), [len(humanoid.foot_geoms[s]) for s in SIDES])
+    bodies = m.geom_bodyid[geoms]
+    local = _BOTTOM[None, :, :] * m.geom_size[geoms][:, None, :]  # (G, 4, 3)
+    mu = friction
+    edges = np.array([[mu, 0, 1], [-mu, 0, 1], [0, mu, 1], [0, -mu, 1]]) / np.sqrt(1 + mu * mu)
+    qfrc = np.zeros((T, nv))
+    jac = np.zeros((T, G, 2, 3, nv))  # translational / rotational Jacobian of each geom's body origin
+    xpos = np.zeros((T, m.nbody, 3))
+    gxpos = np.zeros((T, m.ngeom, 3))
+    gxmat = np.zeros((T, m.ngeom, 9))
+    static = motion == "gravity"
+    jac_out = [[(jac[t, g, 0], jac[t, g, 1]) for g in range(G)] for t in range(T)]
+    body_ids = [int(b) for b in bodies]
+    dq, dv, da = d.qpos, d.qvel, d.qacc
+    for t in range(T):
+        dq[:] = qpos[t]
+        if not static:
+            dv[:] = qv_id[t]
+            da[:] = qa_id[t]
+        mujoco.mj_inverse(m, d)
+        qfrc[t] = d.qfrc_inverse
+        for (jpt, jrt), b in zip(jac_out[t], body_ids, strict=True):
+            mujoco.mj_jacBody(m, d, jpt, jrt, b)
+        xpos[t] = d.xpos
+        gxpos[t] = d.geom_xpos
+        gxmat[t] = d.geom_xmat
+    borg = xpos[:, bodies]
+    gpos = gxpos[:, geoms]
+    gmat = gxmat[:, geoms]
+    # Corner positions, candidates and point Jacobians, all frames at once.
+    pts = gpos[:, :, None, :] + np.einsum("gkj,tgij->tgki", local, gmat.reshape(T, G, 3, 3))
+    z = pts[..., 2]  # (T, G, 4)
+    zmin = z.reshape(T, -1).min(axis=1)
+    sel = z < np.minimum(band, zmin + band_above_lowest)[:, None, None]
+    r = pts - borg[:, :, None, :]  # (T, G, 4, 3)
+    # Root columns of the corners' point Jacobians (v = J_p q̇ - r × J_r q̇), (T, G·4, 3, 6).
+    jp, jr = jac[:, :, None, 0, :, :6], jac[:, :, None, 1, :, :6]  # (T, G, 1, 3, 6)
+    rx, ry, rz = (r[..., i, None] for i in range(3))
+    J6 = np.stack([jp[..., 0, :] - (ry * jr[..., 2, :] - rz * jr[..., 1, :]),
+                   jp[..., 1, :] - (rz * jr[..., 0, :] - rx * jr[..., 2, :]),
+                   jp[..., 2, :] - (rx * jr[..., 1, :] - ry * jr[..., 0, :])], axis=-2)
+    J6 = J6.reshape(T, G * 4, 3, 6)
+    selc = sel.reshape(T, G * 4)
+    # Root generalised force per unit edge force: (T, 6, n·4).
+    A = (J6.transpose(0, 1, 3, 2) @ edges.T).transpose(0, 2, 1, 3).reshape(T, 6, -1)
+    reg = 1e-2 * np.repeat(1.0 + (np.maximum(z.reshape(T, -1), 0.0) / HOVER_SCALE_M) ** 2, 4, axis=1)
+    selx = np.repeat(selc, 4, axis=1)
+    if exact:
+        lam = np.zeros(selx.shape)
+        for t in np.flatnonzero(selc.any(axis=1)):
+            cols = np.flatnonzero(selx[t])
+            lam[t, cols] = _nonneg_lsq(A[t][:, cols], qfrc[t, :6], reg[t, cols])
+    else:
+        lam = _nonneg_lsq_batch(A, qfrc[:, :6], np.where(selx, 1.0 / reg**2, 0.0))
+    f = lam.reshape(T, -1, 4) @ edges  # (T, n, 3) corner forces, world
+    # Their generalised force, per foot body: J_pᵀ F + J_rᵀ M with M the moment about the body origin.
+    fg = f.reshape(T, G, 4, 3)
+    F_b = fg.sum(axis=2)
+    M_b = np.cross(r, fg).sum(axis=2)
+    gen = (np.einsum("tgkv,tgk->tv", jac[:, :, 0], F_b, optimize=True)
+           + np.einsum("tgkv,tgk->tv", jac[:, :, 1], M_b, optimize=True))
+    res = qfrc[:, :6] - gen[:, :6]
+    tau = qfrc - gen
+    own = np.repeat(side, 4)
+    cf = np.stack([f[:, own == k].sum(axis=1) for k in range(2)], axis=1)
+    return InverseDynamics(qvel, qacc, qfrc, cf, res, tau)
+
+
+def reference_kinematics(humanoid: Humanoid, qpos: F) -> tuple[F, F]:
+    """One kinematics pass over ``qpos (T, nq)``: ``(T,)`` lowest foot point (m) and ``(T,)`` trunk tilt
+    from vertical (rad)."""
+    m = humanoid.model
+    d = mujoco.MjData(m)
+    geoms, sizes = _foot_geometry(humanoid, m)
+    torso = m.body("torso").id
+    T = qpos.shape[0]
+    gp = np.empty((T, geoms.shape[0], 3))
+    gm = np.empty((T, geoms.shape[0], 9))
+    cz = np.empty(T)
+    for t in range(T):
+        d.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(m, d)
+        gp[t] = d.geom_xpos[geoms]
+        gm[t] = d.geom_xmat[geoms]
+        cz[t] = d.xmat[torso, 8]
+    low = _feet_from(gp, gm, sizes)[..., 2].min(axis=(1, 2))
+    return low, np.arccos(np.clip(cz, -1.0, 1.0))
+
+
+def floor_drift(humanoid: Humanoid, qpos: F, fps: float, *, lowest: F | None = None) -> F:
+    """``(T,)`` height (m) of the floor a trajectory walks on, as its feet show it.
+
+    Mocap floors are rarely level with the grounded clip's z = 0: a tilted capture volume makes the feet
+    sink or hover by centimetres over a few metres (the shared CMU walks climb 4-10 cm in 2.5 s). The
+    estimate is the morphological opening (running minimum, then running maximum, both over
+    :data:`FLOOR_WINDOW_S`) of the lowest foot point: it follows a sloping floor without lag and drops
+    the bumps of flight phases shorter than the window; then Gaussian-smoothed (:data:`FLOOR_SMOOTH_S`).
+    Physical playback subtracts it from the reference root height, so the real, level floor meets
+    the feet. ``lowest`` is the ``(T,)`` lowest foot point when already known.
+    """
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+    low = reference_kinematics(humanoid, qpos)[0] if lowest is None else lowest
+    n = max(1, round(FLOOR_WINDOW_S * fps))
+    opened = maximum_filter1d(minimum_filter1d(low, n, mode="nearest"), n, mode="nearest")
+    return gaussian_filter1d(opened, FLOOR_SMOOTH_S * fps, mode="nearest")
+
+
+def _lerp_rows(A: F, fi: F) -> F:
+    """Rows of ``A (T, ...)`` at fractional indices ``fi``, linearly interpolated (clamped)."""
+    T = A.shape[0]
+    if T == 1:
+        return np.repeat(A, fi.shape[0], axis=0)
+    i0 = np.clip(np.floor(fi).astype(np.int64), 0, T - 2)
+    w = np.clip(fi - i0, 0.0, 1.0).reshape(-1, *([1] * (A.ndim - 1)))
+    return A[i0] * (1.0 - w) + A[i0 + 1] * w
+
+
+def _interp_rows(t_src: F, A: F, t_dst: F) -> F:
+    """Rows of ``A`` sampled at increasing times ``t_src``, linearly interpolated at ``t_dst``."""
+    if t_src.shape[0] == 1:
+        return np.repeat(A, t_dst.shape[0], axis=0)
+    i0 = np.clip(np.searchsorted(t_src, t_dst, side="right") - 1, 0, t_src.shape[0] - 2)
+    w = np.clip((t_dst - t_src[i0]) / (t_src[i0 + 1] - t_src[i0]), 0.0, 1.0)[:, None]
+    return A[i0] * (1.0 - w) + A[i0 + 1] * w
+
+
+def _foot_geometry(humanoid: Humanoid, model: mujoco.MjModel) -> tuple[NDArray[np.int64], F]:
+    geoms = np.array([g for s in SIDES for g in humanoid.foot_geoms[s]], dtype=np.int64)
+    return geoms, model.geom_size[geoms].copy()
+
+
+def _feet_from(gpos: F, gmat: F, sizes: F) -> F:
+    """``(T, 2, 16, 3)`` foot corners from ``(T, 4, 3)`` geom positions and ``(T, 4, 9)`` rotations."""
+    T = gpos.shape[0]
+    R = gmat.reshape(T, 4, 3, 3)
+    local = _CORNERS[None, :, :] * sizes[:, None, :]  # (4, 8, 3)
+    pts = gpos[:, :, None, :] + np.einsum("gkj,tgij->tgki", local, R)
+    return pts.reshape(T, 2, 16, 3)
+
+
+def assist_target(qref: F, qvel: F, fps: float, smooth_s: float) -> tuple[F, F]:
+    """The assist's target: ``(T, 7)`` root position and orientation and ``(T, 6)`` velocity.
+
+    The root's horizontal position is Gaussian-smoothed over ``smooth_s`` (s, sigma): the assist holds
+    the body to the reference's course, while the pelvis's swing within a step is left to the legs (a
+    kinematic clip's intra-step root motion can be far from what its stance leg could produce: the
+    built-in walk's forward speed swings between 0.5 and 2.7 m/s each step). The height and the
+    orientation are the reference's.
+    """
+    root = qref[:, :7].copy()
+    vel = qvel[:, :6].copy()
+    if smooth_s > 0 and qref.shape[0] > 1:
+        root[:, :2] = gaussian_filter1d(root[:, :2], smooth_s * fps, axis=0, mode="nearest")
+        vel[:, :2] = np.gradient(root[:, :2], 1.0 / fps, axis=0)
+    return root, vel
+
+
+_MODEL_CACHE: weakref.WeakKeyDictionary[Humanoid, dict[tuple[float, float], mujoco.MjModel]] = (
+    weakref.WeakKeyDictionary())
+
+
+def _cached(humanoid: Humanoid, key: tuple[float, float], build: Callable[[], mujoco.MjModel],
+            ) -> mujoco.MjModel:
+    """A copy of the model ``build()`` makes for ``humanoid`` and ``key``, compiled once."""
+    per = _MODEL_CACHE.setdefault(humanoid, {})
+    if key not in per:
+        per[key] = build()
+    return copy.copy(per[key])
+
+
+def physics_model(humanoid: Humanoid, cfg: AssistConfig) -> mujoco.MjModel:
+    """A fresh model of ``humanoid`` for physical playback (compiled once per humanoid and assist
+    limits, then copied).
+
+    * Each hinge's position actuator becomes the same PD servo on an *integrated* target: a ``general``
+      actuator with ``dyntype="integrator"`` whose activation is the target angle and whose control is
+      the target's rate, so MuJoCo itself ramps the target linearly between control updates (same kp,
+      kv and ``forcerange`` as the humanoid's table, :mod:`simglove.sim.gains`). The playback loop then
+      steps several physics steps per Python call.
+    * The six root assist actuators are appended (saturating at ``cfg``'s limits).
+    * Contacts are stiffened to :data:`CONTACT_SOLREF` (the default 20 ms time constant lets a heel
+      strike sink a centimetre or more).
+    """
+    mass = humanoid.total_mass
+    limits = (cfg.max_force_frac * mass * GRAVITY, cfg.max_torque_per_kg * mass)
+    return _cached(humanoid, limits, lambda: _build_physics_model(humanoid, *limits))
+
+
+def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: float) -> mujoco.MjModel:
+    import xml.etree.ElementTree as ET
+
+    base = humanoid.model
+    root = ET.fromstring(humanoid.xml)
+    acts = root.find("actuator")
+    if acts is None:
+        raise SimulationError("the humanoid has no actuators")
+    for el in list(acts):
+        a = base.actuator(el.get("name"))
+        kp, kv = float(a.gainprm[0]), float(-a.biasprm[2])
+        lo, hi = (float(x) for x in a.forcerange)
+        acts.remove(el)
+        ET.SubElement(acts, "general", name=el.get("name"), joint=el.get("joint"), dyntype="integrator",
+                      gaintype="fixed", gainprm=f"{kp:.9g}", biastype="affine",
+                      biasprm=f"0 {-kp:.9g} {-kv:.9g}", forcerange=f"{lo:.9g} {hi:.9g}")
+    xml = add_assist_actuators(ET.tostring(root, encoding="unicode"), force_limit, torque_limit)
+    try:
+        m = mujoco.MjModel.from_xml_string(xml)
+    except ValueError as exc:  # pragma: no cover - the humanoid compiled before
+        raise SimulationError(f"physics model did not compile: {exc}") from exc
+    m.geom_solref[:] = CONTACT_SOLREF
+    return m
+
+
+def play_physical(
+    humanoid: Humanoid,
+    reference: QposTrajectory,
+    *,
+    assist: str = "auto",
+    assist_parts: tuple[str, ...] = ASSIST_PARTS,
+    seconds: float | None = None,
+    progress: bool = False,
+    targets: F | None = None,
+    feedforward: str = "gravity",
+    assist_config: AssistConfig | None = None,
+    stop_on_fall: bool = True,
+    reground: bool = True,
+) -> Recording:
+    """Play ``reference`` on the simulated humanoid; returns a ``"physical"`` :class:`Recording`.
+
+    Args:
+        humanoid: the built humanoid (the physics runs on a copy, :func:`physics_model`).
+        reference: the kinematic reference ``(T, nq)`` at ``fps``; its first frame is the start pose
+            (lowered so the lowest foot point touches the floor), its smoothed finite-difference
+            velocity the start velocity, its root the assist's target.
+        assist: ``off``, ``auto`` or ``full`` (see :mod:`simglove.sim.assist`).
+        assist_parts: which assist parts act (``position``, ``orientation``).
+        seconds: simulate at most this long (s).
+        progress: show a progress bar.
+        targets: ``(T, 28)`` hinge targets (rad, canonical order) replacing the reference's hinges, e.g.
+            from a streaming mapper at the clip rate.
+        feedforward: joint-torque feed-forward from :func:`inverse_dynamics` of the targets, evaluated
+            at :data:`PREP_RATE_HZ`: ``gravity`` (default: static, with the clip's contacts),
+            ``relative``, ``id`` (the full motion), or ``off`` (pure PD).
+        assist_config: gains and schedule; ``assist`` and ``assist_parts`` override its mode and parts.
+        stop_on_fall: stop :data:`AFTER_FALL_S` after a detected fall (the recording is then shorter).
+        reground: follow the reference's floor drift (:func:`floor_drift`): the root height of the
+            physics reference (start pose, assist target, fall threshold) is taken above the clip's own
+            floor, which the simulation makes level.
+
+    Returns:
+        The recording, frame ``i`` at ``t = i / fps``, with ``extras``: ``assist_force (T, 3)`` N and
+        ``assist_torque (T, 3)`` N·m (world frame, as applied at the pelvis origin), ``assist_weight
+        (T,)``, ``assist_active (T,)`` 0/1, ``ctrl (T, 28)`` rad, ``actuator_force (T, 28)`` N·m (both
+        in actuator order), ``contact (T, 2)`` left/right foot touching the floor 0/1, ``trunk_tilt
+        (T,)`` rad, ``fallen (T,)`` 0 standing, else the cause (:data:`simglove.sim.falls.FALL_CODES`:
+        1 pelvis height, 2 trunk tilt, 3 held up by the assist), ``floor (T,)`` m (the floor drift
+        removed), ``qvel (T, nv)``, ``wall_s (T,)`` cumulative wall-clock seconds since the call
+        (preparation included).
+
+    Raises:
+        ValidationError: a malformed reference or argument.
+        SimulationError: NaN, a MuJoCo warning or exploding velocities, with the time and the cause.
+    """
+    t_start = time.perf_counter()
+    if feedforward not in FEEDFORWARD_MODES:
+        raise ValidationError(unknown_choice("feedforward", feedforward, FEEDFORWARD_MODES))
+    base = assist_config or AssistConfig()
+    cfg = replace(base, mode=assist, parts=tuple(assist_parts))
+    m = physics_model(humanoid, cfg)
+    d = mujoco.MjData(m)
+    fps = float(reference.fps)
+    dt = float(m.opt.timestep)
+    qref = np.array(reference.qpos, dtype=np.float64)
+    if qref.ndim != 2 or qref.shape[1] != m.nq or qref.shape[0] < 2:
+        raise ValidationError(f"reference must be (T >= 2, {m.nq}), got {qref.shape}")
+    if not np.all(np.isfinite(qref)):
+        raise ValidationError("reference holds NaN/inf")
+    if not 0 < fps <= 1.0 / dt + 1e-9:
+        raise ValidationError(f"reference rate {fps:g} Hz is above the physics rate {1 / dt:g} Hz; "
+                              "resample the motion first")
+    hq, hd, act = humanoid.hinge_qpos, humanoid.hinge_dof, humanoid.actuator_of_hinge
+    nh = act.shape[0]
+    if sorted(act.tolist()) != list(range(nh)):
+        raise SimulationError("hinge actuators must come first in the model")
+    T = qref.shape[0]
+    if seconds is not None:
+        if not np.isfinite(seconds) or seconds <= 0:
+            raise ValidationError(f"seconds must be positive, got {seconds}")
+        T = min(T, int(np.floor(seconds * fps + 1e-9)) + 1)
+    qref = qref[:T]
+    qtgt = qref.copy()
+    if targets is not None:
+        targets = np.asarray(targets, dtype=np.float64)
+        if targets.ndim != 2 or targets.shape[1] != nh or targets.shape[0] < T:
+            raise ValidationError(f"targets must be ({reference.n_frames}, {nh}), got {targets.shape}")
+        if not np.all(np.isfinite(targets[:T])):
+            raise ValidationError("targets hold NaN/inf")
+        qtgt[:, hq] = targets[:T]
+    # Slow quantities (feet heights for the floor, the trunk tilt, the feed-forward) are evaluated on a
+    # PREP_RATE_HZ grid of frames and interpolated.
+    n_grid = max(2, int(np.ceil((T - 1) / fps * PREP_RATE_HZ)) + 1)
+    idx = np.unique(np.rint(np.linspace(0, T - 1, n_grid)).astype(np.int64))
+    t_frames = np.arange(T) / fps
+    low_g, tilt_g = reference_kinematics(humanoid, qtgt[idx])
+    low = np.interp(t_frames, idx / fps, low_g)
+    ref_tilt = np.interp(t_frames, idx / fps, tilt_g)
+    floor = floor_drift(humanoid, qtgt, fps, lowest=low) if reground else np.zeros(T)
+    qref[:, 2] -= floor
+    qtgt[:, 2] -= floor
+    qvel = reference_velocities(m, qtgt, fps)
+    n_steps = int(np.rint((T - 1) / fps / dt))
+    # Segments: from each frame record to the next, cut further so that no control tick is more than
+    # CONTROL_DT apart. Every segment start is a tick (checks, falls, assist) and gets a target.
+    rec_step = np.rint(np.arange(T) / fps / dt).astype(np.int64)
+    every = max(1, int(np.rint(CONTROL_DT / dt)))
+    cuts = [rec_step]
+    for a, b in zip(rec_step[:-1].tolist(), rec_step[1:].tolist(), strict=True):
+        if b - a > every:
+            cuts.append(np.arange(a + every, b, every))
+    bounds = np.unique(np.concatenate([*cuts, [n_steps]]))
+    t_b = bounds * dt
+    fi = t_b * fps
+    if feedforward != "off":
+        idyn = inverse_dynamics(humanoid, qtgt, fps, motion=feedforward, band=FF_BAND_M,
+                                band_above_lowest=FF_BAND_ABOVE_LOWEST_M, exact=False, qvel=qvel,
+                                frames=idx)
+        tau_ff = _interp_rows(idx / fps, idyn.hinge_torque[:, hd], t_b)
+    else:
+        tau_ff = np.zeros((bounds.shape[0], nh))
+    # Hinge targets at the segment bounds (actuator order): angle, velocity lead, feed-forward.
+    kp = m.actuator_gainprm[act, 0]
+    kv = -m.actuator_biasprm[act, 2]
+    U = np.empty((bounds.shape[0], nh))
+    U[:, act] = (_lerp_rows(qtgt[:, hq], fi) + (kv / kp) * _lerp_rows(qvel[:, hd], fi) + tau_ff / kp)
+    root_ref, root_vel = assist_target(qref, qvel, fps, cfg.smooth_s)
+    root_q = _lerp_rows(root_ref, fi)
+    root_q[:, 3:7] /= np.linalg.norm(root_q[:, 3:7], axis=1, keepdims=True)
+    root_v = _lerp_rows(root_vel, fi)
+    tilt_ref = _lerp_rows(ref_tilt, fi)
+
+    # Start: first pose, feet on the floor, matching velocities.
+    d.qpos[:] = qref[0]
+    d.qpos[2] -= low[0] - floor[0]
+    d.qvel[:] = qvel[0]
+    d.act[:nh] = U[0]
+    mujoco.mj_forward(m, d)
+    return _simulate(humanoid, m, d, cfg, bounds, U, root_q, root_v, tilt_ref, rec_step, fps,
+                     stop_on_fall, progress, floor, t_start)
+
+
+def _simulate(
+    humanoid: Humanoid, m: mujoco.MjModel, d: mujoco.MjData, cfg: AssistConfig, bounds: NDArray[np.int64],
+    U: F, root_q: F, root_v: F, tilt_ref: F, rec_step: NDArray[np.int64], fps: float,
+    stop_on_fall: bool, progress: bool, floor: F, t_start: float,
+) -> Recording:
+    """The stepping loop of :func:`play_physical`.
+
+    ``bounds`` cut the steps into segments (frame records, and ticks at most :data:`CONTROL_DT`
+    apart); ``U``, ``root_q``, ``root_v`` and ``tilt_ref`` hold the hinge targets, the assist's target
+    and the reference trunk tilt at each bound. Per segment: the targets are reset to ``U`` at its start
+    and ramped to ``U`` at its end (the integrator actuators, :func:`physics_model`); numerics, falls and
+    the assist are updated; at a record the frame is stored; MuJoCo runs the segment's steps in one call.
+    """
+    dt = float(m.opt.timestep)
+    T = rec_step.shape[0]
+    nh = U.shape[1]
+    pelvis = m.body("pelvis").id
+    torso = m.body("torso").id
+    first = m.actuator(ASSIST_ACTUATORS[0]).id
+    helper = RootAssist(cfg, float(np.sum(m.body_mass)), first)
+    use_assist = helper.enabled
+    auto = cfg.mode == "auto"
+    falls = FallDetector()
+    geoms, sizes = _foot_geometry(humanoid, m)
+    n_steps = int(bounds[-1])
+    seg_len = np.diff(bounds, append=bounds[-1])
+    rate = np.zeros((bounds.shape[0], nh))
+    rate[:-1] = (U[1:] - U[:-1]) / (np.maximum(seg_len[:-1], 1)[:, None] * dt)
+
+    out_q = np.empty((T, m.nq))
+    out_v = np.empty((T, m.nv))
+    out_x = np.empty((T, m.nbody, 3))
+    out_gp = np.empty((T, m.ngeom, 3))
+    out_gm = np.empty((T, m.ngeom, 9))
+    out_com = np.empty((T, 3))
+    ex_force = np.zeros((T, 3))
+    ex_torque = np.zeros((T, 3))
+    ex_weight = np.zeros(T)
+    ex_af = np.zeros((T, nh))
+    ex_tilt = np.zeros(T)
+    ex_fallen = np.zeros(T)
+    ex_wall = np.zeros(T)
+    ctrl = d.ctrl[:nh]
+    target = d.act[:nh]
+    qpos, qvel = d.qpos, d.qvel
+    xpos, gxpos, gxmat, scom = d.xpos, d.geom_xpos, d.geom_xmat, d.subtree_com
+    hinge_force = d.actuator_force[:nh]
+    xmat_torso = d.xmat[torso]
+    warn = d.warning.number
+    no_warning = bytes(warn.nbytes)
+    af = d.actuator_force[first:first + 6]
+    w = helper.weight
+    tilt = prev_tilt = tilt_from_xmat(xmat_torso)
+    stop_at = n_steps
+    after_fall = int(np.rint(AFTER_FALL_S / dt))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=T, desc="physics", unit="frame", leave=False)
+    j = 0
+    next_rec = int(rec_step[0])
+    rec_list = [*rec_step.tolist(), -1]
+    is_rec = np.isin(bounds, rec_step)
+    mg = float(np.sum(m.body_mass)) * GRAVITY
+    frame_s = 1.0 / fps
+    root_z = root_q[:, 2].tolist()
+    tilt_ref_l = tilt_ref.tolist()
+    step1, step2, step = mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_step
+    norm = mujoco.mju_norm
+    prev_k = 0
+    for s, (k, n) in enumerate(zip(bounds.tolist(), seg_len.tolist(), strict=True)):
+        target[:] = U[s]
+        ctrl[:] = rate[s]
+        split = k == next_rec
+        if split:
+            step1(m, d)  # kinematics and contacts of the state about to be recorded
+        # Control tick (every segment start).
+        tick_s = max(k - prev_k, 1) * dt
+        prev_k = k
+        if warn.tobytes() != no_warning:
+            check_numerics(d, k * dt)
+        tilt = tilt_from_xmat(xmat_torso)
+        if falls.update(k * dt, qpos[2], root_z[s], tilt) and stop_on_fall:
+            stop_at = min(stop_at, k + after_fall)
+        if use_assist:
+            if auto:
+                risk = helper.risk(tilt, (tilt - prev_tilt) / tick_s, tilt_ref_l[s], qpos[2], qvel[2],
+                                   root_z[s])
+                w = helper.schedule(risk, tick_s)
+            helper.apply(m, d, root_q[s], root_v[s])
+        prev_tilt = tilt
+        if split:
+            if not norm(qvel) < MAX_SPEED:  # NaN fails too
+                check_numerics(d, k * dt)
+            out_q[j] = qpos
+            out_v[j] = qvel
+            out_x[j] = xpos
+            out_gp[j] = gxpos
+            out_gm[j] = gxmat
+            out_com[j] = scom[pelvis]
+            ex_force[j] = af[:3]
+            mujoco.mju_rotVecQuat(ex_torque[j], af[3:], qpos[3:7])
+            ex_weight[j] = w
+            ex_tilt[j] = tilt
+            if use_assist and falls.held(k * dt, af[2] / mg, frame_s) and stop_on_fall:
+                stop_at = min(stop_at, k + after_fall)
+            ex_fallen[j] = falls.code
+            ex_af[j] = hinge_force
+            ex_wall[j] = time.perf_counter() - t_start
+            j += 1
+            next_rec = rec_list[j]
+            if bar is not None:
+                bar.update(1)
+            if j == T or k >= stop_at:
+                break
+        if split:
+            step2(m, d)
+            n -= 1
+        if n > 0:
+            step(m, d, n)
+    if bar is not None:
+        bar.close()
+    if warn.tobytes() != no_warning:
+        check_numerics(d, n_steps * dt)
+    n = j
+    if not np.all(np.isfinite(out_q[:n])):
+        raise SimulationError("physics produced NaN/inf in the recorded state")
+    feet = _feet_from(out_gp[:n, geoms], out_gm[:n, geoms], sizes)
+    extras = {
+        "assist_force": ex_force[:n], "assist_torque": ex_torque[:n], "assist_weight": ex_weight[:n],
+        "assist_active": (ex_weight[:n] > 0).astype(np.float64),
+        "target": U[is_rec][:n].copy(), "actuator_force": ex_af[:n],
+        # A foot touches when a corner reaches the floor (MuJoCo's box-plane contacts start at z = 0).
+        "contact": (feet[..., 2].min(axis=2) <= CONTACT_TOUCH_M).astype(np.float64),
+        "trunk_tilt": ex_tilt[:n], "fallen": ex_fallen[:n], "floor": floor[:n].copy(),
+        "qvel": out_v[:n], "wall_s": ex_wall[:n],
+    }
+    return Recording(out_q[:n], fps, out_x[:n], feet, out_com[:n], "physical", extras)

@@ -1,0 +1,158 @@
+"""Playback metrics beyond the feet, on constructed cases with known answers: a sliding and a sinking
+foot (touching band), a body standing still, a constant-speed turn (lean), tracking, assist and falls."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from simglove.metrics import (
+    GRAVITY,
+    assist_metrics,
+    fall_metrics,
+    foot_metrics,
+    lean_metrics,
+    tracking_metrics,
+)
+
+FPS = 60.0
+
+
+def _box_feet(T: int, z: float = 0.0) -> np.ndarray:
+    """(T, 2, 8, 3) two flat 20 x 8 cm feet, soles at height z, 30 cm apart (left at +y)."""
+    c = np.array([[x, y, h] for x in (-0.1, 0.1) for y in (-0.04, 0.04) for h in (0.0, 0.06)])
+    feet = np.stack([c + np.array([0.0, 0.15, 0.0]), c + np.array([0.0, -0.15, 0.0])])
+    out = np.repeat(feet[None], T, axis=0)
+    out[..., 2] += z
+    return out
+
+
+def test_sliding_foot_counts_in_both_bands_a_skimming_foot_only_in_the_wide_one() -> None:
+    feet = _box_feet(121)
+    feet[:, 0, :, 0] += np.arange(121)[:, None] * (0.6 / FPS)  # left foot slides at 0.6 m/s, touching
+    m = foot_metrics(feet, FPS)
+    assert m["foot_skate_mm_per_frame"] == pytest.approx(5.0, rel=1e-6)  # (10 + 0) / 2
+    assert m["foot_skate_touch_mm_per_frame"] == pytest.approx(5.0, rel=1e-6)
+    skim = _box_feet(121)
+    skim[:, 0, :, 2] += 0.012  # 12 mm up: inside the 2 cm band, not touching
+    skim[:, 0, :, 0] += np.arange(121)[:, None] * (0.6 / FPS)
+    m = foot_metrics(skim, FPS)
+    assert m["foot_skate_mm_per_frame"] == pytest.approx(5.0, rel=1e-6)
+    assert m["foot_skate_touch_mm_per_frame"] == pytest.approx(0.0, abs=1e-12)
+    assert m["skate_ratio_touch"] == 0.0
+
+
+def test_sinking_foot_penetrates_and_still_does_not_skate() -> None:
+    feet = _box_feet(60)
+    feet[:, 0, :, 2] -= np.linspace(0.0, 0.004, 60)[:, None]
+    m = foot_metrics(feet, FPS)
+    assert m["penetration_max_mm"] == pytest.approx(4.0, rel=1e-6)
+    assert m["foot_skate_touch_mm_per_frame"] == 0.0
+
+
+def test_standing_still_is_clean_and_does_not_lean() -> None:
+    T = 180
+    feet = _box_feet(T)
+    com = np.repeat([[0.0, 0.0, 0.95]], T, axis=0)
+    m = lean_metrics(com, feet, FPS)
+    assert m["turn_share"] == 0.0 and m["lean_in_turn_deg"] == 0.0 and m["lean_ratio"] is None
+    q = np.zeros((T, 9))
+    x = np.zeros((T, 3, 3))
+    t = tracking_metrics(q, x, q, x, np.arange(7, 9))
+    assert t["tracking_rms_deg"] == 0.0 and t["mpjpe_mm"] == 0.0 and t["root_drift_mm"] == 0.0
+
+
+def _turn(theta_deg: float, *, speed: float = 1.3, radius: float = 3.0, T: int = 600):
+    """COM on a circle leaning ``theta_deg`` into a left turn; the feet on the path circle."""
+    t = np.arange(T) / FPS
+    h = 0.95
+    lean = np.radians(theta_deg)
+    w = speed / radius
+    ang = w * t
+    # Feet: centred on the circle of ``radius`` (one each side), the COM displaced inward by h tan θ.
+    centre = np.stack([radius * np.sin(ang), radius * (1 - np.cos(ang))], 1)
+    inward = np.stack([-np.sin(ang), np.cos(ang)], 1)  # toward the centre (0, R): left of the heading
+    feet = np.zeros((T, 2, 8, 3))
+    c = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.04, 0.04) for z in (0.0, 0.06)])
+    for k, side in enumerate((+1, -1)):
+        foot_c = centre + side * 0.15 * inward
+        heading = ang
+        R = np.stack([np.stack([np.cos(heading), -np.sin(heading)], -1),
+                      np.stack([np.sin(heading), np.cos(heading)], -1)], -2)  # (T, 2, 2)
+        feet[:, k, :, :2] = foot_c[:, None, :] + np.einsum("tij,kj->tki", R, c[:, :2])
+        feet[:, k, :, 2] = c[:, 2]
+    com = np.zeros((T, 3))
+    com[:, :2] = centre + h * np.tan(lean) * inward
+    com[:, 2] = h
+    return com, feet, np.degrees(np.arctan((speed * (radius - h * np.tan(lean)) / radius) * w / GRAVITY))
+
+
+def test_constant_speed_turn_lean_and_expected_lean() -> None:
+    com, feet, expected = _turn(4.0)
+    m = lean_metrics(com, feet, FPS)
+    assert m["turn_share"] > 0.75  # all but the first and last second
+    # The 2 s smoothing window shrinks the arc toward its centre by ~1.6 % (both lean and expectation).
+    assert m["lean_in_turn_deg"] == pytest.approx(4.0, rel=0.03)
+    assert m["lean_expected_deg"] == pytest.approx(expected, rel=0.03)
+    assert m["lean_ratio"] == pytest.approx(4.0 / expected, rel=0.01)
+    assert expected == pytest.approx(np.degrees(np.arctan(1.3**2 / (9.81 * 3.0))), abs=0.2)
+    upright = lean_metrics(*_turn(0.0)[:2], FPS)
+    assert upright["lean_in_turn_deg"] == pytest.approx(0.0, abs=0.05)
+    assert upright["lean_ratio"] == pytest.approx(0.0, abs=0.02)
+
+
+def test_tracking_offsets_have_their_size() -> None:
+    T = 50
+    q = np.zeros((T, 9))
+    ref = q.copy()
+    q[:, 7] = np.radians(3.0)  # one hinge 3 degrees off, the other exact
+    x = np.zeros((T, 4, 3))
+    x[:, 1] = [0.0, 0.0, 0.9]  # pelvis
+    x[:, 2] = [0.0, 0.1, 0.9]
+    x[:, 3] = [0.0, -0.1, 0.5]
+    xr = x.copy()
+    x[:, 1:, 0] += 0.05  # the whole body 5 cm ahead: global error, no root-relative error
+    x[:, 3, 2] += 0.01  # and one body 1 cm higher
+    t = tracking_metrics(q, x, ref, xr, np.array([7, 8]))
+    assert t["tracking_rms_deg"] == pytest.approx(np.sqrt(9.0 / 2), rel=1e-9)
+    assert t["tracking_worst_deg"] == pytest.approx(3.0, rel=1e-9) and t["tracking_worst_joint"] == 0
+    assert t["mpjpe_mm"] == pytest.approx(5.0, rel=1e-6)  # (0 + 10) / 2 bodies below the pelvis
+    assert t["root_drift_mm"] == pytest.approx(50.0, rel=1e-6)
+
+
+def test_assist_figures_are_every_newton_logged() -> None:
+    T, mass = 100, 70.0
+    mg = mass * GRAVITY
+    force = np.zeros((T, 3))
+    torque = np.zeros((T, 3))
+    weight = np.zeros(T)
+    force[20:40, 2] = 0.5 * mg  # half the body weight, upward, for 20 of 100 frames
+    torque[20:40, 0] = 30.0
+    weight[20:40] = 1.0
+    a = assist_metrics({"assist_force": force, "assist_torque": torque, "assist_weight": weight}, mass, FPS)
+    assert a["assist_active_share"] == pytest.approx(0.2)
+    assert a["assist_active_s"] == pytest.approx(20 / FPS)
+    assert a["assist_force_peak_mg"] == pytest.approx(0.5)
+    assert a["assist_force_rms_mg"] == pytest.approx(0.5 * np.sqrt(0.2))
+    assert a["assist_support_mean_mg"] == pytest.approx(0.1)
+    assert a["assist_torque_rms_nm"] == pytest.approx(30.0 * np.sqrt(0.2))
+    assert a["assist_impulse_mg_s"] == pytest.approx(0.5 * 20 / FPS)
+    none = assist_metrics({}, mass, FPS)
+    assert none["assist_active_share"] == 0.0 and none["assist_force_rms_mg"] == 0.0
+
+
+def test_fall_figures_from_the_fallen_codes() -> None:
+    fallen = np.zeros(120)
+    fallen[90:] = 2
+    f = fall_metrics({"fallen": fallen}, FPS)
+    assert f == {"fell": True, "fall_time_s": pytest.approx(1.5), "fall_cause": "trunk tilt"}
+    assert fall_metrics({"fallen": np.zeros(5)}, FPS)["fell"] is False
+
+
+def test_flight_time_per_phase() -> None:
+    feet = _box_feet(240)
+    for a in (30, 110, 190):  # three hops of 12 frames (200 ms) each
+        feet[a:a + 12, :, :, 2] += 0.05
+    m = foot_metrics(feet, FPS)
+    assert m["flight_phases"] == 3
+    assert m["flight_time_min_ms"] == pytest.approx(200.0) and m["flight_time_max_ms"] == pytest.approx(200.0)

@@ -1,0 +1,189 @@
+"""Physical playback: it walks, logs every newton of assist, detects falls and numerical trouble, and
+its inverse dynamics tells a physical motion from an unphysical one."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from simglove.body import retarget_motion
+from simglove.body.retarget import QposTrajectory
+from simglove.errors import SimulationError, ValidationError
+from simglove.metrics import GRAVITY, physical_metrics
+from simglove.motion.gait import builtin_walk
+from simglove.sim.assist import AssistConfig
+from simglove.sim.falls import FALL_HEIGHT_FRAC, FallDetector, check_numerics
+from simglove.sim.physical import (
+    AFTER_FALL_S,
+    floor_drift,
+    inverse_dynamics,
+    physics_model,
+    play_physical,
+)
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return retarget_motion(builtin_walk(duration=3.0))
+
+
+def _standing(h, T: int = 120, lift: float = 0.0) -> QposTrajectory:
+    """The zero pose held still, feet on the floor, the root ``lift`` m higher."""
+    from simglove.body.retarget import foot_lowest_z
+
+    q = np.tile(h.model.qpos0, (T, 1))
+    q[:, 2] -= float(foot_lowest_z(h, q[:1]).min()) - lift
+    return QposTrajectory(q, 60.0)
+
+
+def test_walk_plays_without_a_fall_in_auto(walk) -> None:
+    h, ref = walk
+    rec = play_physical(h, ref, assist="auto")
+    assert rec.mode == "physical" and rec.n_frames == ref.n_frames and rec.fps == ref.fps
+    T = rec.n_frames
+    for key, shape in (("assist_force", (T, 3)), ("assist_torque", (T, 3)), ("assist_weight", (T,)),
+                       ("assist_active", (T,)), ("target", (T, 28)), ("actuator_force", (T, 28)),
+                       ("contact", (T, 2)), ("trunk_tilt", (T,)), ("fallen", (T,)), ("qvel", (T, h.model.nv)),
+                       ("wall_s", (T,)), ("floor", (T,))):
+        assert rec.extras[key].shape == shape, key
+    m = physical_metrics(rec, ref, h)
+    assert not m["fell"]
+    assert m["penetration_max_mm"] <= 6.0
+    assert m["foot_skate_touch_mm_per_frame"] <= 2.0
+    assert m["tracking_rms_deg"] < 6.0 and m["mpjpe_mm"] < 80.0
+    assert 0.0 < m["assist_active_share"] <= 1.0
+    assert m["real_time_factor"] > 5.0
+    # Both feet touch the floor at some point, and the contact flags agree with the feet's heights.
+    assert rec.extras["contact"].any(axis=0).all()
+
+
+def test_start_pose_and_velocity_match_the_reference(walk) -> None:
+    h, ref = walk
+    rec = play_physical(h, ref, assist="off", seconds=0.2)
+    assert rec.n_frames == 13
+    assert np.allclose(rec.qpos[0, 7:], ref.qpos[0, 7:])  # same hinges
+    assert rec.feet[0, ..., 2].min() == pytest.approx(0.0, abs=1e-6)  # lowest foot point on the floor
+    v0 = rec.extras["qvel"][0, :3]
+    v_ref = (ref.qpos[1, :3] - ref.qpos[0, :3]) * ref.fps
+    assert np.linalg.norm(v0 - v_ref) < 0.5  # smoothed finite differences
+
+
+def test_assist_off_logs_nothing_and_full_logs_the_applied_wrench(walk) -> None:
+    h, _ = walk
+    up = _standing(h, lift=0.05)  # the reference root 5 cm above where the body starts
+    rec = play_physical(h, up, assist="full", assist_parts=("position",), reground=False, seconds=0.5)
+    cfg = AssistConfig()
+    kz = h.total_mass * (2 * np.pi * cfg.pos_hz_z) ** 2
+    fz = rec.extras["assist_force"][1:4, 2]
+    assert np.all(fz > 0)  # pulls up, toward the reference
+    assert fz[0] == pytest.approx(kz * 0.05, rel=0.1)  # stiffness x error, logged as applied
+    assert np.all(rec.extras["assist_weight"] == 1.0) and np.all(rec.extras["assist_active"] == 1.0)
+    assert np.allclose(rec.extras["assist_torque"], 0.0)  # orientation part switched off
+    limit = cfg.max_force_frac * h.total_mass * GRAVITY
+    assert np.abs(rec.extras["assist_force"]).max() <= limit * (1 + 1e-9)  # saturated per axis
+    off = play_physical(h, up, assist="off", reground=False, seconds=0.5)
+    assert not off.extras["assist_force"].any() and not off.extras["assist_active"].any()
+    m = physical_metrics(rec, up, h)
+    assert m["assist_active_share"] == 1.0 and m["assist_force_peak_mg"] > 0.3
+
+
+def test_fall_is_detected_with_its_time_and_the_run_stops(walk) -> None:
+    h, ref = walk
+    rec = play_physical(h, ref, assist="off")
+    m = physical_metrics(rec, ref, h)
+    assert m["fell"] and m["fall_cause"] in ("pelvis height", "trunk tilt")
+    assert 0.2 < m["fall_time_s"] < 2.5
+    assert rec.n_frames < ref.n_frames  # stopped after the fall ...
+    assert m["duration_s"] == pytest.approx(m["fall_time_s"] + AFTER_FALL_S, abs=0.05)  # ... 0.5 s after
+    go_on = play_physical(h, ref, assist="off", stop_on_fall=False)
+    assert go_on.n_frames == ref.n_frames and go_on.extras["fallen"][-1] > 0
+
+
+def test_fall_detector_thresholds() -> None:
+    fd = FallDetector()
+    assert not fd.update(0.1, 0.9, 0.9, np.radians(30.0))
+    assert fd.update(0.2, FALL_HEIGHT_FRAC * 0.9 - 0.01, 0.9, 0.0)
+    assert fd.fall_time == 0.2 and fd.cause == "height" and fd.code == 1
+    fd = FallDetector()
+    assert fd.update(1.0, 0.9, 0.9, np.radians(61.0)) and fd.cause == "tilt"
+    fd = FallDetector()
+    for i in range(200):  # the assist carrying 80 % of the weight for 2 s: held up, not standing
+        fd.held(i * 0.01, 0.8, 0.01)
+    assert fd.fell and fd.cause == "held" and fd.fall_time < 1.5
+
+
+def test_numerical_trouble_is_an_error_with_time_and_cause(walk) -> None:
+    h, ref = walk
+    m = physics_model(h, AssistConfig())
+    d = mujoco.MjData(m)
+    check_numerics(d, 0.0)  # a clean state passes
+    d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 1
+    with pytest.raises(SimulationError, match=r"t = 1\.250 s.*bad acceleration"):
+        check_numerics(d, 1.25)
+    d = mujoco.MjData(m)
+    d.qvel[3] = np.nan
+    with pytest.raises(SimulationError, match="NaN"):
+        check_numerics(d, 0.5)
+    boom = ref.qpos.copy()
+    boom[1:, 0] += 500.0  # a 500 m jump after the first frame: thousands of m/s at the start
+    with pytest.raises(SimulationError, match=r"t = 0\.000 s: exploding velocity"):
+        play_physical(h, QposTrajectory(boom, ref.fps), assist="off")
+    bad = ref.qpos.copy()
+    bad[5, 9] = np.nan
+    with pytest.raises(ValidationError, match="NaN"):
+        play_physical(h, QposTrajectory(bad, ref.fps))
+    with pytest.raises(ValidationError, match="assist mode"):
+        play_physical(h, ref, assist="sometimes")
+
+
+def test_targets_replace_the_reference_hinges(walk) -> None:
+    h, ref = walk
+    same = play_physical(h, ref, seconds=0.5, targets=ref.qpos[:, h.hinge_qpos])
+    base = play_physical(h, ref, seconds=0.5)
+    assert np.allclose(same.qpos, base.qpos)
+    k = list(h.hinge_qpos).index(h.model.joint("left_elbow").qposadr[0])
+    bent = ref.qpos[:, h.hinge_qpos].copy()
+    bent[:, k] += 0.5
+    rec = play_physical(h, ref, seconds=0.5, targets=bent)
+    assert rec.qpos[-1, h.hinge_qpos[k]] - base.qpos[-1, h.hinge_qpos[k]] > 0.3
+
+
+def test_inverse_dynamics_residual_zero_standing_large_for_hovering(walk) -> None:
+    h, _ = walk
+    stand = _standing(h)
+    idyn = inverse_dynamics(h, stand.qpos, stand.fps)
+    mg = h.total_mass * GRAVITY
+    assert np.abs(idyn.residual[:, :3]).max() < 0.01 * mg
+    assert idyn.contact_force[:, :, 2].sum(axis=1) == pytest.approx(mg, rel=0.01)
+    assert idyn.contact_force[5, 0, 2] == pytest.approx(0.5 * mg, rel=0.05)  # shared between the feet
+    # The same body held 10 cm above the floor: nothing holds it up; the residual is its weight.
+    high = _standing(h, lift=0.1)
+    res = inverse_dynamics(h, high.qpos, high.fps).residual
+    assert np.linalg.norm(res[:, :3], axis=1) == pytest.approx(np.full(high.n_frames, mg), rel=0.01)
+
+
+def test_floor_drift_follows_a_sloping_clip(walk) -> None:
+    h, ref = walk
+    q = ref.qpos.copy()
+    t = np.arange(q.shape[0]) / ref.fps
+    q[:, 2] += 0.03 * t  # the clip's floor climbs 3 cm/s
+    fl = floor_drift(h, q, ref.fps) - floor_drift(h, ref.qpos, ref.fps)
+    inner = slice(int(0.5 * ref.fps), -int(0.5 * ref.fps))
+    assert np.abs(fl[inner] - 0.03 * t[inner]).max() < 0.005
+
+
+def test_physical_result_exports_as_bvh(walk, tmp_path) -> None:
+    from simglove.motion.bvh import read_bvh
+    from simglove.playback import export_recording_bvh
+    from simglove.sim.kinematic import play_kinematic
+
+    h, ref = walk
+    rec = play_physical(h, ref, seconds=1.0)
+    export_recording_bvh(h, rec, tmp_path / "phys.bvh", "walk")
+    export_recording_bvh(h, play_kinematic(h, ref), tmp_path / "kin.bvh", "walk")
+    back = read_bvh(tmp_path / "phys.bvh").motion
+    assert back.n_frames == rec.n_frames and back.fps == pytest.approx(rec.fps)
+    assert back.skeleton.names == read_bvh(tmp_path / "kin.bvh").motion.skeleton.names  # same joints
+    assert "LeftUpLeg" in back.skeleton.names
+    assert np.ptp(back.root_pos[:, 2] - rec.qpos[:, 2]) < 1e-4  # the simulated pelvis, as played
