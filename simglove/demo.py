@@ -21,7 +21,16 @@ from simglove.mapping.model import save_mapping
 from simglove.metrics import playback_metrics
 from simglove.motion.bvh import write_bvh
 from simglove.motion.gait import builtin_walk
-from simglove.pipeline import Base, Edit, capture_stage, edit, glove_take, identity_rms, prepare_base
+from simglove.pipeline import (
+    CAPTURE_SECONDS,
+    Base,
+    Edit,
+    capture_stage,
+    edit,
+    glove_take,
+    identity_rms,
+    prepare_base,
+)
 from simglove.playback import export_recording_bvh
 from simglove.render import VideoWriter, caption, make_renderer, render_rgb
 from simglove.report import metrics_table, write_report
@@ -94,12 +103,13 @@ def run_demo(out: str | Path = "videos/demo", scenario: str = "hop", *, progress
     folder = Path(out)
     (folder / "takes").mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    say("1/5 base motion: the built-in walk (20 s)")
-    base = prepare_base(builtin_walk(duration=20.0))
+    say(f"1/5 base motion: the built-in walk ({CAPTURE_SECONDS:g} s)")
+    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
     say("2/5 capture: the virtual hand mimics it; fitting the mapping")
     mimic = glove_take("virtual:mimic-walk", base=base)
     save_take(mimic, folder / "takes" / "mimic-walk.npz")
-    cap = capture_stage(base, mimic, provenance={"base_motion_spec": "builtin:walk?duration=20"})
+    spec = f"builtin:walk?duration={CAPTURE_SECONDS:g}"
+    cap = capture_stage(base, mimic, provenance={"base_motion_spec": spec})
     save_mapping(cap.mapping, folder / "mapping.json")
     ident = identity_rms(base, cap, edit(base, cap.mapping, mimic).performance, mimic)
     from simglove.mapping.plots import capture_figures, fig_trajectories
@@ -137,8 +147,8 @@ def run_demo(out: str | Path = "videos/demo", scenario: str = "hop", *, progress
         ["| joint | RMS (deg) |", "|---|---|"] + [f"| {j} | {v:.1f} |" for j, v in ident.items()])
     data["wall_s"] = time.perf_counter() - t0
     steps = [
-        "Base motion: the built-in procedural walk (normative gait curves), 20 s, retargeted onto a "
-        "humanoid of its proportions.",
+        f"Base motion: the built-in procedural walk (normative gait curves), {CAPTURE_SECONDS:g} s, "
+        "retargeted onto a humanoid of its proportions.",
         "Capture stage: the virtual hand mimicked it (index = left leg, middle = right leg, reaction lag, "
         "twitches); signals smoothed (average + Fourier), tips and pits synchronised, rising and falling "
         "B-spline mappings fitted → `mapping.json`, Figs. 5/6 in `figures/`.",

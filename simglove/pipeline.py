@@ -24,6 +24,12 @@ from simglove.motion.rotations import quat_rotate
 
 F = NDArray[np.float64]
 
+#: Length (s) of the base motion the virtual hand mimics in the capture stage: about eighteen gait
+#: cycles. Fewer (12 s) fits measurably worse curves; the price of 20 s is that the mimic's wrist path
+#: is squeezed to fit the desk, so the wrist → root scale (and the edited motions' speed) comes out
+#: about 1.4 times the body-stride / finger-stride ratio.
+CAPTURE_SECONDS = 20.0
+
 
 @dataclass(frozen=True, eq=False)
 class Base:

@@ -48,9 +48,9 @@ THRESHOLDS: tuple[Threshold, ...] = (
 def _captured(seed: int) -> tuple[Any, Any, dict[str, float]]:
     """The base walk and its capture with the virtual hand's mimic take of ``seed`` (once per seed)."""
     from simglove.motion.gait import builtin_walk
-    from simglove.pipeline import capture_stage, edit, glove_take, identity_rms, prepare_base
+    from simglove.pipeline import CAPTURE_SECONDS, capture_stage, edit, glove_take, identity_rms, prepare_base
 
-    base = prepare_base(builtin_walk(duration=20.0))
+    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
     mimic = glove_take("virtual:mimic-walk", base=base, seed=seed)
     cap = capture_stage(base, mimic)
     return base, cap, identity_rms(base, cap, edit(base, cap.mapping, mimic).performance, mimic)

@@ -16,14 +16,14 @@ from simglove.mapping.model import load_mapping, save_mapping
 from simglove.mapping.perform import DELAY_FRAMES, StreamingMapper
 from simglove.motion.bvh import read_bvh
 from simglove.motion.gait import builtin_walk
-from simglove.pipeline import capture_stage, edit, glove_take, identity_rms, prepare_base
+from simglove.pipeline import CAPTURE_SECONDS, capture_stage, edit, glove_take, identity_rms, prepare_base
 
 LEGS = ("left_hip_flex", "right_hip_flex", "left_knee", "right_knee")
 
 
 @pytest.fixture(scope="module")
 def walk():
-    base = prepare_base(builtin_walk(duration=20.0))
+    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
     take = glove_take("virtual:mimic-walk", base=base)
     return base, take, capture_stage(base, take)
 
@@ -63,7 +63,7 @@ def test_identity_reproduces_the_base(walk) -> None:
 
 
 def test_identity_on_a_cmu_walk(cmu_clip) -> None:
-    base = prepare_base(read_bvh(cmu_clip).motion.slice(1), loop_seconds=20.0)
+    base = prepare_base(read_bvh(cmu_clip).motion.slice(1), loop_seconds=CAPTURE_SECONDS)
     take = glove_take("virtual:mimic-walk", base=base)
     cap = capture_stage(base, take)
     rms = identity_rms(base, cap, edit(base, cap.mapping, take).performance, take)

@@ -81,7 +81,8 @@ def estimate_period(t: ArrayLike, x: ArrayLike, *, min_period: float = 0.2,
     """Fundamental period (s) of ``x(t)``.
 
     Autocorrelation (unbiased, normalised) of the linearly detrended signal resampled at its median
-    step: the first peak past the first zero crossing that reaches 90 % of the highest one, refined
+    step: the first peak past the first zero crossing that reaches 90 % of the highest one (or the
+    peak at a half or a third of its lag if that one is nearly as high: the fundamental), refined
     by a parabola, then by the best least-squares fit of a 3-harmonic series within half a spectral
     bin. Lags are searched in [``min_period``, min(duration / 1.5, ``max_period``)].
 
@@ -117,6 +118,16 @@ def estimate_period(t: ArrayLike, x: ArrayLike, *, min_period: float = 0.2,
         raise MappingError(f"no periodicity: best autocorrelation peak {best:.2f} < "
                            f"{min_correlation} (noise only, or < 1.5 cycles in {dur:.2f} s)")
     k = int(peaks[np.argmax(r[peaks] >= 0.9 * best)])
+    # A sub-harmonic check: when the first zero crossing comes late (a strong second harmonic, or a
+    # slow drift), the first accepted peak can be two or three cycles; a near-equal peak at k/2 or k/3
+    # is the fundamental.
+    for m in (3, 2):
+        lo_m, hi_m = max(round(k / m) - 2, math.ceil(min_period / dt), 1), round(k / m) + 3
+        if hi_m - lo_m >= 3:
+            km = lo_m + int(np.argmax(r[lo_m:hi_m]))
+            if lo_m < km < hi_m - 1 and r[km] >= 0.8 * r[k]:
+                k = km
+                break
     den = r[k - 1] - 2.0 * r[k] + r[k + 1]
     frac = float(np.clip(0.5 * (r[k - 1] - r[k + 1]) / den, -0.5, 0.5)) if den < 0 else 0.0
     p0 = (k + frac) * dt

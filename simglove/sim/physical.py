@@ -41,6 +41,7 @@ from simglove.sim.assist import (
     RootAssist,
     add_assist_actuators,
 )
+from simglove.sim.balance import BALANCE_DT, BalanceConfig, BalanceController, balance_reference
 from simglove.sim.falls import MAX_SPEED, FallDetector, check_numerics, tilt_from_xmat
 from simglove.sim.record import Recording
 
@@ -424,6 +425,7 @@ def play_physical(
     assist_config: AssistConfig | None = None,
     stop_on_fall: bool = True,
     reground: bool = True,
+    balance: bool | BalanceConfig = False,
 ) -> Recording:
     """Play ``reference`` on the simulated humanoid; returns a ``"physical"`` :class:`Recording`.
 
@@ -443,6 +445,9 @@ def play_physical(
             ``relative``, ``id`` (the full motion), or ``off`` (pure PD).
         assist_config: gains and schedule; ``assist`` and ``assist_parts`` override its mode and parts.
         stop_on_fall: stop :data:`AFTER_FALL_S` after a detected fall (the recording is then shorter).
+        balance: run the balance layer (:mod:`simglove.sim.balance`; ``True`` or a
+            :class:`~simglove.sim.balance.BalanceConfig`): target offsets at every
+            :data:`~simglove.sim.balance.BALANCE_DT` tick; ``extras["balance_offset"]`` logs them.
         reground: follow the reference's floor drift (:func:`floor_drift`): the root height of the
             physics reference (start pose, assist target, fall threshold) is taken above the clip's own
             floor, which the simulation makes level.
@@ -512,7 +517,7 @@ def play_physical(
     # Segments: from each frame record to the next, cut further so that no control tick is more than
     # CONTROL_DT apart. Every segment start is a tick (checks, falls, assist) and gets a target.
     rec_step = np.rint(np.arange(T) / fps / dt).astype(np.int64)
-    every = max(1, int(np.rint(CONTROL_DT / dt)))
+    every = max(1, int(np.rint((BALANCE_DT if balance else CONTROL_DT) / dt)))
     cuts = [rec_step]
     for a, b in zip(rec_step[:-1].tolist(), rec_step[1:].tolist(), strict=True):
         if b - a > every:
@@ -544,14 +549,24 @@ def play_physical(
     d.qvel[:] = qvel[0]
     d.act[:nh] = U[0]
     mujoco.mj_forward(m, d)
+    ctl = None
+    if balance:
+        bcfg = balance if isinstance(balance, BalanceConfig) else None
+        bref = balance_reference(humanoid, qtgt, fps, fi)
+        ctl = BalanceController(humanoid, m, bref, bcfg)
+        # Start at the course's speed, not the clip's intra-step root velocity.
+        mujoco.mj_subtreeVel(m, d)
+        d.qvel[:2] += bref.com_vel[0, :2] - d.subtree_linvel[0, :2]
+        mujoco.mj_forward(m, d)
     return _simulate(humanoid, m, d, cfg, bounds, U, root_q, root_v, tilt_ref, rec_step, fps,
-                     stop_on_fall, progress, floor, t_start)
+                     stop_on_fall, progress, floor, t_start, ctl)
 
 
 def _simulate(
     humanoid: Humanoid, m: mujoco.MjModel, d: mujoco.MjData, cfg: AssistConfig, bounds: NDArray[np.int64],
     U: F, root_q: F, root_v: F, tilt_ref: F, rec_step: NDArray[np.int64], fps: float,
     stop_on_fall: bool, progress: bool, floor: F, t_start: float,
+    ctl: BalanceController | None = None,
 ) -> Recording:
     """The stepping loop of :func:`play_physical`.
 
@@ -619,15 +634,21 @@ def _simulate(
     step1, step2, step = mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_step
     norm = mujoco.mju_norm
     prev_k = 0
+    ex_bal = np.zeros((T, nh)) if ctl is not None else None
+    off = np.zeros(nh)
     for s, (k, n) in enumerate(zip(bounds.tolist(), seg_len.tolist(), strict=True)):
-        target[:] = U[s]
-        ctrl[:] = rate[s]
         split = k == next_rec
         if split:
             step1(m, d)  # kinematics and contacts of the state about to be recorded
         # Control tick (every segment start).
         tick_s = max(k - prev_k, 1) * dt
         prev_k = k
+        if ctl is not None:
+            off = ctl.offsets(d, s, tick_s)
+            target[:] = U[s] + off
+        else:
+            target[:] = U[s]
+        ctrl[:] = rate[s]
         if warn.tobytes() != no_warning:
             check_numerics(d, k * dt)
         tilt = tilt_from_xmat(xmat_torso)
@@ -657,6 +678,8 @@ def _simulate(
                 stop_at = min(stop_at, k + after_fall)
             ex_fallen[j] = falls.code
             ex_af[j] = hinge_force
+            if ex_bal is not None:
+                ex_bal[j] = off
             ex_wall[j] = time.perf_counter() - t_start
             j += 1
             next_rec = rec_list[j]
@@ -686,4 +709,6 @@ def _simulate(
         "trunk_tilt": ex_tilt[:n], "fallen": ex_fallen[:n], "floor": floor[:n].copy(),
         "qvel": out_v[:n], "wall_s": ex_wall[:n],
     }
+    if ex_bal is not None:
+        extras["balance_offset"] = ex_bal[:n]
     return Recording(out_q[:n], fps, out_x[:n], feet, out_com[:n], "physical", extras)
