@@ -116,26 +116,52 @@ def poses_to_qpos(h: Humanoid, poses: F) -> F:
     return q
 
 
+ROOT_MODES = ("feet", "wrist")
+
+
 @dataclass(frozen=True, eq=False)
 class Edit:
-    """An edited motion: the performance, its humanoid trajectory and the exportable Motion."""
+    """An edited motion.
+
+    Attributes:
+        performance: the mapper's output frame by frame.
+        trajectory: the humanoid trajectory (root per ``root``: foot-locked or the paper's wrist root).
+        motion: the exportable :class:`Motion` of ``trajectory``.
+        wrist_trajectory: the same with the paper's wrist-driven root (for the kinematic comparison).
+    """
 
     performance: Performance
     trajectory: QposTrajectory
     motion: Motion
+    wrist_trajectory: QposTrajectory
 
 
-def edit(base: Base, mapping: Mapping, take: GloveTake, *, seconds: float | None = None) -> Edit:
-    """The reproduction stage: ``take`` through ``mapping`` onto ``base``'s humanoid."""
+def edit(
+    base: Base, mapping: Mapping, take: GloveTake, *, seconds: float | None = None, root: str = "feet"
+) -> Edit:
+    """The reproduction stage: ``take`` through ``mapping`` onto ``base``'s humanoid.
+
+    ``root``: ``feet`` (default) solves the root from the supporting foot (:func:`foot_lock`: no foot
+    sliding, the wrist steers and lifts); ``wrist`` is the paper's root, the scaled wrist path.
+    """
+    from simglove.body.footlock import foot_lock
+    from simglove.errors import ValidationError, unknown_choice
+
+    if root not in ROOT_MODES:
+        raise ValidationError(unknown_choice("root mode", root, ROOT_MODES))
     perf = perform_take(mapping, take, seconds=seconds)
     fps = take.rate_hz
     # Resample onto a uniform clock: glove frames carry measured times, BVH needs a fixed frame time.
     t_u = np.arange(int(np.floor(perf.t[-1] * fps + 1e-9)) + 1) / fps
     poses = np.stack([np.interp(t_u, perf.t, perf.poses[:, i]) for i in range(perf.poses.shape[1])], 1)
     poses[:, 3:7] /= np.linalg.norm(poses[:, 3:7], axis=1, keepdims=True)
-    traj = QposTrajectory(qpos=poses_to_qpos(base.humanoid, poses), fps=fps)
+    wrist = QposTrajectory(qpos=poses_to_qpos(base.humanoid, poses), fps=fps)
+    traj = wrist
+    if root == "feet":
+        lift = np.interp(t_u, perf.t, perf.lift)
+        traj = QposTrajectory(qpos=foot_lock(base.humanoid, wrist.qpos, fps, lift), fps=fps)
     motion = qpos_to_motion(base.humanoid, traj.qpos, fps, name=f"edited({base.motion.name})")
-    return Edit(perf, traj, motion)
+    return Edit(perf, traj, motion, wrist)
 
 
 def hinge(traj_or_poses: F, name: str, h: Humanoid | None = None) -> F:

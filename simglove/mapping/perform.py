@@ -93,6 +93,7 @@ class StreamingMapper:
         self._cos_off, self._sin_off = math.cos(off), math.sin(off)
         self.pose = np.zeros(POSE_SIZE)
         self._hinges = self.pose[7:]
+        self.lift = 0.0  # m the last pose's root was raised by the wrist
         self.reset()
 
     def reset(self, start_xy: tuple[float, float] = (0.0, 0.0), heading: float = 0.0) -> None:
@@ -195,6 +196,7 @@ class StreamingMapper:
             trk = self._trk[pr.finger]
             hinges[pr.hinge] = self._curve(pr, trk.direction)(trk.x)
         lift = self._root(t, float(wrist_pos[0]), float(wrist_pos[1]), float(wrist_pos[2]), bool(tracked))
+        self.lift = lift
         q0, q1, q2, q3 = (a + w * d for a, d in zip(self._ql[i], self._dql[i], strict=True))
         n = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
         q0, q1, q2, q3 = q0 * n, q1 * n, q2 * n, q3 * n
@@ -220,12 +222,14 @@ class Performance:
         poses: ``(T, POSE_SIZE)`` (layout in the module doc).
         phase: ``(T,)`` base-cycle phase used, in [0, 1).
         latency_s: ``(T,)`` compute time of each frame, s (glove frame in → pose out).
+        lift: ``(T,)`` how far the wrist raised the root, m (a hop's flight).
     """
 
     t: F
     poses: F
     phase: F
     latency_s: F
+    lift: F
 
 
 def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = None) -> Performance:
@@ -239,6 +243,7 @@ def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = N
     poses = np.empty((n, POSE_SIZE))
     phase = np.empty(n)
     lat = np.empty(n)
+    lift = np.empty(n)
     t, flex, wp, tr = (np.asarray(a) for a in (take.t, take.flex, take.wrist_pos, take.tracked))
     clock = time.perf_counter
     for k in range(n):
@@ -246,4 +251,5 @@ def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = N
         poses[k] = sm.step(float(t[k]), flex[k], wp[k], bool(tr[k]))
         lat[k] = clock() - t0
         phase[k] = sm.phase
-    return Performance(t[:n] - t[0] - sm.delay_s, poses, phase, lat)
+        lift[k] = sm.lift
+    return Performance(t[:n] - t[0] - sm.delay_s, poses, phase, lat, lift)

@@ -1,0 +1,49 @@
+"""Foot-locked root motion: the supporting foot stays put, the legs set the speed, lift raises the body."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from simglove.body import humanoid_for
+from simglove.body.footlock import foot_lock
+from simglove.body.retarget import QposTrajectory, retarget
+from simglove.metrics import foot_metrics
+from simglove.motion.gait import builtin_walk
+from simglove.sim.kinematic import play_kinematic
+
+
+@pytest.fixture(scope="module")
+def walk():
+    m = builtin_walk(duration=4.0, speed=1.3)
+    h, roles = humanoid_for(m)
+    return h, retarget(m, h, roles)
+
+
+def test_reconstructs_the_walk_from_the_legs_alone(walk) -> None:
+    h, tr = walk
+    q = tr.qpos.copy()
+    q[:, 0:3] = 0.0  # forget where the root went: only the leg angles and the heading remain
+    locked = foot_lock(h, q, tr.fps)
+    speed = np.linalg.norm(locked[-1, :2] - locked[0, :2]) / (tr.n_frames / tr.fps)
+    assert speed == pytest.approx(1.3, rel=0.08)
+    rec = play_kinematic(h, QposTrajectory(locked, tr.fps))
+    m = foot_metrics(rec.feet, tr.fps)
+    assert m["penetration_max_mm"] < 0.5  # the supporting foot is put on the floor, not into it
+    assert m["foot_skate_mm_per_frame"] < 3.0
+    # Causal: a change at frame 120 leaves frames before it untouched.
+    q2 = q.copy()
+    q2[120:, 7:] += 0.05
+    assert np.allclose(foot_lock(h, q2, tr.fps)[:120], locked[:120])
+
+
+def test_lift_raises_the_body_and_it_coasts(walk) -> None:
+    h, tr = walk
+    lift = np.zeros(tr.n_frames)
+    lift[100:130] = 0.15
+    locked = foot_lock(h, tr.qpos, tr.fps)
+    lifted = foot_lock(h, tr.qpos, tr.fps, lift)
+    assert np.allclose(lifted[100:130, 2] - locked[100:130, 2], 0.15)
+    v = np.diff(lifted[100:130, 0]) * tr.fps
+    assert np.all(v > 0.3)  # carries on forward in the air
+    assert np.ptp(v) < 1e-9  # at one velocity (ballistic horizontally)
