@@ -65,7 +65,7 @@ def render_pair(
                 dp.qpos[:] = phys.qpos[k_phys]
                 mujoco.mj_forward(m, dk)
                 mujoco.mj_forward(m, dp)
-                fk = caption(render_rgb(r, dk, "track"), ["kinematic (the paper)", f"t = {t:5.2f} s"])
+                fk = caption(render_rgb(r, dk, "track"), ["kinematic (foot-locked root)", f"t = {t:5.2f} s"])
                 on = bool(active[k_phys]) if active is not None else False
                 fp = caption(render_rgb(r, dp, "track"),
                              ["physical (MuJoCo)", f"assist: {'ON' if on else 'off'} {assist_note}",
@@ -131,6 +131,7 @@ def run_demo(out: str | Path = "videos/demo", scenario: str = "hop", *, progress
                                         sub / f"fig9-{name}.png", title=name))
         say(f"4/5 playback of the edited '{name}': kinematic and physical (assist {assist})")
         kin = play_kinematic(base.humanoid, ed.trajectory)
+        paper = playback_metrics(play_kinematic(base.humanoid, ed.wrist_trajectory), base.humanoid.hinge_qpos)
         phys = play_physical(base.humanoid, ed.trajectory, assist=assist, progress=progress)
         export_recording_bvh(base.humanoid, phys, sub / "physical.bvh", ed.motion.name)
         mk = playback_metrics(kin, base.humanoid.hinge_qpos)
@@ -138,8 +139,9 @@ def run_demo(out: str | Path = "videos/demo", scenario: str = "hop", *, progress
         say("5/5 rendering kinematic.mp4, physical.mp4, compare.mp4")
         render_pair(base, kin, phys, sub, assist_note=f"(mode {assist})", progress=progress)
         tables[f"Edited '{name}': kinematic vs physical playback"] = metrics_table(
-            {"kinematic": mk, "physical": mp})
-        data["scenarios"][name] = {"kinematic": mk, "physical": mp, "rom_ratio": _rom_ratios(base, ed),
+            {"kinematic, wrist root (paper)": paper, "kinematic, foot-locked": mk, "physical": mp})
+        data["scenarios"][name] = {"kinematic_paper": paper, "kinematic": mk, "physical": mp,
+                                   "rom_ratio": _rom_ratios(base, ed),
                                    "mapper_latency_us_p50_p99": np.percentile(
                                        ed.performance.latency_s * 1e6, [50, 99]).tolist(),
                                    "mapper_delay_s": float(-ed.performance.t[0])}
@@ -154,9 +156,10 @@ def run_demo(out: str | Path = "videos/demo", scenario: str = "hop", *, progress
         "B-spline mappings fitted → `mapping.json`, Figs. 5/6 in `figures/`.",
         f"Reproduction stage: the virtual hand performed {', '.join(names)}; the streaming mapper turned "
         "each glove frame into a pose → `edited.bvh`, Fig. 9.",
-        "Kinematic playback (the paper's result) and physical playback (PD targets on a MuJoCo humanoid "
-        f"with gravity and contact, root assist `{assist}`) → `physical.bvh`, `kinematic.mp4`, "
-        "`physical.mp4`, `compare.mp4`; the hand itself → `hand.mp4`.",
+        "Kinematic playback (the root foot-locked; the paper's wrist-driven root is measured beside it) "
+        f"and physical playback (PD targets on a MuJoCo humanoid with gravity and contact, root assist "
+        f"`{assist}`) → `physical.bvh`, `kinematic.mp4`, `physical.mp4`, `compare.mp4`; the hand itself "
+        "→ `hand.mp4`.",
     ]
     write_report(folder, title="simglove demo", steps=steps, tables=tables, figures=figures, data=data)
     say(f"demo done in {data['wall_s']:.0f} s -> {folder}/report.md")
