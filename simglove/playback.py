@@ -47,7 +47,27 @@ def load_motion(spec: str, *, length_unit: str | float | None = None) -> Motion:
         return builtin_walk(**kwargs)
     from simglove.motion.bvh import read_bvh
 
-    return read_bvh(spec, length_unit=length_unit).motion
+    return drop_reference_frame(read_bvh(spec, length_unit=length_unit).motion)
+
+
+#: Largest joint rotation (rad) between the first two frames beyond which frame 0 is a reference pose.
+REFERENCE_JUMP_RAD = np.radians(45.0)
+
+
+def _max_jump(motion: Motion, i: int) -> float:
+    q0, q1 = motion.rotations[i], motion.rotations[i + 1]
+    return float(np.max(2.0 * np.arccos(np.clip(np.abs(np.sum(q0 * q1, axis=-1)), 0.0, 1.0))))
+
+
+def drop_reference_frame(motion: Motion) -> Motion:
+    """Drop a leading reference pose (CMU's BVH start with a T-pose frame that is not part of the take):
+    frame 0 goes when some joint turns more than :data:`REFERENCE_JUMP_RAD` from frame 0 to 1 and at
+    least five times more than it ever does between the next frames — a jump no body makes."""
+    if motion.n_frames < 12:
+        return motion
+    first = _max_jump(motion, 0)
+    later = max(_max_jump(motion, i) for i in range(1, 11))
+    return motion.slice(1) if first > REFERENCE_JUMP_RAD and first > 5.0 * later else motion
 
 
 def trim(motion: Motion, seconds: float | None) -> Motion:

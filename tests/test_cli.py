@@ -59,3 +59,15 @@ def test_help_is_friendly(capsys) -> None:
     out = capsys.readouterr().out
     assert "demo" in out and "play" in out
     assert main([]) == 2
+
+
+def test_cmu_reference_tpose_is_dropped(cmu_clip) -> None:
+    from simglove.motion.gait import builtin_walk
+    from simglove.playback import drop_reference_frame, load_motion
+
+    raw = read_bvh(cmu_clip).motion
+    m = load_motion(str(cmu_clip))
+    assert m.n_frames == raw.n_frames - 1
+    assert (m.rotations == raw.rotations[1:]).all()
+    walk = builtin_walk(duration=2.0)
+    assert drop_reference_frame(walk).n_frames == walk.n_frames  # a motion that starts moving keeps frame 0
