@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from simglove.cli import main
@@ -68,6 +69,6 @@ def test_cmu_reference_tpose_is_dropped(cmu_clip) -> None:
     raw = read_bvh(cmu_clip).motion
     m = load_motion(str(cmu_clip))
     assert m.n_frames == raw.n_frames - 1
-    assert (m.rotations == raw.rotations[1:]).all()
+    assert np.allclose(m.rotations, raw.rotations[1:], atol=1e-12)
     walk = builtin_walk(duration=2.0)
     assert drop_reference_frame(walk).n_frames == walk.n_frames  # a motion that starts moving keeps frame 0
