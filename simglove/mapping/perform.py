@@ -37,8 +37,9 @@ from simglove.mapping.online import DelayedPhase
 F = NDArray[np.float64]
 POSE_SIZE = 7 + len(JOINT_NAMES)
 _COUNT = 1.0 / 63.0
-#: How far (flex) the finger's typical range may leave the captured one before Eq. (1) rescales.
-_TOL = 1.5 / 63.0
+#: How far (flex) the finger's typical range may leave the captured one before Eq. (1) rescales: 2.5
+#: counts, above the cycle-to-cycle wobble of a careful mimic (1.5 counts rescaled the identity take).
+_TOL = 2.5 / 63.0
 #: Frames between a glove frame and the pose it yields (see DelayedPhase).
 DELAY_FRAMES = 8
 SMOOTH_FRAMES = 7
