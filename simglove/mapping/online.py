@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import itertools
-
-import numpy as np
+import statistics
 
 from simglove.errors import MappingError
 from simglove.mapping.curves import Direction
@@ -174,14 +173,14 @@ class DelayedPhase:
         if len(ex) < 4:
             return None
         gaps = [b[0] - a[0] for a, b in itertools.pairwise(ex)]
-        g = float(np.median(gaps))
+        g = statistics.median(gaps)  # a handful of values: faster than numpy
         keep = [e for i, e in enumerate(ex)
                 if (i == 0 or gaps[i - 1] > g / 3) and (i == len(ex) - 1 or gaps[i] > g / 3)]
         tips = [x for _, x, k in keep if k > 0][-n:]
         pits = [x for _, x, k in keep if k < 0][-n:]
         if len(tips) < 2 or len(pits) < 2:
             return None
-        return float(np.median(pits)), float(np.median(tips))
+        return statistics.median(pits), statistics.median(tips)
 
     def push(self, x: float, t: float) -> None:
         """Feed the newest frame (flex, time in s)."""
