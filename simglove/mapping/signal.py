@@ -121,13 +121,16 @@ def estimate_period(t: ArrayLike, x: ArrayLike, *, min_period: float = 0.2,
     # A sub-harmonic check: when the first zero crossing comes late (a strong second harmonic, or a
     # slow drift), the first accepted peak can be two or three cycles; a near-equal peak at k/2 or k/3
     # is the fundamental.
-    for m in (3, 2):
-        lo_m, hi_m = max(round(k / m) - 2, math.ceil(min_period / dt), 1), round(k / m) + 3
-        if hi_m - lo_m >= 3:
-            km = lo_m + int(np.argmax(r[lo_m:hi_m]))
-            if lo_m < km < hi_m - 1 and r[km] >= 0.8 * r[k]:
-                k = km
-                break
+    changed = True
+    while changed:  # repeat: a fourfold period halves twice
+        changed = False
+        for m in (3, 2):
+            lo_m, hi_m = max(round(k / m) - 2, math.ceil(min_period / dt), 1), round(k / m) + 3
+            if hi_m - lo_m >= 3:
+                km = lo_m + int(np.argmax(r[lo_m:hi_m]))
+                if lo_m < km < hi_m - 1 and r[km] >= 0.8 * r[k]:
+                    k, changed = km, True
+                    break
     den = r[k - 1] - 2.0 * r[k] + r[k + 1]
     frac = float(np.clip(0.5 * (r[k - 1] - r[k + 1]) / den, -0.5, 0.5)) if den < 0 else 0.0
     p0 = (k + frac) * dt
