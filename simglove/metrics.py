@@ -331,6 +331,12 @@ def physical_metrics(rec: Any, reference: Any, humanoid: Any) -> dict[str, Any]:
     from simglove.canonical import JOINT_NAMES
 
     out["tracking_worst_joint"] = JOINT_NAMES[out["tracking_worst_joint"]]
+    # Hip (flexion, adduction) and knee tracking RMS against the mapped targets (issue 7's criteria).
+    for group, names in (("hip", ("hip_flex", "hip_add")), ("knee", ("knee",))):
+        cols = [int(humanoid.hinge_qpos[JOINT_NAMES.index(f"{s}_{n}")])
+                for s in ("left", "right") for n in names]
+        err = rec.qpos[:, cols] - ref_q[:, cols]
+        out[f"tracking_{group}_rms_deg"] = float(np.degrees(np.sqrt(np.mean(err**2)))) if T else 0.0
     out.update(assist_metrics(rec.extras, humanoid.total_mass, rec.fps))
     out.update(fall_metrics(rec.extras, rec.fps))
     wall = rec.extras.get("wall_s")

@@ -4,16 +4,20 @@ the hinge servos (Yin et al. 2007, *SIMBICON*; Coros et al. 2010, *Generalized B
 At every control tick (:data:`BALANCE_DT`) it adds offsets to the servo targets; the targets themselves
 (and the tracking figures against them) are untouched. The parts:
 
-* **Stance / swing**: from the reference's foot heights (a foot within :data:`STANCE_BAND_M` of the
-  floor stands; weights blend over the band), i.e. the reference's contact timing.
+* **Stance / swing**: the reference's contact timing -- a reference foot within :data:`STANCE_BAND_M`
+  of the floor and slower than :data:`STANCE_SPEED_MIN` stands (weights blend over the bands) --
+  decides which leg swings; which feet carry the trunk torque and the virtual force is what the
+  simulated feet do (near the floor), since a lagging body's feet land later than the clip's.
 * **Pelvis (trunk) orientation through the stance hip(s)**: a PD torque on the pelvis toward the
-  reference's orientation (:data:`TRUNK_KP`, :data:`TRUNK_KD`) is produced by the stance hip joints
-  (the reaction of a hip torque acts on the pelvis), shared between the feet by stance weight; the
-  swing hip's servo torque is subtracted (``τ_stance = −τ_torso − τ_swing``).
+  reference's orientation (``trunk_kp``, ``trunk_kd``) is produced by the stance hip joints (the
+  reaction of a hip torque acts on the pelvis), shared between the feet by stance weight. (Subtracting
+  the swing hip's torque, ``τ_stance = −τ_torso − τ_swing``, was tried: no better.)
 * **Swing-hip foot placement**: ``Δθ = cd·Δd + cv·Δv`` (rad), in both horizontal directions, where
   ``Δd, Δv`` are the centre-of-mass offset from the stance foot and its velocity, minus the
-  reference's: the swing thigh rotates about the horizontal axis perpendicular to the error, so the
-  foot lands further in the direction the body drifts.
+  reference's course (:data:`COM_SMOOTH_S`): the swing thigh rotates about the horizontal axis
+  perpendicular to the error, so the foot lands further in the direction the body drifts; the pelvis's
+  orientation error is added (the swing thigh is held in the world frame), and a fixed extra knee /
+  hip flexion gives the swing foot clearance.
 * **Virtual COM force** through the stance leg (Jacobian transpose over the stance leg's hips, knee and
   ankle, foot as the base): a horizontal PD force toward the reference's COM course and velocity.
 * Gravity compensation is the playback's own feed-forward (``docs/physics.md``).
@@ -25,6 +29,7 @@ the target) and clamped to the servo's ``forcerange``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -53,29 +58,37 @@ STANCE_SPEED_MAX = 0.6
 
 @dataclass(frozen=True)
 class BalanceConfig:
-    """Gains of the balance layer (for 70 kg, scaled with mass).
+    """Gains of the balance layer (for 70 kg, scaled with mass). Defaults: a grid search on the
+    built-in walk, the edited zigzag, a looped CMU walk, the zigzag and turn probes (8 s each, assist
+    off; ``docs/physics.md``, Balance). Published SIMBICON values (cd = cv = 0.2) measured worse here.
 
     Attributes:
         trunk_kp, trunk_kd: pelvis orientation PD, N·m/rad and N·m·s/rad.
+        trunk_max: its saturation, N·m; yaw_scale: share of its yaw part (full yaw made turns worse).
         cd, cv: swing-hip feedback, rad per m and rad per m/s.
-        com_kp, com_kd: virtual COM force, N/m and N·s/m (horizontal).
-        com_max: virtual force saturation, N.
-        max_hip_deg: clamp of the swing-hip offset, degrees.
+        com_kp, com_kd: virtual COM force, N/m and N·s/m (horizontal); com_max: its saturation, N.
+        max_hip_deg: clamp of the swing-hip feedback rotation, degrees.
+        swing_world: share of the pelvis's orientation error added to the swing hip (1: the swing
+            thigh is held in the world frame, SIMBICON).
+        swing_knee_deg, swing_hip_deg: extra knee / hip flexion through swing (clearance; without it
+            the clip's skimming swing feet catch the floor).
+        clamp: offsets are clamped to this fraction of the servo's torque range / kp.
     """
 
     trunk_kp: float = 1000.0
     trunk_kd: float = 100.0
-    cd: float = 0.5
-    cv: float = 0.3
+    trunk_max: float = 250.0
+    yaw_scale: float = 0.3
+    cd: float = 0.3
+    cv: float = 0.2
     com_kp: float = 300.0
     com_kd: float = 150.0
     com_max: float = 250.0
     max_hip_deg: float = 35.0
-    trunk_max: float = 250.0
-    yaw_scale: float = 0.3
+    swing_world: float = 1.0
+    swing_knee_deg: float = 20.0
+    swing_hip_deg: float = 10.0
     clamp: float = 1.0
-    swing_knee_deg: float = 0.0
-    swing_hip_deg: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,6 +100,7 @@ class BalanceReference:
         com: ``(B, 3)`` reference COM (m); ``com_vel``: ``(B, 3)`` its velocity (m/s).
         foot: ``(B, 2, 3)`` reference foot body positions (m).
         quat: ``(B, 4)`` reference pelvis orientation (wxyz).
+        foot_z0: ``(2,)`` height of each foot body when the foot is flat on the floor (m).
     """
 
     stance: F
@@ -94,6 +108,7 @@ class BalanceReference:
     com_vel: F
     foot: F
     quat: F
+    foot_z0: F
 
 
 def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F) -> BalanceReference:
@@ -129,14 +144,21 @@ def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F) -> Balance
     if T > 1:
         from scipy.ndimage import gaussian_filter1d
 
-        com = gaussian_filter1d(com, COM_SMOOTH_S * fps, axis=0, mode="nearest")
+        # Padded by linear extrapolation (the edge velocity held, not zeroed), smoothed, cropped.
+        sig = COM_SMOOTH_S * fps
+        n = int(np.ceil(3 * sig))
+        k = min(T - 1, max(1, round(0.2 * fps)))
+        v0, v1 = (com[k] - com[0]) / k, (com[-1] - com[-1 - k]) / k
+        pad = np.concatenate([com[0] - v0 * np.arange(n, 0, -1)[:, None], com,
+                              com[-1] + v1 * np.arange(1, n + 1)[:, None]])
+        com = gaussian_filter1d(pad, sig, axis=0, mode="nearest")[n:n + T]
         cv = np.gradient(com, 1.0 / fps, axis=0)
     else:
         cv = np.zeros_like(com)
     quat = _lerp_rows(qtgt[:, 3:7], fi)
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)
     return BalanceReference(_lerp_rows(st, fi), _lerp_rows(com, fi), _lerp_rows(cv, fi),
-                            _lerp_rows(foot, fi), quat)
+                            _lerp_rows(foot, fi), quat, np.percentile(foot[..., 2], 5, axis=0))
 
 
 def _quat_mat(q: F) -> F:
@@ -177,87 +199,101 @@ class BalanceController:
         self.lim = m.actuator_forcerange[:nh, 1].copy()
         self.foot_b = np.array([m.body(f"{sd}_foot").id for sd in SIDES])
         self.pelvis = m.body("pelvis").id
-        self.prev_com: F | None = None
-        self.com_vel = np.zeros(3)
+        self.prev_com: tuple[float, float] | None = None
+        self.vx = self.vy = 0.0
         self.off = np.zeros(nh)
-        self.last = {"trunk_torque": np.zeros(3), "com_force": np.zeros(3), "swing": np.zeros(3)}
+        self.leg_flat = self.leg_j.reshape(-1)
+        self.leg_act = self.leg_a.reshape(-1)
+        self.hip_rows = np.array([0, 1, 2, 6, 7, 8])
+        self.inv_kp_leg = 1.0 / self.kp[self.leg_act]
+        self.max_off = c.clamp * self.lim / self.kp
+        self.stance = ref.stance.tolist()
+        self.foot_z0 = tuple(float(z) for z in ref.foot_z0)
+        self._el, self._tw, self._ew, self._wv = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(12)
 
     def offsets(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
         """Target offsets (actuator order, rad) at segment ``s``; ``d`` holds a state after
-        ``mj_step1`` or a step (positions, ``xaxis``, ``xanchor``, ``subtree_com`` current)."""
-        r = self.ref
-        c = self.cfg
-        off = self.off
-        off[:] = 0.0
-        com = d.subtree_com[0].copy()
+        ``mj_step1`` or a step (positions, ``xaxis``, ``xanchor``, ``subtree_com`` current).
+
+        Written for speed (a few dozen NumPy calls, scalars in plain Python): it runs every
+        :data:`BALANCE_DT`."""
+        r, c, off = self.ref, self.cfg, self.off
+        com = d.subtree_com[0]
+        cx, cy = float(com[0]), float(com[1])
         if self.prev_com is None:
-            self.com_vel = r.com_vel[s].copy()
+            self.vx, self.vy = float(r.com_vel[s, 0]), float(r.com_vel[s, 1])
         elif tick_s > 0:
-            v = (com - self.prev_com) / tick_s
-            self.com_vel += min(1.0, tick_s / 0.02) * (v - self.com_vel)  # ~20 ms low-pass
-        self.prev_com = com
-        st = r.stance[s]
-        tot = st.sum()
-        w = st / tot if tot > 0 else np.zeros(2)
-        feet = d.xpos[self.foot_b]  # (2, 3)
-        # Pelvis orientation PD (world torque on the pelvis).
-        R = d.xmat[self.pelvis].reshape(3, 3)
-        Re = _quat_mat(r.quat[s]) @ R.T
-        err = 0.5 * np.array([Re[2, 1] - Re[1, 2], Re[0, 2] - Re[2, 0], Re[1, 0] - Re[0, 1]])
-        omega = R @ d.qvel[3:6]
-        tau_p = self.trunk_kp * err - self.trunk_kd * omega
-        tau_p[2] *= c.yaw_scale
-        nt = np.linalg.norm(tau_p)
+            a = min(1.0, tick_s / 0.02)  # ~20 ms low-pass of the finite difference
+            self.vx += a * ((cx - self.prev_com[0]) / tick_s - self.vx)
+            self.vy += a * ((cy - self.prev_com[1]) / tick_s - self.vy)
+        self.prev_com = (cx, cy)
+        st0, st1 = self.stance[s]
+        xp = d.xpos
+        f0, f1 = xp[self.foot_b[0]], xp[self.foot_b[1]]
+        z0, z1 = self.foot_z0
+        # Where the body actually stands: a foot near its flat-on-the-floor height carries load; the
+        # hips of those feet hold the trunk (the reference's timing can be ahead of a lagging body).
+        sa0 = min(1.0, max(0.0, (z0 + 2.0 * STANCE_BAND_M - float(f0[2])) / STANCE_BAND_M))
+        sa1 = min(1.0, max(0.0, (z1 + 2.0 * STANCE_BAND_M - float(f1[2])) / STANCE_BAND_M))
+        sw0, sw1 = (sa0, sa1) if sa0 + sa1 > 0 else (st0, st1)
+        tot = sw0 + sw1
+        off[:] = 0.0
+        if tot <= 0:
+            return off
+        w0, w1 = sw0 / tot, sw1 / tot
+        # Pelvis orientation PD, world torque on the pelvis (rotation to the reference, MuJoCo's
+        # quaternion difference in the pelvis frame, turned to the world).
+        q = d.qpos[3:7]
+        mujoco.mju_subQuat(self._el, r.quat[s], q)
+        tl = self.trunk_kp * self._el - self.trunk_kd * d.qvel[3:6]
+        mujoco.mju_rotVecQuat(self._tw, tl, q)
+        mujoco.mju_rotVecQuat(self._ew, self._el, q)
+        tw = self._tw
+        tw[2] *= c.yaw_scale
+        nt = math.sqrt(float(tw @ tw))
         if nt > self.trunk_max:
-            tau_p *= self.trunk_max / nt
-        self.last["trunk_torque"] = tau_p
-        # Virtual COM force (horizontal), toward the reference COM relative to the stance feet.
-        if tot > 0:
-            sf = w @ feet
-            sf_ref = w @ r.foot[s]
-            dd = (com - sf) - (r.com[s] - sf_ref)
-        else:
-            dd = np.zeros(3)
-        dv = self.com_vel - r.com_vel[s]
-        dd[2] = dv[2] = 0.0
-        Fv = -self.com_kp * dd - self.com_kd * dv
-        n = np.linalg.norm(Fv)
-        if n > self.com_max:
-            Fv *= self.com_max / n
-        self.last["com_force"] = Fv
-        ax = d.xaxis
-        anc = d.xanchor
-        for k in range(2):
-            if w[k] <= 0:
-                continue
-            # Stance hips carry the pelvis torque: the reaction of hip torque τ_j a_j on the pelvis
-            # is -τ_j a_j.
-            hj = self.hip_j[k]
-            tq = -(ax[hj] @ tau_p) * w[k]
-            # Virtual force through the leg, foot as base: joint torque -((p_com - p_j) × F)·a_j.
-            lj = self.leg_j[k]
-            tf = -np.einsum("ij,ij->i", np.cross(com - anc[lj], Fv), ax[lj]) * w[k]
-            tf[:3] += tq
-            off[self.leg_a[k]] += tf / self.kp[self.leg_a[k]]
-        # Swing-hip placement feedback for a foot not in stance, relative to the stance foot.
-        if tot > 0:
-            k_st = int(np.argmax(st))
-            for k in range(2):
-                if st[k] >= 1.0 or k == k_st:
-                    continue
-                dd_s = (com - feet[k_st]) - (r.com[s] - r.foot[s][k_st])
-                e = c.cd * dd_s + c.cv * dv
-                e[2] = 0.0
-                rot = np.array([e[1], -e[0], 0.0])  # (e × ẑ): the foot moves along e
-                nr = np.linalg.norm(rot)
-                if nr > self.max_hip:
-                    rot *= self.max_hip / nr
-                hj = self.hip_j[k][:2]
-                off[self.hip_a[k][:2]] += (ax[hj] @ rot) * (1.0 - st[k])
-                # Clearance: a swing foot that skims the floor in the clip catches it in physics.
-                off[self.leg_a[k][3]] += self.swing_knee * (1.0 - st[k])
-                off[self.leg_a[k][0]] += self.swing_hip * (1.0 - st[k])
-                self.last["swing"] = rot
-        # Keep within the servo's torque range.
-        np.clip(off, -c.clamp * self.lim / self.kp, c.clamp * self.lim / self.kp, out=off)
+            tw *= self.trunk_max / nt
+        # Virtual COM force (horizontal) toward the reference COM course relative to the stance feet.
+        rc, rf = r.com[s], r.foot[s]
+        dx = cx - (w0 * f0[0] + w1 * f1[0]) - (rc[0] - (w0 * rf[0, 0] + w1 * rf[1, 0]))
+        dy = cy - (w0 * f0[1] + w1 * f1[1]) - (rc[1] - (w0 * rf[0, 1] + w1 * rf[1, 1]))
+        dvx, dvy = self.vx - float(r.com_vel[s, 0]), self.vy - float(r.com_vel[s, 1])
+        Fx, Fy = -self.com_kp * dx - self.com_kd * dvx, -self.com_kp * dy - self.com_kd * dvy
+        nf = math.hypot(Fx, Fy)
+        if nf > self.com_max:
+            Fx, Fy = Fx * self.com_max / nf, Fy * self.com_max / nf
+        # Both legs at once: joint axes and anchors of hip (3), knee, ankle (2) per leg.
+        ax = d.xaxis[self.leg_flat]  # (12, 3)
+        rr = com - d.xanchor[self.leg_flat]
+        # Virtual force through the leg, foot as base: τ_j = -((p_com - p_j) × F)·a_j (F horizontal).
+        tf = -(ax[:, 0] * (-rr[:, 2] * Fy) + ax[:, 1] * (rr[:, 2] * Fx) + ax[:, 2] * (rr[:, 0] * Fy
+                                                                                  - rr[:, 1] * Fx))
+        # Stance hips carry the pelvis torque: a hip torque τ_j a_j acts on the pelvis as -τ_j a_j.
+        tf[self.hip_rows] -= ax[self.hip_rows] @ tw
+        wv = self._wv
+        wv[:6], wv[6:] = w0, w1
+        off[self.leg_act] = wv * tf * self.inv_kp_leg
+        # Swing-hip placement feedback for a foot the reference swings, relative to the stance foot.
+        k_st = 0 if sw0 + 1e-3 * st0 >= sw1 + 1e-3 * st1 else 1
+        k = 1 - k_st
+        stk = st1 if k else st0
+        if stk < 1.0:
+            fs = f1 if k_st else f0
+            ex = c.cd * (cx - float(fs[0]) - (rc[0] - rf[k_st, 0])) + c.cv * dvx
+            ey = c.cd * (cy - float(fs[1]) - (rc[1] - rf[k_st, 1])) + c.cv * dvy
+            ew = self._ew  # the swing thigh is held in the world (SIMBICON): add the pelvis's error
+            rx, ry, rz = ey + c.swing_world * ew[0], -ex + c.swing_world * ew[1], c.swing_world * ew[2]
+            nr = math.sqrt(rx * rx + ry * ry + rz * rz)
+            if nr > self.max_hip:
+                g = self.max_hip / nr
+                rx, ry, rz = rx * g, ry * g, rz * g
+            u = 1.0 - stk
+            b = 6 * k
+            a0, a1 = ax[b], ax[b + 1]
+            la = self.leg_act
+            off[la[b]] += u * (a0[0] * rx + a0[1] * ry + a0[2] * rz) + u * self.swing_hip
+            off[la[b + 1]] += u * (a1[0] * rx + a1[1] * ry + a1[2] * rz)
+            # Clearance: a swing foot that skims the floor in the clip catches it in physics.
+            off[la[b + 3]] += u * self.swing_knee
+        np.clip(off, -self.max_off, self.max_off, out=off)
         return off

@@ -48,6 +48,20 @@ GAINS: dict[str, Gains] = {
 }
 
 
+#: Gains of the physics model when the balance layer runs (``play_physical(balance=...)``;
+#: :mod:`simglove.sim.balance`): stiffer legs and trunk, in the direction of SIMBICON's (hip kp ≈ 1000,
+#: others ≈ 300). Measured on the built-in walk, edited walk / zigzag, a CMU walk and the zigzag probe:
+#: with the table above the balanced walk fell after 2-8 s; with these the built-in walk and the zigzag
+#: probe stand through 8 s. Groups not listed keep the table above; damping keeps its ratio.
+BALANCE_GAINS: dict[str, Gains] = {
+    "hip_flex": Gains(kp=600.0, torque_limit=600.0),
+    "hip_other": Gains(kp=600.0, torque_limit=600.0),
+    "knee": Gains(kp=300.0, torque_limit=300.0),
+    "ankle": Gains(kp=300.0, torque_limit=300.0),
+    "spine": Gains(kp=600.0, torque_limit=600.0),
+}
+
+
 def gains_for(group: str) -> Gains:
     """The :class:`Gains` of ``group``; the error lists the groups."""
     try:

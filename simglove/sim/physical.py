@@ -11,6 +11,9 @@ control ticks (numerics, falls, assist) are at most :data:`CONTROL_DT` apart. Fr
 reference's rate (the state at the nearest physics step, within ±1 ms). Before playing, the clip's floor
 drift is removed (:func:`floor_drift`).
 
+With ``balance=True`` the balance layer (:mod:`simglove.sim.balance`) adds target offsets at every
+8 ms tick and the physics model takes the stiffer :data:`~simglove.sim.gains.BALANCE_GAINS`.
+
 See ``docs/physics.md`` for the gains table, thresholds and measured figures.
 """
 
@@ -369,7 +372,7 @@ def _cached(humanoid: Humanoid, key: tuple[float, float], build: Callable[[], mu
     return copy.copy(per[key])
 
 
-def physics_model(humanoid: Humanoid, cfg: AssistConfig) -> mujoco.MjModel:
+def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False) -> mujoco.MjModel:
     """A fresh model of ``humanoid`` for physical playback (compiled once per humanoid and assist
     limits, then copied).
 
@@ -384,11 +387,16 @@ def physics_model(humanoid: Humanoid, cfg: AssistConfig) -> mujoco.MjModel:
     """
     mass = humanoid.total_mass
     limits = (cfg.max_force_frac * mass * GRAVITY, cfg.max_torque_per_kg * mass)
-    return _cached(humanoid, limits, lambda: _build_physics_model(humanoid, *limits))
+    key = (*limits, 1.0) if balance else limits
+    return _cached(humanoid, key, lambda: _build_physics_model(humanoid, *limits, balance=balance))
 
 
-def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: float) -> mujoco.MjModel:
+def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: float,
+                         balance: bool = False) -> mujoco.MjModel:
     import xml.etree.ElementTree as ET
+
+    from simglove.canonical import joint
+    from simglove.sim.gains import BALANCE_GAINS, GAINS
 
     base = humanoid.model
     root = ET.fromstring(humanoid.xml)
@@ -399,6 +407,12 @@ def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: f
         a = base.actuator(el.get("name"))
         kp, kv = float(a.gainprm[0]), float(-a.biasprm[2])
         lo, hi = (float(x) for x in a.forcerange)
+        group = joint(el.get("joint")).group
+        if balance and group in BALANCE_GAINS:  # the balance layer's stiffer legs and trunk
+            old, new = GAINS[group], BALANCE_GAINS[group]
+            kv *= np.sqrt(new.kp / old.kp)  # same damping ratio
+            kp *= new.kp / old.kp
+            lo, hi = lo * new.torque_limit / old.torque_limit, hi * new.torque_limit / old.torque_limit
         acts.remove(el)
         ET.SubElement(acts, "general", name=el.get("name"), joint=el.get("joint"), dyntype="integrator",
                       gaintype="fixed", gainprm=f"{kp:.9g}", biastype="affine",
@@ -426,6 +440,7 @@ def play_physical(
     stop_on_fall: bool = True,
     reground: bool = True,
     balance: bool | BalanceConfig = False,
+    push: tuple[float, float, tuple[float, float, float]] | None = None,
 ) -> Recording:
     """Play ``reference`` on the simulated humanoid; returns a ``"physical"`` :class:`Recording`.
 
@@ -448,6 +463,8 @@ def play_physical(
         balance: run the balance layer (:mod:`simglove.sim.balance`; ``True`` or a
             :class:`~simglove.sim.balance.BalanceConfig`): target offsets at every
             :data:`~simglove.sim.balance.BALANCE_DT` tick; ``extras["balance_offset"]`` logs them.
+        push: ``(start s, duration s, (fx, fy, fz) N)``: an external force on the pelvis (world
+            frame), switched at control ticks; a robustness test.
         reground: follow the reference's floor drift (:func:`floor_drift`): the root height of the
             physics reference (start pose, assist target, fall threshold) is taken above the clip's own
             floor, which the simulation makes level.
@@ -471,7 +488,7 @@ def play_physical(
         raise ValidationError(unknown_choice("feedforward", feedforward, FEEDFORWARD_MODES))
     base = assist_config or AssistConfig()
     cfg = replace(base, mode=assist, parts=tuple(assist_parts))
-    m = physics_model(humanoid, cfg)
+    m = physics_model(humanoid, cfg, balance=bool(balance))
     d = mujoco.MjData(m)
     fps = float(reference.fps)
     dt = float(m.opt.timestep)
@@ -559,7 +576,7 @@ def play_physical(
         d.qvel[:2] += bref.com_vel[0, :2] - d.subtree_linvel[0, :2]
         mujoco.mj_forward(m, d)
     return _simulate(humanoid, m, d, cfg, bounds, U, root_q, root_v, tilt_ref, rec_step, fps,
-                     stop_on_fall, progress, floor, t_start, ctl)
+                     stop_on_fall, progress, floor, t_start, ctl, push)
 
 
 def _simulate(
@@ -567,6 +584,7 @@ def _simulate(
     U: F, root_q: F, root_v: F, tilt_ref: F, rec_step: NDArray[np.int64], fps: float,
     stop_on_fall: bool, progress: bool, floor: F, t_start: float,
     ctl: BalanceController | None = None,
+    push: tuple[float, float, tuple[float, float, float]] | None = None,
 ) -> Recording:
     """The stepping loop of :func:`play_physical`.
 
@@ -649,6 +667,9 @@ def _simulate(
         else:
             target[:] = U[s]
         ctrl[:] = rate[s]
+        if push is not None:
+            on = push[0] <= k * dt < push[0] + push[1]
+            d.xfrc_applied[pelvis, :3] = push[2] if on else 0.0
         if warn.tobytes() != no_warning:
             check_numerics(d, k * dt)
         tilt = tilt_from_xmat(xmat_torso)

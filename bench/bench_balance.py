@@ -1,0 +1,147 @@
+"""Balance layer (issue 7): cost, and the figures of the motions played with the assist off.
+
+``python bench/bench_balance.py`` prints the benchmark rows (``run()``: real-time factor of physical
+playback with the balance layer, and its cost against a bare ``mj_step`` loop over the same trajectory,
+as ``bench/bench_physics.py`` measures it); ``--figures`` the motion table (fell / fall time, skate,
+hip and knee tracking RMS against the mapped targets, lean ratio, assist RMS, RTF); ``--seeds N`` the
+seed-robustness fall rate (walk, zigzag, turn, cadence and stride varied ±30 %); ``--push`` the 200 N,
+0.2 s pelvis push mid-walk.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import simglove  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+from simglove.body import retarget_motion
+from simglove.motion.gait import builtin_walk
+from simglove.sim.assist import AssistConfig
+from simglove.sim.physical import physics_model, play_physical
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_physics import bare_loop_s
+
+DURATION_S = 20.0
+MOCAP = Path("/work/shared/mocap")
+
+
+def run() -> list[dict]:
+    h, ref = retarget_motion(builtin_walk(duration=DURATION_S))
+    t0 = time.perf_counter()
+    rec = play_physical(h, ref, assist="off", balance=True, stop_on_fall=False)
+    wall = time.perf_counter() - t0
+    sim_s = (rec.n_frames - 1) / rec.fps
+    bare = min(bare_loop_s(physics_model(h, AssistConfig(mode="off"), balance=True), rec,
+                           len(h.hinge_qpos))[0]
+               for _ in range(2))
+    return [
+        {"name": "physical playback, balance on, assist off: real-time factor", "value": sim_s / wall,
+         "unit": "x", "target": ">= 30"},
+        {"name": "physical playback, balance on, assist off: cost / bare mj_step loop",
+         "value": wall / bare, "unit": "x", "target": "<= 1.3"},
+    ]
+
+
+def motions(duration: float = DURATION_S):
+    """``(label, humanoid, trajectory)`` of the acceptance motions."""
+    from simglove.motion.bvh import read_bvh
+    from simglove.pipeline import capture_stage, edit, glove_take, loop_trajectory, prepare_base
+    from simglove.sim.compare import load_any
+
+    out = []
+    base = prepare_base(builtin_walk(duration=duration))
+    out.append(("built-in walk", base.humanoid, base.trajectory))
+    cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
+    for sc in ("walk", "zigzag"):
+        ed = edit(base, cap.mapping, glove_take(f"virtual:{sc}"))
+        out.append((f"edited {sc} (virtual hand)", base.humanoid, ed.trajectory))
+    for p in sorted(MOCAP.glob("*.bvh")):
+        b = prepare_base(read_bvh(p).motion.slice(1))
+        out.append((f"CMU {p.stem}", b.humanoid, b.trajectory))
+        out.append((f"CMU {p.stem} looped", b.humanoid, loop_trajectory(b.humanoid, b.trajectory, duration)))
+    for name in ("turn", "zigzag", "hop", "run"):
+        h, ref = retarget_motion(load_any(f"probe:{name}?duration={duration:g}"))
+        out.append((f"probe {name}", h, ref))
+    return out
+
+
+def figures(duration: float = DURATION_S, balance: bool = True, assist: str = "off") -> list[dict]:
+    from simglove.metrics import physical_metrics
+
+    rows = []
+    for label, h, ref in motions(duration):
+        rec = play_physical(h, ref, assist=assist, balance=balance)
+        m = physical_metrics(rec, ref, h)
+        rows.append({"motion": label, "length_s": (ref.n_frames - 1) / ref.fps, "fell": m["fell"],
+                     "fall_s": m["fall_time_s"], "skate_touch": m["foot_skate_touch_mm_per_frame"],
+                     "hip_rms": m["tracking_hip_rms_deg"], "knee_rms": m["tracking_knee_rms_deg"],
+                     "lean_ratio": m["lean_ratio"], "assist_rms": m["assist_force_rms_mg"],
+                     "assist_share": m["assist_active_share"],
+                     "rtf": m["real_time_factor"]})
+    return rows
+
+
+def seed_motion(kind: str, seed: int, duration: float = DURATION_S):
+    """One robustness motion: the built-in walk with cadence and stride each scaled by a random factor
+    in [0.7, 1.3] (speed = stride·cadence), walked straight (``walk``), on a 3 m circle (``turn``) or
+    on the zigzag probe's path (``zigzag``, turns alternating every 1.5 s)."""
+    from simglove.sim.compare import bend_path
+
+    rng = np.random.default_rng(seed)
+    cad_f, stride_f = rng.uniform(0.7, 1.3, size=2)
+    walk = builtin_walk(duration=duration, speed=1.3 * cad_f * stride_f, cadence=110.0 * cad_f)
+    if kind == "walk":
+        return walk
+    t = np.arange(walk.n_frames) / walk.fps
+    k = np.full(t.shape, 1.0 / 3.0) if kind == "turn" else np.sin(np.pi * t / 1.5) / 3.0
+    return bend_path(walk, k)
+
+
+def seeds(n: int, duration: float = DURATION_S, balance: bool = True) -> dict:
+    """Fall rate over ``n`` seeds (walk / turn / zigzag in turn, :func:`seed_motion`), assist off."""
+    falls, errors, times = 0, 0, []
+    for i in range(n):
+        kind = ("walk", "zigzag", "turn")[i % 3]
+        try:
+            h, ref = retarget_motion(seed_motion(kind, i, duration))
+            rec = play_physical(h, ref, assist="off", balance=balance)
+        except Exception:  # counted: the robustness figure
+            errors += 1
+            continue
+        f = rec.extras["fallen"]
+        if f.any():
+            falls += 1
+            times.append(float(np.argmax(f > 0) / rec.fps))
+    return {"runs": n, "falls": falls, "errors": errors, "fall_rate": falls / max(n, 1),
+            "median_fall_s": float(np.median(times)) if times else None,
+            "min_fall_s": float(np.min(times)) if times else None}
+
+
+def push(balance: bool = True, force: float = 200.0, at: float = 2.0) -> dict:
+    h, ref = retarget_motion(builtin_walk(duration=at + 3.0))
+    rec = play_physical(h, ref, assist="off", balance=balance, push=(at, 0.2, (force, 0.0, 0.0)))
+    f = rec.extras["fallen"]
+    ft = float(np.argmax(f > 0) / rec.fps) if f.any() else None
+    return {"push_at_s": at, "fell": ft is not None, "fall_s": ft}
+
+
+def main(argv: list[str]) -> None:
+    if "--figures" in argv:
+        assist = argv[argv.index("--assist") + 1] if "--assist" in argv else "off"
+        for r in figures(balance="--no-balance" not in argv, assist=assist):
+            print(" | ".join(f"{v:.2f}" if isinstance(v, float) else str(v) for v in r.values()))
+    elif "--seeds" in argv:
+        print(seeds(int(argv[argv.index("--seeds") + 1])))
+    elif "--push" in argv:
+        print(push())
+    else:
+        for r in run():
+            print(f"{r['name']}: {r['value']:.2f} {r['unit']} (target {r['target']})")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
