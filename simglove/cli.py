@@ -27,7 +27,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
     motion = playback.trim(playback.load_motion(args.motion, length_unit=args.unit), args.seconds)
     physics = {}
     if args.mode == "physical":
-        physics = {"assist": args.assist}
+        physics = {"assist": args.assist, "balance": args.balance}
     t0 = time.perf_counter()
     pb = playback.play(motion, mode=args.mode, **physics)
     wall = time.perf_counter() - t0
@@ -53,7 +53,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from simglove.demo import run_demo
 
     out = Path(args.out)
-    data = run_demo(out, args.scenario, assist=args.assist, seconds=args.seconds)
+    data = run_demo(out, args.scenario, assist=args.assist, seconds=args.seconds, balance=args.balance)
     single = out / "compare.mp4"
     if single.exists():  # the top-level clip a newcomer looks for first
         shutil.copyfile(single, out.parent / f"{out.name}.mp4")
@@ -82,6 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help="what the hand performs (default: hop)")
     demo.add_argument("--assist", choices=("off", "auto", "full"), default="auto",
                       help="root assist of the physical playback (default: auto)")
+    demo.add_argument("--balance", action="store_true",
+                      help="add the (experimental) balance layer to the physical playback")
     demo.add_argument("--seconds", type=float, help="length of the performance (default: the scenario's)")
     demo.set_defaults(func=_cmd_demo)
 
@@ -91,6 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--mode", choices=("kinematic", "physical"), default="kinematic")
     play.add_argument("--assist", choices=("off", "auto", "full"), default="auto",
                       help="root assist for physical playback (default: auto)")
+    play.add_argument("--balance", action="store_true",
+                      help="physical playback: add the balance layer (experimental; docs/physics.md)")
     play.add_argument("--seconds", type=float, help="play only the first S seconds")
     play.add_argument("--unit", help="BVH length unit (m, cm, mm, inch, cmu or metres per unit); "
                       "inferred from the skeleton's height when omitted")

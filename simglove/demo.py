@@ -91,7 +91,8 @@ def _rom_ratios(base: Base, ed: Edit) -> dict[str, float]:
 
 
 def run_demo(out: str | Path = "videos/demo", scenario: str = "hop", *, progress: bool = True,
-             say: Say = print, assist: str = "auto", seconds: float | None = None) -> dict[str, Any]:
+             say: Say = print, assist: str = "auto", seconds: float | None = None,
+             balance: bool = False) -> dict[str, Any]:
     """Run the demo into ``out``; returns the report data. ``scenario`` may be ``all``."""
     from simglove.hand import render_performance, synthesize_take
     from simglove.sim.physical import play_physical
@@ -132,7 +133,7 @@ def run_demo(out: str | Path = "videos/demo", scenario: str = "hop", *, progress
         say(f"4/5 playback of the edited '{name}': kinematic and physical (assist {assist})")
         kin = play_kinematic(base.humanoid, ed.trajectory)
         paper = playback_metrics(play_kinematic(base.humanoid, ed.wrist_trajectory), base.humanoid.hinge_qpos)
-        phys = play_physical(base.humanoid, ed.trajectory, assist=assist, progress=progress)
+        phys = play_physical(base.humanoid, ed.trajectory, assist=assist, progress=progress, balance=balance)
         export_recording_bvh(base.humanoid, phys, sub / "physical.bvh", ed.motion.name)
         mk = playback_metrics(kin, base.humanoid.hinge_qpos)
         mp = _physical_metrics(base, ed, phys)

@@ -72,3 +72,11 @@ def test_cmu_reference_tpose_is_dropped(cmu_clip) -> None:
     assert np.allclose(m.rotations, raw.rotations[1:], atol=1e-12)
     walk = builtin_walk(duration=2.0)
     assert drop_reference_frame(walk).n_frames == walk.n_frames  # a motion that starts moving keeps frame 0
+
+
+def test_play_physical_with_balance(tmp_path) -> None:
+    metrics = tmp_path / "p.json"
+    assert main(["play", "--motion", "builtin:walk", "--mode", "physical", "--assist", "off", "--balance",
+                 "--seconds", "2", "--metrics", str(metrics)]) == 0
+    m = json.loads(metrics.read_text())
+    assert m["mode"] == "physical" and m["assist_force_rms_mg"] == 0.0
