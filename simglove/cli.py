@@ -34,7 +34,8 @@ def _cmd_play(args: argparse.Namespace) -> int:
     m = pb.metrics
     print(f"{args.mode} playback of {motion.name or args.motion}: {m['duration_s']:.2f} s in {wall:.2f} s; "
           f"foot skate {m['foot_skate_mm_per_frame']:.2f} mm/frame, "
-          f"penetration {m['penetration_max_mm']:.1f} mm")
+          f"penetration {m['penetration_max_mm']:.1f} mm; retargeting error "
+          f"{m['retarget_error_mean_mm']:.1f} mm mean, {m['retarget_error_max_mm']:.1f} mm max")
     if args.metrics:
         playback.write_json(m, args.metrics)
         print(f"metrics -> {args.metrics}")

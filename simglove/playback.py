@@ -15,7 +15,7 @@ import numpy as np
 
 from simglove.body import Humanoid, humanoid_for
 from simglove.body.export import qpos_to_motion
-from simglove.body.retarget import QposTrajectory, retarget
+from simglove.body.retarget import QposTrajectory, fk_errors, retarget
 from simglove.errors import ValidationError, unknown_choice
 from simglove.metrics import playback_metrics
 from simglove.motion.motion import Motion
@@ -110,6 +110,11 @@ def play(motion: Motion, *, mode: str = "kinematic", mass_kg: float = 70.0, **ph
     else:
         metrics = playback_metrics(rec, h.hinge_qpos)
     metrics["ground_offset_m"] = ref.ground_offset
+    # How well the humanoid reproduces the clip's own joints (the retargeting's loss: 1-DoF knee,
+    # elbow and toe, one lumbar joint), against the clip's BVH forward kinematics.
+    errs = fk_errors(motion, h, roles, ref)
+    metrics["retarget_error_mean_mm"] = 1000.0 * float(np.mean([e[0] for e in errs.values()]))
+    metrics["retarget_error_max_mm"] = 1000.0 * float(np.max([e[1] for e in errs.values()]))
     return Playback(motion, h, ref, rec, metrics)
 
 
