@@ -47,3 +47,29 @@ def test_lift_raises_the_body_and_it_coasts(walk) -> None:
     v = np.diff(lifted[100:130, 0]) * tr.fps
     assert np.all(v > 0.3)  # carries on forward in the air
     assert np.ptp(v) < 1e-9  # at one velocity (ballistic horizontally)
+
+
+def test_a_scuffing_swing_foot_is_lifted_clear(walk) -> None:
+    from simglove.body.footlock import CLEARANCE_M, SWING_SPEED_M_S
+    from simglove.canonical import JOINT_NAMES
+
+    h, tr = walk
+    q = tr.qpos.copy()
+    for s in ("left", "right"):
+        q[:, h.hinge_qpos[JOINT_NAMES.index(f"{s}_knee")]] *= 0.3  # a stiff-kneed mapping: swing feet scuff
+    fixed = foot_lock(h, q, tr.fps)
+    bare = foot_lock(h, q, tr.fps, clearance=0.0)
+
+    def worst_gap(qq: np.ndarray) -> float:
+        rec = play_kinematic(h, QposTrajectory(qq, tr.fps))
+        feet = rec.feet
+        low = feet[..., 2].min(axis=2)
+        fwd = np.diff(feet.mean(axis=2)[:, :, 0] - qq[:, None, 0], axis=0) * tr.fps
+        gaps = []
+        for k in (0, 1):
+            sw = np.flatnonzero(fwd[:, k] > 3 * SWING_SPEED_M_S) + 1  # mid-swing, not toe-off
+            gaps.extend(low[sw, k] - low[sw, 1 - k])
+        return float(np.min(gaps))
+
+    assert worst_gap(bare) < 0.005  # without the fix the swing foot skims the floor
+    assert worst_gap(fixed) > 0.5 * CLEARANCE_M
