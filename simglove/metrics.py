@@ -351,7 +351,7 @@ def reference_metrics(humanoid: Any, reference: Any) -> dict[str, Any]:
     (:func:`simglove.sim.physical.inverse_dynamics`, floor at z = 0 as played kinematically), the force
     no feasible foot contact supplies, as a fraction of m·g (RMS, peak, share of frames over 10 %), and
     the residual torque (N·m, RMS)."""
-    from simglove.sim.physical import inverse_dynamics
+    from simglove.sim.reference import inverse_dynamics
 
     idyn = inverse_dynamics(humanoid, np.asarray(reference.qpos), float(reference.fps))
     mg = humanoid.total_mass * GRAVITY

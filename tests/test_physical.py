@@ -14,13 +14,8 @@ from simglove.metrics import GRAVITY, physical_metrics
 from simglove.motion.gait import builtin_walk
 from simglove.sim.assist import AssistConfig
 from simglove.sim.falls import FALL_HEIGHT_FRAC, FallDetector, check_numerics
-from simglove.sim.physical import (
-    AFTER_FALL_S,
-    floor_drift,
-    inverse_dynamics,
-    physics_model,
-    play_physical,
-)
+from simglove.sim.physical import AFTER_FALL_S, physics_model, play_physical
+from simglove.sim.reference import floor_drift, inverse_dynamics
 
 
 @pytest.fixture(scope="module")

@@ -114,7 +114,7 @@ class BalanceReference:
 def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F) -> BalanceReference:
     """What the balance layer needs of the (floor-corrected) reference ``qtgt (T, nq)`` at ``fps``,
     sampled at fractional frames ``fi (B,)``."""
-    from simglove.sim.physical import _feet_from, _foot_geometry, _lerp_rows
+    from simglove.sim.reference import _feet_from, _foot_geometry, _lerp_rows
 
     m = humanoid.model
     d = mujoco.MjData(m)

@@ -9,7 +9,8 @@ target from its rate, so MuJoCo interpolates the clip-rate targets to the 2 ms p
 the loop steps whole segments per call: a segment runs from one frame record to the next, cut so that
 control ticks (numerics, falls, assist) are at most :data:`CONTROL_DT` apart. Frames are recorded at the
 reference's rate (the state at the nearest physics step, within ±1 ms). Before playing, the clip's floor
-drift is removed (:func:`floor_drift`).
+drift is removed (:func:`~simglove.sim.reference.floor_drift`); what the reference asks of the body
+(velocities, inverse dynamics, the floor) is computed in :mod:`simglove.sim.reference`.
 
 With ``balance=True`` the balance layer (:mod:`simglove.sim.balance`) adds target offsets at every
 8 ms tick and the physics model takes the stiffer :data:`~simglove.sim.gains.BALANCE_GAINS`.
@@ -19,21 +20,16 @@ See ``docs/physics.md`` for the gains table, thresholds and measured figures.
 
 from __future__ import annotations
 
-import copy
 import time
-import weakref
-from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter1d
-from scipy.optimize import nnls
 
 from simglove.body.builder import Humanoid
 from simglove.body.retarget import QposTrajectory
-from simglove.canonical import SIDES
 from simglove.errors import SimulationError, ValidationError, unknown_choice
 from simglove.metrics import CONTACT_HEIGHT_M, physical_metrics  # noqa: F401 (re-exported)
 from simglove.sim.assist import (
@@ -47,6 +43,20 @@ from simglove.sim.assist import (
 from simglove.sim.balance import BALANCE_DT, BalanceConfig, BalanceController, balance_reference
 from simglove.sim.falls import MAX_SPEED, FallDetector, check_numerics, tilt_from_xmat
 from simglove.sim.record import Recording
+from simglove.sim.reference import (
+    CONTACT_TOUCH_M,
+    FF_BAND_ABOVE_LOWEST_M,
+    FF_BAND_M,
+    _cached,
+    _feet_from,
+    _foot_geometry,
+    _interp_rows,
+    _lerp_rows,
+    floor_drift,
+    inverse_dynamics,
+    reference_kinematics,
+    reference_velocities,
+)
 
 F = NDArray[np.float64]
 
@@ -58,289 +68,9 @@ PREP_RATE_HZ = 20.0
 #: Contact ``solref`` (time constant s, damping ratio) of every geom in the physics model: stiff enough
 #: that a heel strike sinks millimetres, not centimetres; 2 timesteps, MuJoCo's recommended floor.
 CONTACT_SOLREF = (0.004, 1.0)
-#: Gaussian smoothing (s, sigma) of the reference velocities before differencing to accelerations.
-SMOOTH_S = 0.02
-#: Friction coefficient the inverse dynamics may use at each foot corner (below the model's 1.0).
-ID_FRICTION = 0.8
-#: Window (s) of the floor estimate's opening (:func:`floor_drift`): longer than a flight phase.
-FLOOR_WINDOW_S = 0.4
-#: Gaussian smoothing (s, sigma) of the floor estimate.
-FLOOR_SMOOTH_S = 0.1
-#: Contact band (m) of the feed-forward's inverse dynamics: wider than the metrics' band, since a foot
-#: the clip shows hovering a few centimetres is still the one the body stands on.
-FF_BAND_M = 0.03
-#: ... and no more than this (m) above the frame's lowest foot corner (the stance foot bears the load).
-FF_BAND_ABOVE_LOWEST_M = 0.015
-#: Height scale (m) over which the inverse dynamics' preference for a foot corner falls off.
-HOVER_SCALE_M = 0.005
-#: A foot counts as touching the floor (``extras["contact"]``) when a corner is this low (m).
-CONTACT_TOUCH_M = 0.001
 #: After a fall, keep simulating this long (s) so the video shows it, then stop.
 AFTER_FALL_S = 0.5
 FEEDFORWARD_MODES = ("off", "gravity", "relative", "id")
-
-_BOTTOM = np.array([[x, y, -1.0] for x in (-1.0, 1.0) for y in (-1.0, 1.0)])
-_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
-
-
-def reference_velocities(model: mujoco.MjModel, qpos: F, fps: float, smooth_s: float = SMOOTH_S) -> F:
-    """``(T, nv)`` generalised velocities of ``qpos (T, nq)`` at ``fps``: central differences through
-    ``mj_differentiatePos`` (free-joint angular velocity in the local frame), Gaussian-smoothed."""
-    T = qpos.shape[0]
-    qv = np.zeros((T, model.nv))
-    if T < 2:
-        return qv
-    for i in range(T):
-        a, b = max(i - 1, 0), min(i + 1, T - 1)
-        mujoco.mj_differentiatePos(model, qv[i], (b - a) / fps, qpos[a], qpos[b])
-    if smooth_s > 0:
-        qv = gaussian_filter1d(qv, smooth_s * fps, axis=0, mode="nearest")
-    return qv
-
-
-@dataclass(frozen=True, eq=False)
-class InverseDynamics:
-    """What the reference asks of the body, frame by frame (frame ``i`` at ``t = i / fps``).
-
-    Attributes:
-        qvel, qacc: ``(T, nv)`` smoothed reference velocities and accelerations.
-        qfrc: ``(T, nv)`` generalised force the motion needs without contacts (``mj_inverse``).
-        contact_force: ``(T, 2, 3)`` best feasible floor force on the left / right foot, N (world).
-        residual: ``(T, 6)`` part of the free joint's need no feasible contact force supplies: force (N,
-            world) and torque (N·m, root frame). Zero for a physically consistent motion.
-        hinge_torque: ``(T, nv)`` joint torques with those contact forces (root entries = residual).
-    """
-
-    qvel: F
-    qacc: F
-    qfrc: F
-    contact_force: F
-    residual: F
-    hinge_torque: F
-
-
-def _nonneg_lsq(A: F, b: F, reg: F) -> F:
-    """Exact ``argmin |A x - b|² + |reg ⊙ x|²`` subject to ``x >= 0`` (SciPy NNLS), ``A (m, n)``."""
-    n = A.shape[1]
-    M = np.vstack([A, np.diag(reg)])
-    return nnls(M, np.concatenate([b, np.zeros(n)]), maxiter=10 * n)[0]
-
-
-def _nonneg_lsq_batch(A: F, b: F, w_inv: F, passes: int = 6) -> F:
-    """Approximate batched ``argmin |A x - b|² + |x|²_W`` subject to ``x >= 0``.
-
-    ``A (T, m, n)``, ``b (T, m)``, ``w_inv (T, n)`` the inverse regulariser weights (0 removes a
-    column). Active-set passes of the closed-form regularised solution ``x = W⁻¹Aᵀ(AW⁻¹Aᵀ + I)⁻¹b``:
-    columns that come out negative are dropped and the rest solved again; what is still negative after
-    ``passes`` is clipped. Close to the exact NNLS and vectorised over frames.
-    """
-    act = w_inv > 0
-    eye = np.eye(A.shape[1])
-    x = np.zeros(w_inv.shape)
-    for _ in range(passes):
-        Wi = np.where(act, w_inv, 0.0)
-        G = (A * Wi[:, None, :]) @ A.transpose(0, 2, 1) + eye
-        y = np.linalg.solve(G, b[..., None])
-        x = Wi * (A.transpose(0, 2, 1) @ y)[..., 0]
-        neg = x < 0
-        if not neg.any():
-            break
-        act &= ~neg
-    return np.maximum(x, 0.0)
-
-
-def _unconstrained_model(humanoid: Humanoid) -> mujoco.MjModel:
-    m = humanoid.new_model()
-    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
-    return m
-
-
-def inverse_dynamics(
-    humanoid: Humanoid, qpos: F, fps: float, *, band: float = CONTACT_HEIGHT_M,
-    band_above_lowest: float = np.inf, friction: float = ID_FRICTION, smooth_s: float = SMOOTH_S,
-    motion: str = "id", exact: bool = True, qvel: F | None = None, frames: NDArray[np.int64] | None = None,
-) -> InverseDynamics:
-    """Inverse dynamics of a kinematic trajectory with the best feasible foot contact forces.
-
-    ``mj_inverse`` (constraints disabled) gives the generalised force the motion needs. Each bottom
-    corner of a foot box within ``band`` m of the floor (and within ``band_above_lowest`` m of the
-    frame's lowest corner) may push with a force inside a friction pyramid (coefficient ``friction``);
-    non-negative least squares picks the forces that best supply the free joint's need, lightly
-    regularised so double support shares the load, and biased toward the lowest corners
-    (:data:`HOVER_SCALE_M`). What is left is the residual: the force an invisible hand would have to
-    apply.
-
-    Args:
-        humanoid: the humanoid.
-        qpos: ``(T, nq)`` trajectory at ``fps``.
-        motion: ``id`` (the full motion), ``relative`` (root velocity and acceleration zeroed: the limbs
-            move, the pelvis does not accelerate) or ``gravity`` (static: velocities and accelerations
-            zeroed; gravity compensation with the clip's contacts).
-        exact: exact NNLS per frame (metrics) or the vectorised active-set approximation (feed-forward).
-        qvel: ``(T, nv)`` velocities when already known (else :func:`reference_velocities`).
-        frames: evaluate only these frame indices (the result has one row per index).
-    """
-    if motion not in ("id", "relative", "gravity"):
-        raise ValidationError(unknown_choice("inverse-dynamics motion", motion,
-                                             ("id", "relative", "gravity")))
-    m = _cached(humanoid, (-1.0, -1.0), lambda: _unconstrained_model(humanoid))
-    d = mujoco.MjData(m)
-    nv = m.nv
-    if qvel is None:
-        qvel = reference_velocities(m, qpos, fps, smooth_s)
-    qacc = np.gradient(qvel, 1.0 / fps, axis=0) if qpos.shape[0] > 1 else np.zeros_like(qvel)
-    idx = np.arange(qpos.shape[0]) if frames is None else np.asarray(frames, dtype=np.int64)
-    qpos, qvel, qacc = qpos[idx], qvel[idx], qacc[idx]
-    T = idx.shape[0]
-    qv_id, qa_id = qvel.copy(), qacc.copy()
-    if motion == "gravity":
-        qv_id[:] = 0.0
-        qa_id[:] = 0.0
-    elif motion == "relative":
-        qv_id[:, :6] = 0.0
-        qa_id[:, :6] = 0.0
-    geoms = np.array([g for s in SIDES for g in humanoid.foot_geoms[s]], dtype=np.int64)
-    G = geoms.shape[0]
-    side = np.repeat(np.arange(2), [len(humanoid.foot_geoms[s]) for s in SIDES])
-    bodies = m.geom_bodyid[geoms]
-    local = _BOTTOM[None, :, :] * m.geom_size[geoms][:, None, :]  # (G, 4, 3)
-    mu = friction
-    edges = np.array([[mu, 0, 1], [-mu, 0, 1], [0, mu, 1], [0, -mu, 1]]) / np.sqrt(1 + mu * mu)
-    qfrc = np.zeros((T, nv))
-    jac = np.zeros((T, G, 2, 3, nv))  # translational / rotational Jacobian of each geom's body origin
-    xpos = np.zeros((T, m.nbody, 3))
-    gxpos = np.zeros((T, m.ngeom, 3))
-    gxmat = np.zeros((T, m.ngeom, 9))
-    static = motion == "gravity"
-    jac_out = [[(jac[t, g, 0], jac[t, g, 1]) for g in range(G)] for t in range(T)]
-    body_ids = [int(b) for b in bodies]
-    dq, dv, da = d.qpos, d.qvel, d.qacc
-    for t in range(T):
-        dq[:] = qpos[t]
-        if not static:
-            dv[:] = qv_id[t]
-            da[:] = qa_id[t]
-        mujoco.mj_inverse(m, d)
-        qfrc[t] = d.qfrc_inverse
-        for (jpt, jrt), b in zip(jac_out[t], body_ids, strict=True):
-            mujoco.mj_jacBody(m, d, jpt, jrt, b)
-        xpos[t] = d.xpos
-        gxpos[t] = d.geom_xpos
-        gxmat[t] = d.geom_xmat
-    borg = xpos[:, bodies]
-    gpos = gxpos[:, geoms]
-    gmat = gxmat[:, geoms]
-    # Corner positions, candidates and point Jacobians, all frames at once.
-    pts = gpos[:, :, None, :] + np.einsum("gkj,tgij->tgki", local, gmat.reshape(T, G, 3, 3))
-    z = pts[..., 2]  # (T, G, 4)
-    zmin = z.reshape(T, -1).min(axis=1)
-    sel = z < np.minimum(band, zmin + band_above_lowest)[:, None, None]
-    r = pts - borg[:, :, None, :]  # (T, G, 4, 3)
-    # Root columns of the corners' point Jacobians (v = J_p q̇ - r × J_r q̇), (T, G·4, 3, 6).
-    jp, jr = jac[:, :, None, 0, :, :6], jac[:, :, None, 1, :, :6]  # (T, G, 1, 3, 6)
-    rx, ry, rz = (r[..., i, None] for i in range(3))
-    J6 = np.stack([jp[..., 0, :] - (ry * jr[..., 2, :] - rz * jr[..., 1, :]),
-                   jp[..., 1, :] - (rz * jr[..., 0, :] - rx * jr[..., 2, :]),
-                   jp[..., 2, :] - (rx * jr[..., 1, :] - ry * jr[..., 0, :])], axis=-2)
-    J6 = J6.reshape(T, G * 4, 3, 6)
-    selc = sel.reshape(T, G * 4)
-    # Root generalised force per unit edge force: (T, 6, n·4).
-    A = (J6.transpose(0, 1, 3, 2) @ edges.T).transpose(0, 2, 1, 3).reshape(T, 6, -1)
-    reg = 1e-2 * np.repeat(1.0 + (np.maximum(z.reshape(T, -1), 0.0) / HOVER_SCALE_M) ** 2, 4, axis=1)
-    selx = np.repeat(selc, 4, axis=1)
-    if exact:
-        lam = np.zeros(selx.shape)
-        for t in np.flatnonzero(selc.any(axis=1)):
-            cols = np.flatnonzero(selx[t])
-            lam[t, cols] = _nonneg_lsq(A[t][:, cols], qfrc[t, :6], reg[t, cols])
-    else:
-        lam = _nonneg_lsq_batch(A, qfrc[:, :6], np.where(selx, 1.0 / reg**2, 0.0))
-    f = lam.reshape(T, -1, 4) @ edges  # (T, n, 3) corner forces, world
-    # Their generalised force, per foot body: J_pᵀ F + J_rᵀ M with M the moment about the body origin.
-    fg = f.reshape(T, G, 4, 3)
-    F_b = fg.sum(axis=2)
-    M_b = np.cross(r, fg).sum(axis=2)
-    gen = (np.einsum("tgkv,tgk->tv", jac[:, :, 0], F_b, optimize=True)
-           + np.einsum("tgkv,tgk->tv", jac[:, :, 1], M_b, optimize=True))
-    res = qfrc[:, :6] - gen[:, :6]
-    tau = qfrc - gen
-    own = np.repeat(side, 4)
-    cf = np.stack([f[:, own == k].sum(axis=1) for k in range(2)], axis=1)
-    return InverseDynamics(qvel, qacc, qfrc, cf, res, tau)
-
-
-def reference_kinematics(humanoid: Humanoid, qpos: F) -> tuple[F, F]:
-    """One kinematics pass over ``qpos (T, nq)``: ``(T,)`` lowest foot point (m) and ``(T,)`` trunk tilt
-    from vertical (rad)."""
-    m = humanoid.model
-    d = mujoco.MjData(m)
-    geoms, sizes = _foot_geometry(humanoid, m)
-    torso = m.body("torso").id
-    T = qpos.shape[0]
-    gp = np.empty((T, geoms.shape[0], 3))
-    gm = np.empty((T, geoms.shape[0], 9))
-    cz = np.empty(T)
-    for t in range(T):
-        d.qpos[:] = qpos[t]
-        mujoco.mj_kinematics(m, d)
-        gp[t] = d.geom_xpos[geoms]
-        gm[t] = d.geom_xmat[geoms]
-        cz[t] = d.xmat[torso, 8]
-    low = _feet_from(gp, gm, sizes)[..., 2].min(axis=(1, 2))
-    return low, np.arccos(np.clip(cz, -1.0, 1.0))
-
-
-def floor_drift(humanoid: Humanoid, qpos: F, fps: float, *, lowest: F | None = None) -> F:
-    """``(T,)`` height (m) of the floor a trajectory walks on, as its feet show it.
-
-    Mocap floors are rarely level with the grounded clip's z = 0: a tilted capture volume makes the feet
-    sink or hover by centimetres over a few metres (the shared CMU walks climb 4-10 cm in 2.5 s). The
-    estimate is the morphological opening (running minimum, then running maximum, both over
-    :data:`FLOOR_WINDOW_S`) of the lowest foot point: it follows a sloping floor without lag and drops
-    the bumps of flight phases shorter than the window; then Gaussian-smoothed (:data:`FLOOR_SMOOTH_S`).
-    Physical playback subtracts it from the reference root height, so the real, level floor meets
-    the feet. ``lowest`` is the ``(T,)`` lowest foot point when already known.
-    """
-    from scipy.ndimage import maximum_filter1d, minimum_filter1d
-
-    low = reference_kinematics(humanoid, qpos)[0] if lowest is None else lowest
-    n = max(1, round(FLOOR_WINDOW_S * fps))
-    opened = maximum_filter1d(minimum_filter1d(low, n, mode="nearest"), n, mode="nearest")
-    return gaussian_filter1d(opened, FLOOR_SMOOTH_S * fps, mode="nearest")
-
-
-def _lerp_rows(A: F, fi: F) -> F:
-    """Rows of ``A (T, ...)`` at fractional indices ``fi``, linearly interpolated (clamped)."""
-    T = A.shape[0]
-    if T == 1:
-        return np.repeat(A, fi.shape[0], axis=0)
-    i0 = np.clip(np.floor(fi).astype(np.int64), 0, T - 2)
-    w = np.clip(fi - i0, 0.0, 1.0).reshape(-1, *([1] * (A.ndim - 1)))
-    return A[i0] * (1.0 - w) + A[i0 + 1] * w
-
-
-def _interp_rows(t_src: F, A: F, t_dst: F) -> F:
-    """Rows of ``A`` sampled at increasing times ``t_src``, linearly interpolated at ``t_dst``."""
-    if t_src.shape[0] == 1:
-        return np.repeat(A, t_dst.shape[0], axis=0)
-    i0 = np.clip(np.searchsorted(t_src, t_dst, side="right") - 1, 0, t_src.shape[0] - 2)
-    w = np.clip((t_dst - t_src[i0]) / (t_src[i0 + 1] - t_src[i0]), 0.0, 1.0)[:, None]
-    return A[i0] * (1.0 - w) + A[i0 + 1] * w
-
-
-def _foot_geometry(humanoid: Humanoid, model: mujoco.MjModel) -> tuple[NDArray[np.int64], F]:
-    geoms = np.array([g for s in SIDES for g in humanoid.foot_geoms[s]], dtype=np.int64)
-    return geoms, model.geom_size[geoms].copy()
-
-
-def _feet_from(gpos: F, gmat: F, sizes: F) -> F:
-    """``(T, 2, 16, 3)`` foot corners from ``(T, 4, 3)`` geom positions and ``(T, 4, 9)`` rotations."""
-    T = gpos.shape[0]
-    R = gmat.reshape(T, 4, 3, 3)
-    local = _CORNERS[None, :, :] * sizes[:, None, :]  # (4, 8, 3)
-    pts = gpos[:, :, None, :] + np.einsum("gkj,tgij->tgki", local, R)
-    return pts.reshape(T, 2, 16, 3)
-
 
 def assist_target(qref: F, qvel: F, fps: float, smooth_s: float) -> tuple[F, F]:
     """The assist's target: ``(T, 7)`` root position and orientation and ``(T, 6)`` velocity.
@@ -357,19 +87,6 @@ def assist_target(qref: F, qvel: F, fps: float, smooth_s: float) -> tuple[F, F]:
         root[:, :2] = gaussian_filter1d(root[:, :2], smooth_s * fps, axis=0, mode="nearest")
         vel[:, :2] = np.gradient(root[:, :2], 1.0 / fps, axis=0)
     return root, vel
-
-
-_MODEL_CACHE: weakref.WeakKeyDictionary[Humanoid, dict[tuple[float, float], mujoco.MjModel]] = (
-    weakref.WeakKeyDictionary())
-
-
-def _cached(humanoid: Humanoid, key: tuple[float, float], build: Callable[[], mujoco.MjModel],
-            ) -> mujoco.MjModel:
-    """A copy of the model ``build()`` makes for ``humanoid`` and ``key``, compiled once."""
-    per = _MODEL_CACHE.setdefault(humanoid, {})
-    if key not in per:
-        per[key] = build()
-    return copy.copy(per[key])
 
 
 def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False) -> mujoco.MjModel:
