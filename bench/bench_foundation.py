@@ -2,24 +2,19 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+from _timing import best_of
 
 import simglove  # noqa: F401  (selects the headless GL backend before mujoco is imported)
-
-
-def _best(fn, repeat: int = 3) -> float:
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def run() -> list[dict]:
@@ -33,9 +28,9 @@ def run() -> list[dict]:
 
     m = builtin_walk(duration=20.0)
     h, roles = humanoid_for(m)
-    t_rt = _best(lambda: retarget(m, h, roles, ground=False))
+    t_rt = best_of(lambda: retarget(m, h, roles, ground=False))
     tr = retarget(m, h, roles)
-    t_kin = _best(lambda: play_kinematic(h, tr))
+    t_kin = best_of(lambda: play_kinematic(h, tr))
     rows = [
         {"name": "retarget (20 s walk)", "value": m.n_frames / t_rt, "unit": "frames/s", "target": ""},
         {"name": "kinematic playback", "value": m.n_frames / t_kin, "unit": "frames/s", "target": ""},
@@ -50,7 +45,7 @@ def run() -> list[dict]:
                 data.qpos[:] = tr.qpos[i]
                 mujoco.mj_forward(model, data)
                 render_rgb(r, data, "track", shadows=shadows)
-        dt = _best(frames, 2)
+        dt = best_of(frames, 2)
         rows.append({"name": f"render 640x480, shadows {'on' if shadows else 'off'}",
                      "value": n / dt, "unit": "fps", "target": ">= 60" if not shadows else ""})
     r.close()

@@ -8,10 +8,13 @@ figure is the best of a few runs; the rows also break the time down. Run
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
+from _timing import best_of
 
 from simglove.hand import synthesize_take
 from simglove.hand.model import load_hand_model
@@ -22,21 +25,12 @@ DURATION_S = 30.0
 REPEATS = 3
 
 
-def _best(fn: Callable[[], object], repeats: int = REPEATS) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
 def run() -> list[dict]:
     synthesize_take("walk", duration_s=2.0)  # warm imports and caches
-    total = _best(lambda: synthesize_take("walk", duration_s=DURATION_S))
+    total = best_of(lambda: synthesize_take("walk", duration_s=DURATION_S))
     hm = load_hand_model()
     sc = load_scenario("walk")
-    physics = _best(lambda: perform(hm, sc, np.random.default_rng(0), duration_s=DURATION_S))
+    physics = best_of(lambda: perform(hm, sc, np.random.default_rng(0), duration_s=DURATION_S))
     return [
         {"name": "hand: synthesise a 30 s walk take (all stages)", "value": round(total, 3),
          "unit": "s", "target": "<= 3"},

@@ -9,10 +9,14 @@ rising/falling). Run ``python bench/bench_mapping_core.py``; ``run()`` returns t
 
 from __future__ import annotations
 
-import time
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 from collections.abc import Callable
 
 import numpy as np
+from _timing import best_of
 
 from simglove.canonical import joint
 from simglove.mapping.curves import fit_mapping_curve, rescale_curve
@@ -74,18 +78,9 @@ def capture_fit(take: dict[str, tuple[np.ndarray, ...]]) -> list:
     return curves
 
 
-def _best(fn: Callable[[], object], repeat: int) -> float:
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
 def run() -> list[dict]:
     take = synthetic_take()
-    fit_s = _best(lambda: capture_fit(take), 5)
+    fit_s = best_of(lambda: capture_fit(take), 5)
     curve = capture_fit(take)[2]
     n = 100_000
     xs = np.random.default_rng(1).uniform(0.1, 0.9, n).tolist()
@@ -94,11 +89,11 @@ def run() -> list[dict]:
         for x in xs:
             f(x)
 
-    base_loop = _best(lambda: eval_loop(float), 3)  # loop overhead with a trivial call
-    curve_us = (_best(lambda: eval_loop(curve), 3) - base_loop) / n * 1e6
+    base_loop = best_of(lambda: eval_loop(float), 3)  # loop overhead with a trivial call
+    curve_us = (best_of(lambda: eval_loop(curve), 3) - base_loop) / n * 1e6
     resc = rescale_curve(curve, curve.domain[0] - 0.05, curve.domain[1] + 0.1,
                          hard_limits=curve.limits)
-    resc_us = (_best(lambda: eval_loop(resc), 3) - base_loop) / n * 1e6
+    resc_us = (best_of(lambda: eval_loop(resc), 3) - base_loop) / n * 1e6
     tf, xf = take["index"]
     pairs = list(zip(xf.tolist(), tf.tolist(), strict=True)) * 10
 
@@ -107,7 +102,7 @@ def run() -> list[dict]:
         for x, t in pairs:
             pt.update(x, t)
 
-    pt_us = _best(track, 3) / len(pairs) * 1e6
+    pt_us = best_of(track, 3) / len(pairs) * 1e6
     return [
         {"name": "capture fit, 30 s take (8 signals, 6 syncs, 12 curves)", "value": fit_s * 1e3,
          "unit": "ms", "target": 100.0},
