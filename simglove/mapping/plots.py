@@ -24,6 +24,14 @@ def _plt():
     return plt
 
 
+def _save(plt, fig, path: Path) -> Path:
+    """Lay out, write as PNG and close ``fig``; returns ``path``."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
+
+
 def _name(f: str, j: str) -> str:
     return f"{f}-{j}".replace("_", "-")
 
@@ -51,11 +59,7 @@ def fig5(cap: Capture, take: GloveTake, base: BaseSignals, folder: str | os.Path
             a.plot(xx, np.degrees(c(xx)), lw=2, label="B-spline")
             a.set(title=f"{lab} ({d})", xlabel=f"{f} flex", ylabel=f"{j} (deg)")
             a.legend(fontsize=7)
-        fig.tight_layout()
-        p = Path(folder) / f"fig5-{_name(f, j)}.png"
-        fig.savefig(p, dpi=80)
-        plt.close(fig)
-        out.append(p)
+        out.append(_save(plt, fig, Path(folder) / f"fig5-{_name(f, j)}.png"))
     return out
 
 
@@ -77,11 +81,7 @@ def fig6(cap: Capture, folder: str | os.PathLike[str], widen: float = 1.4) -> li
             a.plot(XX, np.degrees(r(XX)), "--", lw=2, label=f"rescaled (range x{widen:g})")
             a.set(title=f"{f} → {j}, {d}", xlabel="flex", ylabel="deg")
             a.legend(fontsize=7)
-        fig.tight_layout()
-        p = Path(folder) / f"fig6-{_name(f, j)}.png"
-        fig.savefig(p, dpi=80)
-        plt.close(fig)
-        out.append(p)
+        out.append(_save(plt, fig, Path(folder) / f"fig6-{_name(f, j)}.png"))
     return out
 
 
@@ -101,11 +101,7 @@ def fig_trajectories(
         a.set_ylabel(f"{j}\n(deg)", fontsize=7)
     ax[0].legend(fontsize=7, loc="upper right")
     ax[-1].set_xlabel("t (s)")
-    fig.tight_layout()
-    p = Path(path)
-    fig.savefig(p, dpi=80)
-    plt.close(fig)
-    return p
+    return _save(plt, fig, Path(path))
 
 
 def capture_figures(
