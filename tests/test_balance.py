@@ -49,7 +49,8 @@ def test_balance_layer_logs_offsets_and_keeps_targets(walk):
 
 def test_balance_outlasts_plain_servos_assist_off(walk):
     h, ref = walk
-    plain = _fall_time(play_physical(h, ref, assist="off"))
+    # The foundation's servos (no swing clearance either: the balance layer has its own).
+    plain = _fall_time(play_physical(h, ref, assist="off", swing_clearance=False))
     bal = _fall_time(play_physical(h, ref, assist="off", balance=True))
     assert plain is not None and plain < 1.0  # the foundation's servos alone fall at ~0.6 s
     # Measured: no fall in the 3 s clip (the 20 s walk falls at ~7 s, docs/physics.md).

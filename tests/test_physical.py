@@ -46,7 +46,9 @@ def test_walk_plays_without_a_fall_in_auto(walk) -> None:
     assert not m["fell"]
     assert m["penetration_max_mm"] <= 6.0
     assert m["foot_skate_touch_mm_per_frame"] <= 2.0
-    assert m["tracking_rms_deg"] < 6.0 and m["mpjpe_mm"] < 80.0
+    # Tracking is against the reference: it includes the swing clearance's deliberate extra knee and
+    # hip flexion (sim/condition.py, up to 20 degrees mid-swing); 6.0 without it.
+    assert m["tracking_rms_deg"] < 7.0 and m["mpjpe_mm"] < 80.0
     assert 0.0 < m["assist_active_share"] <= 1.0
     assert m["real_time_factor"] > 5.0
     # Both feet touch the floor at some point, and the contact flags agree with the feet's heights.
@@ -182,3 +184,23 @@ def test_physical_result_exports_as_bvh(walk, tmp_path) -> None:
     assert back.skeleton.names == read_bvh(tmp_path / "kin.bvh").motion.skeleton.names  # same joints
     assert "LeftUpLeg" in back.skeleton.names
     assert np.ptp(back.root_pos[:, 2] - rec.qpos[:, 2]) < 1e-4  # the simulated pelvis, as played
+
+
+def test_swing_clearance_keeps_a_skimming_walk_up() -> None:
+    """The glove-edited motions' failure mode, cheaply: a slow walk whose swing feet skim the floor
+    catches them in the simulation, crouches onto a bent knee and hangs on the assist at ~3.4 s; with
+    the swing clearance of the targets (sim/condition.py, the default) it walks."""
+    from simglove.canonical import JOINT_NAMES
+    from simglove.sim.condition import SwingClearance, swing_offsets
+
+    h, ref = retarget_motion(builtin_walk(speed=1.1, cadence=100, duration=6.0))
+    off = swing_offsets(h, ref.qpos, ref.fps, np.zeros(ref.n_frames), SwingClearance())
+    knee = off[:, JOINT_NAMES.index("left_knee")]
+    assert knee.max() > np.radians(15) and (knee == 0).mean() > 0.3  # lifted in swing, zero in stance
+    without = physical_metrics(play_physical(h, ref, assist="auto", swing_clearance=False), ref, h)
+    assert without["fell"] and without["fall_cause"] == "held up by the assist"
+    rec = play_physical(h, ref, assist="auto")
+    m = physical_metrics(rec, ref, h)
+    assert not m["fell"]
+    assert m["assist_support_mean_mg"] < 0.15 and m["foot_skate_touch_mm_per_frame"] <= 2.0
+    assert m["penetration_max_mm"] <= 6.0

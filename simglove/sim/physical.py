@@ -41,6 +41,7 @@ from simglove.sim.assist import (
     add_assist_actuators,
 )
 from simglove.sim.balance import BALANCE_DT, BalanceConfig, BalanceController, balance_reference
+from simglove.sim.condition import SwingClearance, swing_offsets
 from simglove.sim.falls import MAX_SPEED, FallDetector, check_numerics, tilt_from_xmat
 from simglove.sim.record import Recording
 from simglove.sim.reference import (
@@ -158,6 +159,7 @@ def play_physical(
     reground: bool = True,
     balance: bool | BalanceConfig = False,
     push: tuple[float, float, tuple[float, float, float]] | None = None,
+    swing_clearance: bool | SwingClearance = True,
 ) -> Recording:
     """Play ``reference`` on the simulated humanoid; returns a ``"physical"`` :class:`Recording`.
 
@@ -182,6 +184,10 @@ def play_physical(
             :data:`~simglove.sim.balance.BALANCE_DT` tick; ``extras["balance_offset"]`` logs them.
         push: ``(start s, duration s, (fx, fy, fz) N)``: an external force on the pelvis (world
             frame), switched at control ticks; a robustness test.
+        swing_clearance: lift each swing of the servo targets by extra knee and hip flexion
+            (:mod:`simglove.sim.condition`; ``True``: :class:`~simglove.sim.condition.SwingClearance`'s
+            defaults, or a config; ``False`` off). Not applied with ``balance``, which has its own.
+            The reference (tracking figures, assist target) is untouched.
         reground: follow the reference's floor drift (:func:`floor_drift`): the root height of the
             physics reference (start pose, assist target, fall threshold) is taken above the clip's own
             floor, which the simulation makes level.
@@ -246,6 +252,9 @@ def play_physical(
     floor = floor_drift(humanoid, qtgt, fps, lowest=low) if reground else np.zeros(T)
     qref[:, 2] -= floor
     qtgt[:, 2] -= floor
+    if swing_clearance is not False and not balance:
+        sc = swing_clearance if isinstance(swing_clearance, SwingClearance) else SwingClearance()
+        qtgt[:, hq] += swing_offsets(humanoid, qtgt, fps, np.zeros(T), sc)
     qvel = reference_velocities(m, qtgt, fps)
     n_steps = int(np.rint((T - 1) / fps / dt))
     # Segments: from each frame record to the next, cut further so that no control tick is more than
