@@ -3,10 +3,43 @@
 from __future__ import annotations
 
 import itertools
-import statistics
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
 
 from simglove.errors import MappingError
 from simglove.mapping.curves import Direction
+
+F = NDArray[np.float64]
+
+
+def _median(v: list[float]) -> float:
+    """``statistics.median`` (the same arithmetic) without its overhead, for a handful of values."""
+    s = sorted(v)
+    i = len(s) // 2
+    return s[i] if len(s) % 2 else (s[i - 1] + s[i]) / 2
+
+
+def _put(ring: list[float], vals: list[float], slot: int) -> None:
+    """Write ``vals`` (at most ``len(ring)``) into ``ring`` from ``slot`` on, wrapping around."""
+    n, e = len(ring), slot + len(vals)
+    if e <= n:
+        ring[slot:e] = vals
+    else:
+        ring[slot:] = vals[:n - slot]
+        ring[:e - n] = vals[n - slot:]
+
+
+def _duration(ft: list[float], half_period: float) -> float:
+    """What :meth:`DelayedPhase._phase_at` divides by, for the newest of flip times ``ft``."""
+    dd = ft[-2] - ft[-3] if len(ft) >= 3 else 0.0
+    return half_period if dd <= 0.0 else dd
+
+
+#: How many recent flips :class:`DelayedPhase` keeps to date the delayed moment.
+_N_FLIPS = 6
 
 
 class PhaseTracker:
@@ -118,6 +151,26 @@ class PhaseTracker:
         return min(1.0, max(0.0, (self._t - self._start[0]) / d))
 
 
+class PhaseBlock(NamedTuple):
+    """What :meth:`DelayedPhase.push_block` saw: the attributes :meth:`DelayedPhase.push` would have
+    left after each of the ``N`` frames, as plain lists (the block mapper stacks them into arrays).
+
+    Attributes:
+        x: ``N`` smoothed flex values of the delayed moments (before ``ready``: the newest smoothed value).
+        t: ``N`` times of those moments, s.
+        rising: ``N`` directions (True: "rising").
+        progress: ``N`` values in [0, 1], time into the half-cycle over the last same-direction duration.
+        runs: ``(start, stop, rising, typical range)`` of the maximal runs of frames ``[start, stop)``
+            over which the direction and :meth:`DelayedPhase.typical_range` both hold, in order.
+    """
+
+    x: list[float]
+    t: list[float]
+    rising: list[bool]
+    progress: list[float]
+    runs: list[tuple[int, int, bool, tuple[float, float] | None]]
+
+
 class DelayedPhase:
     """A finger's phase known exactly up to its extrema, at a fixed, documented delay.
 
@@ -173,14 +226,14 @@ class DelayedPhase:
         if len(ex) < 4:
             return None
         gaps = [b[0] - a[0] for a, b in itertools.pairwise(ex)]
-        g = statistics.median(gaps)  # a handful of values: faster than numpy
+        g3 = _median(gaps) / 3
         keep = [e for i, e in enumerate(ex)
-                if (i == 0 or gaps[i - 1] > g / 3) and (i == len(ex) - 1 or gaps[i] > g / 3)]
+                if (i == 0 or gaps[i - 1] > g3) and (i == len(ex) - 1 or gaps[i] > g3)]
         tips = [x for _, x, k in keep if k > 0][-n:]
         pits = [x for _, x, k in keep if k < 0][-n:]
         if len(tips) < 2 or len(pits) < 2:
             return None
-        return statistics.median(pits), statistics.median(tips)
+        return _median(pits), _median(tips)
 
     def push(self, x: float, t: float) -> None:
         """Feed the newest frame (flex, time in s)."""
@@ -200,7 +253,7 @@ class DelayedPhase:
             if ext is not None:
                 self._flips.append((ext[0], tr.phase))
                 self.extrema.append((ext[0], ext[1], 1 if tr.phase == "falling" else -1))
-                if len(self._flips) > 6:
+                if len(self._flips) > _N_FLIPS:
                     del self._flips[0]
                 if len(self.extrema) > 12:
                     del self.extrema[0]
@@ -234,3 +287,164 @@ class DelayedPhase:
             p = self.tracker.period
             dur = 0.5 * p if p else 0.5
         self.progress = min(1.0, max(0.0, (ti - start) / dur))
+
+    def push_block(self, x: F | list[float], t: F | list[float]) -> PhaseBlock:
+        """Feed ``N`` frames at once (flex ``x (N,)``, times ``t (N,)`` s; arrays, or lists of floats
+        used as they are): the same arithmetic as ``N`` calls of :meth:`push`, leaving the same state,
+        with each frame's attributes returned.
+
+        The window sums, the tracker's hysteresis and the dating of the delayed moment run in one
+        scalar loop on local variables (no attribute look-ups or calls per frame, ~3x faster); what
+        only moves times and values around (which frame's time is the centre's, which smoothed value
+        is the delayed moment's) is list slicing around it.
+        """
+        xl = x if isinstance(x, list) else np.asarray(x, dtype=np.float64).tolist()
+        tl = t if isinstance(t, list) else np.asarray(t, dtype=np.float64).tolist()
+        n = len(xl)
+        if len(tl) != n:
+            raise MappingError(f"delayed phase: {n} flex values but {len(tl)} times")
+        ranges: list[tuple[float, float] | None] = [self._typical]  # the one after each flip
+        if n == 0:
+            return PhaseBlock([], [], [], [], [])
+        tr = self.tracker
+        w, delay = self.window, self.delay
+        half = (w - 1) // 2
+        lag = delay - half  # pushes between a centre frame's smoothed value and its use
+        raw, traw, xsr, tsr = self._raw, self._traw, self._xs, self._ts
+        nr, k0 = len(xsr), self._k
+        # Values and times from w frames back on, oldest first (the ring's initial zeros at the start).
+        j = k0 % w
+        xb, tb = raw[j:] + raw[:j] + xl, traw[j:] + traw[:j] + tl
+        div = [w] * n  # the window's fill
+        for f in range(min(n, w - k0)):
+            div[f] = k0 + 1 + f
+        tc = tb[w - half:w - half + n]  # each push's centre time
+        for f in range(min(n, half - k0)):
+            tc[f] = tb[w - k0]  # no centre yet: the first frame's time
+        n_wait = max(0, min(n, delay - k0))  # frames before ready
+        m, j = min(n, lag), (k0 - delay) % nr  # the delayed moments still in the rings
+        out_t = ((tsr[j:] + tsr[:j])[:m] + tc)[:n]
+        out_x = (xsr[j:] + xsr[:j])[:m]
+        out_t[:n_wait] = tc[:n_wait]
+        key = [-math.inf] * n_wait + out_t[n_wait:]  # the delayed moment; before ready, none
+        # The tracker's state as locals (PhaseTracker.update and _flip, inlined). Before its first
+        # sample, an empty running extreme (-inf, inf) makes the general step do the first one's work.
+        h, alpha = tr._h, tr._alpha
+        tmax, vmax, tmin, vmin = tr._ext
+        if tr._n == 0:
+            vmax, vmin = -math.inf, math.inf
+        primed, rising = tr.primed, tr.phase == "rising"
+        start, dur = tr._start, tr._dur
+        period, last_tip, last_pit, prev_range = tr.period, tr.last_tip, tr.last_pit, tr.previous_range
+        n_flips = tr.n_flips
+        extrema = self.extrema
+        ft = [e[0] for e in self._flips]  # the kept flips: extremum time, rising after it
+        fr = [e[1] == "rising" for e in self._flips]
+        newest = len(ft) - 1
+        hp = 0.5 * period if period else 0.5
+        # The newest flip's time, direction and half-cycle duration: what most frames need.
+        t_new, r_new, dd_new = (ft[-1], fr[-1], _duration(ft, hp)) if ft else (math.inf, False, 0.0)
+        d_rise, prog = self.direction == "rising", self.progress
+        ssum = self._sum
+        xo, ro, po = [0.0] * n, [False] * n, [0.0] * n
+        flip_frames: list[int] = []
+        for f in range(n):
+            ssum += xl[f] - xb[f]
+            xs = ssum / div[f]
+            xo[f] = xs
+            if xs > vmax:
+                tmax, vmax = tc[f], xs
+            if xs < vmin:
+                tmin, vmin = tc[f], xs
+            if primed:
+                if (xs <= vmax - h) if rising else (xs >= vmin + h):  # a flip
+                    ext = (tmax, vmax) if rising else (tmin, vmin)
+                    st = start if start is not None else ext
+                    dur["rising" if rising else "falling"] = ext[0] - st[0]
+                    prev_range = (min(st[1], ext[1]), max(st[1], ext[1]))
+                    prev = last_tip if rising else last_pit
+                    if prev is not None:
+                        gap = ext[0] - prev[0]
+                        period = gap if period is None else period + alpha * (gap - period)
+                    if rising:
+                        last_tip = ext
+                        tmin, vmin = tc[f], xs
+                    else:
+                        last_pit = ext
+                        tmax, vmax = tc[f], xs
+                    start, rising = ext, not rising
+                    n_flips += 1
+                    hp = 0.5 * period if period else 0.5
+                    ft.append(ext[0])
+                    fr.append(rising)
+                    if len(ft) > _N_FLIPS:
+                        del ft[0], fr[0]
+                    newest = len(ft) - 1
+                    t_new, r_new, dd_new = ext[0], rising, _duration(ft, hp)
+                    extrema.append((ext[0], ext[1], -1 if rising else 1))
+                    if len(extrema) > 12:
+                        del extrema[0]
+                    ranges.append(self._typical_range())
+                    flip_frames.append(f)
+            elif xs >= vmin + h:
+                primed, rising, start = True, True, (tmin, vmin)
+                tmax, vmax = tc[f], xs
+            elif xs <= vmax - h:
+                primed, rising, start = True, False, (tmax, vmax)
+                tmin, vmin = tc[f], xs
+            # _phase_at(key[f]), inlined
+            ti = key[f]
+            if ti >= t_new:  # the newest flip
+                d_rise = r_new
+                p = (ti - t_new) / dd_new
+                prog = (p if p < 1.0 else 1.0) if p > 0.0 else 0.0
+            else:
+                i = newest - 1
+                while i >= 0 and ft[i] > ti:
+                    i -= 1
+                if i >= 0:
+                    d_rise = fr[i]
+                    p = (ti - ft[i]) / _duration(ft[:i + 1], hp)
+                    prog = (p if p < 1.0 else 1.0) if p > 0.0 else 0.0
+                else:
+                    prog = 0.0
+            ro[f] = d_rise
+            po[f] = prog
+        out_x = (out_x + xo)[:n]
+        out_x[:n_wait] = xo[:n_wait]
+        # Write the state back: the rings (their last w / nr entries), the tracker, the flips.
+        k = k0 + n
+        m = min(n, w)
+        _put(raw, xl[n - m:], (k - m) % w)
+        _put(traw, tl[n - m:], (k - m) % w)
+        m = min(n, nr)
+        _put(xsr, xo[n - m:], (k - m - half) % nr)
+        _put(tsr, tc[n - m:], (k - m - half) % nr)
+        self._sum, self._k = ssum, k
+        tr._n, tr._t, tr._ext = tr._n + n, tc[-1], (tmax, vmax, tmin, vmin)
+        tr.primed, tr.phase, tr._start = primed, ("rising" if rising else "falling"), start
+        tr.period, tr.last_tip, tr.last_pit, tr.previous_range = period, last_tip, last_pit, prev_range
+        tr.n_flips, tr.flipped = n_flips, bool(flip_frames) and flip_frames[-1] == n - 1
+        self._typical = ranges[-1]
+        self._flips = [(a, "rising" if b else "falling") for a, b in zip(ft, fr, strict=True)]
+        self.ready = k > delay
+        self.x, self.t = out_x[-1], out_t[-1]
+        self.direction, self.progress = ("rising" if d_rise else "falling"), prog
+        # Runs: cut where the direction changes or a flip brought a new typical range.
+        cuts, a = [], 0
+        try:
+            while True:
+                a = ro.index(not ro[a], a)
+                cuts.append(a)
+        except ValueError:
+            pass
+        if flip_frames:
+            cuts = sorted(set(cuts).union(flip_frames).difference((0,)))
+        runs = []
+        a, j = 0, 0
+        for b in [*cuts, n]:
+            while j < len(flip_frames) and flip_frames[j] <= a:
+                j += 1
+            runs.append((a, b, ro[a], ranges[j]))
+            a = b
+        return PhaseBlock(out_x, out_t, ro, po, runs)

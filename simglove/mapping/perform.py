@@ -13,6 +13,9 @@ Per frame, O(1) work and no look-ahead:
 4. the root moves with the wrist, scaled and turned as the capture measured; it heads where the wrist
    travels, and lifts when the wrist rises above its captured height (a hop).
 
+Whole takes go through :meth:`StreamingMapper.step_block` (:mod:`~simglove.mapping.block`): the same
+poses and state as frame by frame, several times faster per frame.
+
 Pose layout (``POSE_SIZE``): root position (3, m), root orientation (4, wxyz), then the 28 hinges in
 :data:`~simglove.canonical.JOINT_NAMES` order (rad).
 """
@@ -22,9 +25,11 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from operator import itemgetter
+from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from simglove.canonical import JOINT_NAMES, joint
 from simglove.errors import MappingError
@@ -33,6 +38,9 @@ from simglove.glove.take import GloveTake
 from simglove.mapping.curves import MappingCurve, RescaledCurve, rescale_curve
 from simglove.mapping.model import Mapping
 from simglove.mapping.online import DelayedPhase
+
+if TYPE_CHECKING:
+    from simglove.mapping.block import Block
 
 F = NDArray[np.float64]
 POSE_SIZE = 7 + len(JOINT_NAMES)
@@ -70,10 +78,17 @@ class StreamingMapper:
         rate_hz: the glove's frame rate (for the phase trackers' time base when frames lack time).
     """
 
+    # Slots: more attributes than the 30 for which CPython keeps instance-dict look-ups fast.
+    __slots__ = ("_blk", "_col", "_cos_off", "_deadband", "_desk", "_dql", "_dtab", "_frames", "_get",
+                 "_heading", "_hinges", "_hvel", "_lead", "_lost_since", "_n", "_pairs", "_ql", "_range",
+                 "_sin_off", "_t_last", "_tab", "_trk", "_vel", "_wrist", "_xy", "_zl", "delay_s", "fingers",
+                 "lift", "m", "phase", "pose")
+
     def __init__(self, mapping: Mapping, *, rate_hz: float = 60.0) -> None:
         self.m = mapping
         self.fingers = list(mapping.topology.fingers)
         self._col = [FINGERS.index(f) for f in self.fingers]
+        self._get = itemgetter(*self._col) if len(self._col) > 1 else lambda f: (f[self._col[0]],)
         self._trk = [DelayedPhase(window=SMOOTH_FRAMES, delay=DELAY_FRAMES, fs=rate_hz) for _ in self.fingers]
         self.delay_s = DELAY_FRAMES / rate_hz
         self._pairs: list[_Pair] = []
@@ -90,11 +105,14 @@ class StreamingMapper:
         self._zl = np.concatenate([b.root_height, b.root_height[:1]]).tolist()
         q = np.concatenate([b.root_tilt, b.root_tilt[:1]])
         self._ql, self._dql = q[:-1].tolist(), np.diff(q, axis=0).tolist()
+        self._blk: object | None = None  # step_block's tables, built on first use
         off = mapping.root.heading_offset
         self._cos_off, self._sin_off = math.cos(off), math.sin(off)
         self.pose = np.zeros(POSE_SIZE)
         self._hinges = self.pose[7:]
         self.lift = 0.0  # m the last pose's root was raised by the wrist
+        self._frames = 0  # frames seen (the trackers keep their state across reset)
+        self._deadband = LIFT_DEADBAND_M  # m, step and step_block both read it here
         self.reset()
 
     def reset(self, start_xy: tuple[float, float] = (0.0, 0.0), heading: float = 0.0) -> None:
@@ -115,13 +133,18 @@ class StreamingMapper:
         p = trk.progress
         return p * tp if trk.direction == "rising" else tp + p * (1.0 - tp)
 
-    def _curve(self, pr: _Pair, direction: str) -> MappingCurve | RescaledCurve:
-        """The curve to use: the captured one while the finger stays in its captured range, else the
-        Eq. (1) rescaling for the range of its last few cycles (rebuilt when that moves by a count)."""
-        rng = self._trk[pr.finger].typical_range()
-        x0, x1 = self.m.finger_domains[self.fingers[pr.finger]]
+    def _in_range(self, finger: int, rng: tuple[float, float] | None) -> bool:
+        """Whether typical range ``rng`` (None: not known yet) keeps ``finger`` in its captured range."""
+        x0, x1 = self._range[finger]
+        return rng is None or (rng[0] >= x0 - _TOL and rng[1] <= x1 + _TOL)
+
+    def _curve(self, pr: _Pair, direction: str,
+               rng: tuple[float, float] | None) -> MappingCurve | RescaledCurve:
+        """The curve to use: the captured one while the finger's typical range ``rng`` stays in its
+        captured range, else the Eq. (1) rescaling for that range (rebuilt when it moves by a count)."""
         base = pr.curves[direction]
-        if rng is None or (rng[0] >= x0 - _TOL and rng[1] <= x1 + _TOL):
+        x0, x1 = self._range[pr.finger]
+        if rng is None or (rng[0] >= x0 - _TOL and rng[1] <= x1 + _TOL):  # as _in_range, inlined
             pr.live[direction] = base
             return base
         # The captured typical range [x0, x1] becomes [X0, X1]; the curve's own domain goes with it.
@@ -175,15 +198,30 @@ class StreamingMapper:
             self._desk = wz
         else:
             self._desk += min(1.0, dt / DESK_TAU_S) * (wz - self._desk)
-        return r.lift_scale * max(0.0, wz - self._desk - LIFT_DEADBAND_M)
+        return r.lift_scale * max(0.0, wz - self._desk - self._deadband)
+
+    def _bad_frame(self, t: float, flex: ArrayLike, frame: int) -> str:
+        fa = np.asarray(flex)
+        vals = ", ".join(f"{f} {float(fa[c])!r}" for f, c in zip(self.fingers, self._col, strict=True))
+        return (f"mapper: frame {frame} (t = {t!r} s) is not finite (flex {vals}): times and the mapped "
+                "fingers' flex must be finite numbers")
 
     def step(self, t: float, flex: F, wrist_pos: F, tracked: bool = True) -> F:
         """One frame: time ``t`` (s), ``flex (5,)`` [0, 1], wrist position (3,) m.
 
         Returns the pose of the moment :attr:`delay_s` earlier (the array is reused: copy it to keep).
+        A non-finite time or mapped flex raises :class:`MappingError` naming the frame, changing nothing.
         """
-        for trk, col in zip(self._trk, self._col, strict=True):
-            trk.push(float(flex[col]), t)
+        xs = self._get(flex)
+        try:
+            s = t + math.fsum(xs)
+        except (ValueError, OverflowError):  # inf and -inf among them; a sum of finite values overflowed
+            s = math.nan
+        if s - s and not (math.isfinite(t) and all(math.isfinite(x) for x in xs)):  # s - s: 0 or nan
+            raise MappingError(self._bad_frame(t, flex, self._frames))
+        self._frames += 1
+        for trk, x in zip(self._trk, xs, strict=True):
+            trk.push(float(x), t)
         phi = self._phase()
         self.phase = phi
         u = phi * self._n
@@ -195,7 +233,7 @@ class StreamingMapper:
         hinges += self._tab[i]
         for pr in self._pairs:
             trk = self._trk[pr.finger]
-            hinges[pr.hinge] = self._curve(pr, trk.direction)(trk.x)
+            hinges[pr.hinge] = self._curve(pr, trk.direction, trk.typical_range())(trk.x)
         lift = self._root(t, float(wrist_pos[0]), float(wrist_pos[1]), float(wrist_pos[2]), bool(tracked))
         self.lift = lift
         q0, q1, q2, q3 = (a + w * d for a, d in zip(self._ql[i], self._dql[i], strict=True))
@@ -212,6 +250,18 @@ class StreamingMapper:
         pose[6] = cw * q3 + sw * q0
         return pose
 
+    def step_block(self, t: ArrayLike, flex: ArrayLike, wrist_pos: ArrayLike, tracked: ArrayLike) -> Block:
+        """Many frames at once: times ``t (N,)`` s, ``flex (N, 5)``, ``wrist_pos (N, 3)`` m, ``tracked (N,)``.
+
+        The same poses (to rounding), :attr:`phase` and :attr:`lift` as ``N`` calls of :meth:`step`,
+        and the same state afterwards, so the two mix in any order; several times faster per frame
+        (see :mod:`simglove.mapping.block`). Returns a :class:`~simglove.mapping.block.Block` of
+        ``poses (N, POSE_SIZE)``, ``phase (N,)``, ``lift (N,)`` (new arrays).
+        """
+        from simglove.mapping.block import map_block
+
+        return map_block(self, t, flex, wrist_pos, tracked)
+
 
 @dataclass(frozen=True, eq=False)
 class Performance:
@@ -221,8 +271,9 @@ class Performance:
         t: ``(T,)`` times the poses are for, s from the take's start (each frame's time minus the
             mapper's delay).
         poses: ``(T, POSE_SIZE)`` (layout in the module doc).
-        phase: ``(T,)`` base-cycle phase used, in [0, 1).
-        latency_s: ``(T,)`` compute time of each frame, s (glove frame in → pose out).
+        phase: ``(T,)`` base-cycle phase used, in [0, 1].
+        latency_s: ``(T,)`` compute time of each frame, s (glove frame in → pose out); amortised over
+            each block when :func:`perform_take` mapped in blocks (see there).
         lift: ``(T,)`` how far the wrist raised the root, m (a hop's flight).
     """
 
@@ -233,8 +284,23 @@ class Performance:
     lift: F
 
 
-def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = None) -> Performance:
-    """Run a whole take through a :class:`StreamingMapper`, frame by frame, as live input would."""
+#: Frames per :meth:`StreamingMapper.step_block` call in :func:`perform_take` (1 s at 60 Hz).
+PERFORM_BLOCK = 60
+
+
+def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = None,
+                 block: int | None = PERFORM_BLOCK) -> Performance:
+    """Run a whole take (or its first ``seconds``) through a :class:`StreamingMapper`.
+
+    ``block``: frames mapped per :meth:`StreamingMapper.step_block` call, which gives the same poses as
+    frame by frame, several times faster; ``latency_s`` is then each block's compute time shared evenly
+    by its frames, an amortised cost and not a live latency. ``block=None`` (or 1) maps frame by frame
+    with :meth:`StreamingMapper.step`, as live input would, and ``latency_s`` is each frame's own
+    compute time: that is how to measure the live path's per-frame latency (p50, p99).
+    """
+    if block is not None and (isinstance(block, bool) or not isinstance(block, (int, np.integer))
+                              or block < 1):
+        raise MappingError(f"perform: block must be a positive number of frames or None, got {block!r}")
     n = take.n_frames
     if seconds is not None:
         n = int(np.searchsorted(take.t, take.t[0] + seconds, side="right"))
@@ -247,10 +313,18 @@ def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = N
     lift = np.empty(n)
     t, flex, wp, tr = (np.asarray(a) for a in (take.t, take.flex, take.wrist_pos, take.tracked))
     clock = time.perf_counter
-    for k in range(n):
-        t0 = clock()
-        poses[k] = sm.step(float(t[k]), flex[k], wp[k], bool(tr[k]))
-        lat[k] = clock() - t0
-        phase[k] = sm.phase
-        lift[k] = sm.lift
+    if block is None or block == 1:
+        for k in range(n):
+            t0 = clock()
+            poses[k] = sm.step(float(t[k]), flex[k], wp[k], bool(tr[k]))
+            lat[k] = clock() - t0
+            phase[k] = sm.phase
+            lift[k] = sm.lift
+    else:
+        for a in range(0, n, block):
+            b = min(n, a + int(block))
+            t0 = clock()
+            out = sm.step_block(t[a:b], flex[a:b], wp[a:b], tr[a:b])
+            lat[a:b] = (clock() - t0) / (b - a)
+            poses[a:b], phase[a:b], lift[a:b] = out.poses, out.phase, out.lift
     return Performance(t[:n] - t[0] - sm.delay_s, poses, phase, lat, lift)

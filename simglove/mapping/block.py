@@ -1,0 +1,323 @@
+"""Block mapping: many glove frames through a :class:`~simglove.mapping.perform.StreamingMapper` at once.
+
+:func:`map_block` (``StreamingMapper.step_block``) gives the poses, phase and lift that ``N`` calls of
+``StreamingMapper.step`` would give, and leaves the mapper in the state they would leave it, so blocks
+and single steps mix freely. What is sequential runs in tight scalar loops on local variables: each
+finger's smoothing, hysteresis and dating of the delayed moment
+(:meth:`~simglove.mapping.online.DelayedPhase.push_block`) and the root's filters (:func:`_root_block`).
+The rest is vectorised over the block: the base-cycle interpolation, the quaternions, and the curves:
+the curve of each run of frames over which a finger's direction and typical range hold is asked for
+once (which updates the Eq. 1 rescaled-curve cache as the per-frame calls would), then every pair and
+frame is looked up at once in a bank of the curves' tables, with the scalar lookup's own arithmetic.
+
+Agreement: the state afterwards is identical; the poses are too, but for the root's yaw, whose
+cos/sin come from numpy rather than ``math`` (they may differ in the last bit). Cost on a 30 s take
+(``bench/bench_mapping.py``): about 9 µs a frame in blocks of 60, 5 µs in one block, against 44 µs
+for ``step``; below about 5 frames a block costs more than as many steps.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from simglove.errors import MappingError
+from simglove.mapping.curves import TABLE_SIZE, MappingCurve, RescaledCurve
+from simglove.mapping.online import PhaseBlock
+from simglove.mapping.perform import (
+    DESK_TAU_S,
+    DROPOUT_COAST_S,
+    HEADING_TAU_S,
+    POSE_SIZE,
+    StreamingMapper,
+    _Pair,
+)
+
+F = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class Block:
+    """A block of frames mapped to poses.
+
+    Attributes:
+        poses: ``(N, POSE_SIZE)`` the pose of each frame (layout in :mod:`simglove.mapping.perform`).
+        phase: ``(N,)`` base-cycle phase used, in [0, 1] (``StreamingMapper.phase`` after each frame).
+        lift: ``(N,)`` how far the wrist raised the root, m (``StreamingMapper.lift``).
+    """
+
+    poses: F
+    phase: F
+    lift: F
+
+
+def _inputs(sm: StreamingMapper, t: ArrayLike, flex: ArrayLike, wrist_pos: ArrayLike, tracked: ArrayLike
+            ) -> tuple[F, F, NDArray[np.bool_], list[float], list[list[float]]]:
+    """The arrays, checked; also ``t`` and each mapped finger's flex as lists."""
+    ta, fa = np.asarray(t, dtype=np.float64), np.asarray(flex, dtype=np.float64)
+    wa, tra = np.asarray(wrist_pos, dtype=np.float64), np.asarray(tracked, dtype=bool)
+    if ta.ndim != 1:
+        raise MappingError(f"step_block: t must have shape (N,), got {ta.shape}")
+    n = ta.shape[0]
+    for name, a, shape in (("flex", fa, (n, 5)), ("wrist_pos", wa, (n, 3)), ("tracked", tra, (n,))):
+        if a.shape != shape:
+            raise MappingError(f"step_block: {name} must have shape {shape} (N = {n} from t), got {a.shape}")
+    tl, xs = ta.tolist(), [fa[:, c].tolist() for c in sm._col]
+    s = sum(tl) + sum(map(sum, xs))
+    if s - s:  # nan: something is not finite (or only the sum overflowed)
+        bad = ~np.isfinite(ta) | ~np.isfinite(fa[:, sm._col]).all(axis=1)
+        if bad.any():
+            f = int(np.argmax(bad))
+            raise MappingError(sm._bad_frame(float(ta[f]), fa[f], sm._frames + f))
+    return ta, wa, tra, tl, xs
+
+
+def map_block(sm: StreamingMapper, t: ArrayLike, flex: ArrayLike, wrist_pos: ArrayLike,
+              tracked: ArrayLike) -> Block:
+    """``N`` frames through ``sm``: times ``t (N,)`` s, ``flex (N, 5)`` in [0, 1], ``wrist_pos (N, 3)``
+    m, ``tracked (N,)`` bool. Same poses and final state as ``N`` calls of ``sm.step``; 0 frames is a
+    no-op. :class:`MappingError` for a shape that does not fit, or a non-finite time or mapped flex
+    (naming the frame, before anything changes)."""
+    ta, wa, tra, tl, xs = _inputs(sm, t, flex, wrist_pos, tracked)
+    n = ta.shape[0]
+    if n == 0:
+        return Block(np.empty((0, POSE_SIZE)), np.zeros(0), np.zeros(0))
+    tb = sm._blk
+    if not isinstance(tb, _Tables):
+        tb = sm._blk = _Tables(sm)
+    pbs = [trk.push_block(x, tl) for trk, x in zip(sm._trk, xs, strict=True)]
+    sm._frames += n
+    lead = pbs[sm._lead]
+    tp = sm.m.base.tip_phase
+    phase = np.array([p * tp if up else tp + p * (1.0 - tp) for p, up in zip(lead.progress, lead.rising,
+                                                                               strict=True)])
+    u = phase * sm._n
+    i = u.astype(np.intp)  # u >= 0; u = n (phase 1) finds row n, a copy of row 0, as step's i % n
+    w = (u - i)[:, None]
+    # The base cycle at each frame's phase, every column at once (root x, y are 0 there).
+    poses = tb.step[i]
+    poses *= w
+    poses += tb.cycle[i]
+    _curves(sm, tb, pbs, poses)
+    xyh, lift = _root_block(sm, ta, wa, tra)
+    poses[:, :2] = xyh[:2].T
+    poses[:, 2] += lift
+    q = poses[:, 3:7]
+    sq = q * q
+    q *= 1.0 / np.sqrt(sq[:, 0] + sq[:, 1] + sq[:, 2] + sq[:, 3])[:, None]
+    h = 0.5 * xyh[2]
+    cw, sw = np.cos(h)[:, None], np.sin(h)[:, None]  # yaw(heading) * tilt, as in step
+    q[:] = cw * q + sw * q[:, ::-1] * _YAW_SIGN
+    sm.pose[:] = poses[-1]
+    sm.phase, sm.lift = float(phase[-1]), float(lift[-1])
+    return Block(poses, phase, lift)
+
+
+class _Tables:
+    """What the block path precomputes for a mapper, on its first block: the base cycle in the pose
+    layout (root x, y left 0; row ``n`` repeats row 0) and its steps to the next row, the same numbers
+    ``step`` interpolates; each pair's finger and pose column; the curve bank."""
+
+    def __init__(self, sm: StreamingMapper) -> None:
+        b = sm.m.base
+        cyc = np.zeros((b.n + 1, POSE_SIZE))
+        cyc[:, 2] = np.concatenate([b.root_height, b.root_height[:1]])
+        cyc[:, 3:7] = np.concatenate([b.root_tilt, b.root_tilt[:1]])
+        cyc[:, 7:] = np.concatenate([b.hinges, b.hinges[:1]])
+        step = np.diff(cyc, axis=0)
+        self.cycle, self.step = cyc, np.concatenate([step, step[:1]])
+        self.pair_finger = np.array([pr.finger for pr in sm._pairs], dtype=np.intp)
+        self.pair_col = np.array([7 + pr.hinge for pr in sm._pairs], dtype=np.intp)
+        self.bank = _CurveBank(sm._pairs) if sm._pairs else None
+        self.two_finger = self.pair_finger[self.bank.two] if self.bank is not None else self.pair_finger
+
+
+#: ``yaw * tilt`` per component: ``cw q_k + sign_k sw q_(3-k)``.
+_YAW_SIGN = np.array([-1.0, -1.0, 1.0, 1.0])
+
+
+#: Each captured curve's lookup table (shared by every mapper of the same mapping).
+_TABLES: weakref.WeakKeyDictionary[MappingCurve, F] = weakref.WeakKeyDictionary()
+
+
+def _table(c: MappingCurve) -> F:
+    """``c``'s :data:`TABLE_SIZE` lookup table: its values at the table's nodes (exact there)."""
+    ys = _TABLES.get(c)
+    if ys is None:
+        ys = _TABLES[c] = np.asarray(c(np.linspace(*c.domain, TABLE_SIZE)), dtype=np.float64)
+    return ys
+
+
+class _CurveBank:
+    """A mapper's captured curves' lookup tables side by side, to evaluate many curves in one pass with
+    the arithmetic of the scalar ``MappingCurve.__call__`` (and ``RescaledCurve``'s around it).
+
+    Each table gets one more entry, a copy of its last, with a step of 0 after it: clamping ``u`` to
+    ``[0, TABLE_SIZE - 1]`` then gives the end values exactly, as the scalar path's tests do. A curve's
+    parameters: its table's ``offset`` (int) and ``(x0, scale, u0, 1/s, offset, s, lo, hi)``, of
+    ``Y = offset + s f(u0 + x / s)`` clipped to ``[lo, hi]`` (the identity for a captured curve).
+    Row ``2 p + rising`` of :attr:`cap_x` / :attr:`cap_off` is pair ``p``'s captured curve.
+    """
+
+    def __init__(self, pairs: list[_Pair]) -> None:
+        self._base: dict[int, tuple[int, float, float]] = {}
+        self._keep: list[MappingCurve] = []  # keeps the ids in _base valid
+        tabs: list[F] = []
+        for pr in pairs:
+            for c in pr.curves.values():
+                if id(c) not in self._base:
+                    x0, x1 = c.domain
+                    self._base[id(c)] = (len(tabs) * (TABLE_SIZE + 1), x0, (TABLE_SIZE - 1) / (x1 - x0))
+                    self._keep.append(c)
+                    ys = _table(c)
+                    tabs.append(np.append(ys, ys[-1]))
+        self.tab = np.concatenate(tabs) if tabs else np.zeros(0)
+        self.step = np.append(np.diff(self.tab), 0.0)  # tab[i + 1] - tab[i]
+        cap = [self._base[id(pr.curves[d])] for pr in pairs for d in ("falling", "rising")]
+        self.cap_off = np.array([e[0] for e in cap], dtype=np.intp)[:, None]
+        self.cap_x = np.array([e[1:] for e in cap]).T[:, :, None].copy()
+        self.two = np.repeat(np.arange(len(pairs)), 2)  # row 2 p + rising is pair p's
+        self._rescaled: weakref.WeakKeyDictionary[RescaledCurve, tuple[int, tuple[float, ...]]] = \
+            weakref.WeakKeyDictionary()
+
+    def params(self, c: MappingCurve | RescaledCurve) -> tuple[int, tuple[float, ...]]:
+        """``(table offset, (x0, scale, u0, 1/s, offset, s, lo, hi))`` of ``c`` (class doc)."""
+        if not isinstance(c, RescaledCurve):
+            off, x0, sc = self._base[id(c)]
+            return off, (x0, sc, 0.0, 1.0, 0.0, 1.0, -math.inf, math.inf)
+        e = self._rescaled.get(c)
+        if e is None:
+            off, x0, sc = self._base[id(c.base)]
+            e = self._rescaled[c] = (off, (x0, sc, x0 - c.X0 / c.scale, 1.0 / c.scale, c.offset, c.scale,
+                                           *c.limits))
+        return e
+
+    def __call__(self, off: NDArray[np.intp], prm: F, x: F) -> F:
+        """The curves at ``x (...)``: table offsets ``off (...)`` and parameters ``prm (2 or 8, ...)``;
+        with 2 (``x0, scale``), the captured curves themselves."""
+        rescaled = prm.shape[0] > 2
+        u = ((prm[2] + x * prm[3] - prm[0]) if rescaled else (x - prm[0])) * prm[1]
+        u = np.minimum(np.maximum(u, 0.0), TABLE_SIZE - 1.0)
+        i = u.astype(np.intp)
+        g = i + off
+        y = self.tab[g] + (u - i) * self.step[g]
+        if rescaled:
+            y = np.minimum(np.maximum(prm[4] + prm[5] * y, prm[6]), prm[7])
+        return y
+
+
+def _curves(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], poses: F) -> None:
+    """Overwrite the driven hinges of ``poses`` with their curves. The curve of each run of frames is
+    asked for in order (which keeps the rescaled-curve cache as ``step`` would), then all pairs and
+    frames are evaluated at once."""
+    bank = tb.bank
+    if bank is None:
+        return
+    xf = np.array([pb.x for pb in pbs], dtype=np.float64)
+    oks = [[sm._in_range(f, r[3]) for r in pb.runs] for f, pb in enumerate(pbs)]
+    if all(map(all, oks)):  # every finger in its captured range: the captured curves, by direction
+        for pr in sm._pairs:
+            for _, _, up, _ in pbs[pr.finger].runs:
+                d = "rising" if up else "falling"
+                pr.live[d] = pr.curves[d]
+        both = bank(bank.cap_off, bank.cap_x, xf[tb.two_finger])  # each pair's falling and rising curve
+        up = np.array([pb.rising for pb in pbs], dtype=bool)[tb.pair_finger]
+        y = np.where(up, both[1::2], both[::2])
+    else:
+        offs: list[int] = []  # one per (pair, run)
+        prm: list[tuple[float, ...]] = []
+        first: list[int] = []  # each pair's first row
+        for pr in sm._pairs:
+            first.append(len(prm))
+            for (_, _, up, rng), ok in zip(pbs[pr.finger].runs, oks[pr.finger], strict=True):
+                d = "rising" if up else "falling"
+                if ok:  # _curve's common case, inlined
+                    c = pr.live[d] = pr.curves[d]
+                else:
+                    c = sm._curve(pr, d, rng)
+                o, e = bank.params(c)
+                offs.append(o)
+                prm.append(e)
+        # Row of each (pair, frame): the pair's first row plus the frame's run within its finger.
+        rix = np.array([np.repeat(np.arange(len(pb.runs)), [b - a for a, b, *_ in pb.runs]) for pb in pbs])
+        rows = np.array(first)[:, None] + rix[tb.pair_finger]
+        y = bank(np.array(offs, dtype=np.intp)[rows], np.array(prm).T[:, rows], xf[tb.pair_finger])
+    poses[:, tb.pair_col] = y.T
+
+
+_TAUS = np.array([[0.15], [HEADING_TAU_S], [DESK_TAU_S]])
+
+
+def _root_block(sm: StreamingMapper, t: F, wrist: F, tracked: NDArray[np.bool_]) -> tuple[F, F]:
+    """``StreamingMapper._root`` for every frame: ``(3, N)`` root x, y (m) and heading (rad), and the
+    lift ``(N,)`` m after each frame; writes the root state back. The filter gains are computed for all
+    frames first (the same expressions), the filters themselves in one loop on local variables."""
+    r = sm.m.root
+    n = t.size
+    prev = np.empty(n)
+    prev[0] = t[0] if sm._t_last is None else sm._t_last
+    prev[1:] = t[:-1]
+    # np.maximum(a, b) is a if a >= b else b, as Python's max(a, b) for finite values; likewise minimum.
+    dt = np.maximum(t - prev, 0.0)
+    # The gains of the wrist velocity's ~0.15 s low-pass, the heading's and the desk level's.
+    gv, gh, gd = np.minimum(dt / _TAUS, 1.0).tolist()
+    ks = (r.scale * dt).tolist()
+    dtl, tl, wl, trl = dt.tolist(), t.tolist(), wrist.tolist(), tracked.tolist()
+    hoff, fast = r.heading_offset, 0.3 * r.wrist_speed
+    c, s = sm._cos_off, sm._sin_off
+    lost, desk, heading = sm._lost_since, sm._desk, sm._heading
+    x, y = sm._xy
+    v0, v1, v2 = sm._vel
+    h0, h1 = sm._hvel
+    has_w = sm._wrist is not None
+    w0, w1, w2 = sm._wrist if sm._wrist is not None else (0.0, 0.0, 0.0)
+    first = 0 if has_w else n  # the first frame with a wrist (the lift is 0 before it)
+    ox, oy, oh, ow, od = [x] * n, [y] * n, [heading] * n, [0.0] * n, [0.0] * n
+    hypot, atan2 = math.hypot, math.atan2
+    for f in range(n):
+        dt_ = dtl[f]
+        if trl[f]:
+            lost = None
+            wx, wy, wz = wl[f]
+            if has_w and dt_ > 0:
+                a = gv[f]
+                v0 += a * ((wx - w0) / dt_ - v0)
+                v1 += a * ((wy - w1) / dt_ - v1)
+                v2 += a * ((wz - w2) / dt_ - v2)
+            elif not has_w:
+                has_w, first = True, f
+            w0, w1, w2 = wx, wy, wz
+        elif has_w:
+            if lost is None:
+                lost = tl[f]
+            if tl[f] - lost > DROPOUT_COAST_S:
+                v0 = v1 = v2 = 0.0
+            w0, w1, w2 = w0 + v0 * dt_, w1 + v1 * dt_, w2 + v2 * dt_  # coast
+        else:
+            continue
+        k = ks[f]
+        x += k * (c * v0 - s * v1)
+        y += k * (s * v0 + c * v1)
+        a = gh[f]
+        h0 += a * (v0 - h0)
+        h1 += a * (v1 - h1)
+        if hypot(h0, h1) > fast:
+            heading = atan2(h1, h0) + hoff
+        if desk is None or w2 < desk:
+            desk = w2
+        else:
+            desk += gd[f] * (w2 - desk)
+        ox[f], oy[f], oh[f], ow[f], od[f] = x, y, heading, w2, desk
+    sm._t_last, sm._lost_since, sm._desk, sm._heading = tl[-1], lost, desk, heading
+    sm._xy = [x, y]
+    sm._vel = [v0, v1, v2]
+    sm._hvel = [h0, h1]
+    sm._wrist = [w0, w1, w2] if has_w else None
+    o = np.array((ox, oy, oh, ow, od))
+    lift = r.lift_scale * np.maximum(o[3] - o[4] - sm._deadband, 0.0)
+    lift[:first] = 0.0
+    return o[:3], lift

@@ -1,0 +1,246 @@
+"""The block path of the streaming mapper: ``step_block`` gives the poses, phase and lift of ``step``
+frame by frame and leaves the same state, for any block boundaries and mixed with single steps."""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from simglove.errors import MappingError
+from simglove.glove.take import GloveTake
+from simglove.mapping.curves import RescaledCurve
+from simglove.mapping.online import DelayedPhase
+from simglove.mapping.perform import POSE_SIZE, StreamingMapper, perform_take
+from simglove.motion.gait import builtin_walk
+from simglove.pipeline import CAPTURE_SECONDS, capture_stage, glove_take, prepare_base
+
+TOL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def walk():
+    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
+    take = glove_take("virtual:mimic-walk", base=base)
+    return take, capture_stage(base, take).mapping
+
+
+@pytest.fixture(scope="module")
+def takes(walk):
+    take, _ = walk
+    tr = np.ones(take.n_frames, bool)
+    tr[:20] = False  # no wrist yet
+    tr[300:345] = False  # 0.75 s: coasts, then stops
+    tr[600:606] = False
+    out = {"mimic-walk": take, "dropouts": replace(take, tracked=tr)}
+    for name, seconds in (("hop", 5.0), ("zigzag", 5.0), ("big-strides", 6.0)):
+        out[name] = glove_take(f"virtual:{name}", duration_s=seconds)
+    return out
+
+
+def _arrays(take: GloveTake) -> tuple[np.ndarray, ...]:
+    return take.t, take.flex, take.wrist_pos, take.tracked
+
+
+def _per_frame(sm: StreamingMapper, t, flex, wp, tr) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    poses, phase, lift = [], [], []
+    for k in range(len(t)):
+        poses.append(sm.step(float(t[k]), flex[k], wp[k], bool(tr[k])).copy())
+        phase.append(sm.phase)
+        lift.append(sm.lift)
+    return np.array(poses).reshape(-1, POSE_SIZE), np.array(phase), np.array(lift)
+
+
+def _mixed(sm: StreamingMapper, arrays, edges: list[int], blocks: list[bool]):
+    """Frames ``[edges[i], edges[i+1])`` by ``step_block`` where ``blocks[i]``, else by ``step``."""
+    out = []
+    for a, b, blk in zip(edges[:-1], edges[1:], blocks, strict=True):
+        part = [x[a:b] for x in arrays]
+        if blk:
+            r = sm.step_block(*part)
+            out.append((r.poses, r.phase, r.lift))
+        else:
+            out.append(_per_frame(sm, *part))
+    return tuple(np.concatenate(c) for c in zip(*out, strict=True))
+
+
+def _dp_state(d: DelayedPhase):
+    tr = d.tracker
+    return copy.deepcopy((d._raw, d._traw, d._sum, d._xs, d._ts, d._k, d._flips, d.extrema, d._typical,
+                          d.x, d.t, d.direction, d.progress, d.ready, tr._n, tr._t, tr._ext, tr._start,
+                          tr._dur, tr.phase, tr.primed, tr.flipped, tr.n_flips, tr.period, tr.last_tip,
+                          tr.last_pit, tr.previous_range))
+
+
+def _state(sm: StreamingMapper):
+    trk = []
+    for d in sm._trk:
+        trk.append(_dp_state(d))
+    root = (sm._xy, sm._heading, sm._wrist, sm._vel, sm._hvel, sm._desk, sm._t_last, sm._lost_since,
+            sm.phase, sm.lift, sm._frames, sm.pose.tolist())
+    live = [(d, type(c).__name__, c.domain) for pr in sm._pairs for d, c in sorted(pr.live.items())]
+    return copy.deepcopy((trk, root, live))
+
+
+def _assert_same(a, b) -> None:
+    for x, y, what in zip(a, b, ("poses", "phase", "lift"), strict=True):
+        assert x.shape == y.shape, what
+        assert np.max(np.abs(x - y), initial=0.0) <= TOL, what
+
+
+@pytest.mark.parametrize("name", ["mimic-walk", "dropouts", "hop", "zigzag", "big-strides"])
+def test_blocks_give_the_poses_of_single_steps(walk, takes, name: str) -> None:
+    _, mapping = walk
+    take = takes[name]
+    ref_sm, blk_sm, one_sm = (StreamingMapper(mapping) for _ in range(3))
+    ref = _per_frame(ref_sm, *_arrays(take))
+    n = take.n_frames
+    edges = [*range(0, n, 60), n]
+    _assert_same(_mixed(blk_sm, _arrays(take), edges, [True] * (len(edges) - 1)), ref)
+    r = one_sm.step_block(*_arrays(take))  # the whole take at once
+    _assert_same((r.poses, r.phase, r.lift), ref)
+    assert _state(blk_sm) == _state(ref_sm) == _state(one_sm)
+    rescaled = any(isinstance(c, RescaledCurve) for pr in ref_sm._pairs for c in pr.live.values())
+    assert rescaled == (name in ("hop", "big-strides"))  # Eq. 1 exercised where the range grows
+    if name == "dropouts":  # no wrist yet: the root waits; a long dropout: it coasts 0.5 s, then stops
+        xy = ref[0][:, :2]
+        assert np.all(xy[:20] == 0.0) and np.all(np.diff(xy[300:328, 0]) != 0.0)
+        assert np.all(xy[332:345] == xy[332])
+
+
+def test_steps_and_blocks_mix(walk) -> None:
+    take, mapping = walk
+    ref = _per_frame(StreamingMapper(mapping), *_arrays(take))
+    sm = StreamingMapper(mapping)
+    got = _mixed(sm, _arrays(take), [0, 37, 137, 157, take.n_frames], [False, True, False, True])
+    _assert_same(got, ref)
+
+
+def test_state_after_a_block_is_the_state_after_steps(walk, takes) -> None:
+    _, mapping = walk
+    take = takes["big-strides"]
+    a, b = StreamingMapper(mapping), StreamingMapper(mapping)
+    t, flex, wp, tr = _arrays(take)
+    _per_frame(a, t[:250], flex[:250], wp[:250], tr[:250])
+    b.step_block(t[:250], flex[:250], wp[:250], tr[:250])
+    assert _state(a) == _state(b)
+    for k in range(250, 300):  # the next steps agree exactly
+        assert np.array_equal(a.step(float(t[k]), flex[k], wp[k], bool(tr[k])),
+                              b.step(float(t[k]), flex[k], wp[k], bool(tr[k])))
+        assert (a.phase, a.lift) == (b.phase, b.lift)
+
+
+@settings(max_examples=8, deadline=None)
+@given(cuts=st.lists(st.integers(0, 360), max_size=12),
+       kinds=st.lists(st.booleans(), min_size=13, max_size=13))
+def test_any_block_boundaries(walk, takes, cuts: list[int], kinds: list[bool]) -> None:
+    _, mapping = walk
+    arrays = _arrays(takes["hop"])
+    n = len(arrays[0])
+    ref = _per_frame(StreamingMapper(mapping), *arrays)
+    edges = sorted({0, n, *(c for c in cuts if c < n)})
+    got = _mixed(StreamingMapper(mapping), arrays, edges, kinds[:len(edges) - 1])
+    _assert_same(got, ref)
+
+
+def test_times_that_stall_or_go_back(walk) -> None:
+    take, mapping = walk
+    t, flex, wp, tr = (np.array(a[:400]) for a in _arrays(take))
+    t[100:110] = t[100]  # a stalled clock
+    t[200:] -= 0.5  # and one that jumps back
+    ref = _per_frame(StreamingMapper(mapping), t, flex, wp, tr)
+    got = _mixed(StreamingMapper(mapping), (t, flex, wp, tr), [0, 150, 205, 400], [True, True, True])
+    _assert_same(got, ref)
+
+
+@pytest.mark.parametrize("window, delay", [(7, 8), (1, 0), (5, 2), (3, 9)])
+def test_delayed_phase_blocks(window: int, delay: int) -> None:
+    rng = np.random.default_rng(window * 10 + delay)
+    t = np.arange(500) / 60.0
+    x = np.round((0.4 + 0.15 * np.sin(2 * np.pi * t) + rng.normal(0, 0.01, t.size)) * 63) / 63
+    a, b = DelayedPhase(window=window, delay=delay), DelayedPhase(window=window, delay=delay)
+    ref = []
+    states = []
+    for k in range(t.size):
+        a.push(float(x[k]), float(t[k]))
+        ref.append((a.x, a.t, a.direction == "rising", a.progress, a.typical_range()))
+        states.append(_dp_state(a) if a.tracker.flipped or k % 37 == 0 else None)
+    # Blocks that end on every frame that flipped, and on a few others.
+    ends = sorted({k + 1 for k, s in enumerate(states) if s is not None} | {1, 4, 500})
+    got = []
+    for lo, hi in zip([0, *ends[:-1]], ends, strict=True):
+        pb = b.push_block(x[lo:hi], t[lo:hi])
+        ranges = [rg for a0, b0, _, rg in pb.runs for _ in range(a0, b0)]
+        got += list(zip(pb.x, pb.t, pb.rising, pb.progress, ranges, strict=True))
+        if states[hi - 1] is not None:
+            assert _dp_state(b) == states[hi - 1], hi
+    assert got == ref
+    assert _dp_state(b) == _dp_state(a)
+
+
+def test_an_empty_block_is_a_no_op_and_bad_shapes_say_so(walk) -> None:
+    take, mapping = walk
+    sm = StreamingMapper(mapping)
+    t, flex, wp, tr = _arrays(take)
+    sm.step_block(t[:30], flex[:30], wp[:30], tr[:30])
+    before = _state(sm)
+    r = sm.step_block(t[:0], flex[:0], wp[:0], tr[:0])
+    assert r.poses.shape == (0, POSE_SIZE) and r.phase.shape == r.lift.shape == (0,)
+    assert _state(sm) == before
+    with pytest.raises(MappingError, match=r"flex must have shape \(10, 5\)"):
+        sm.step_block(t[:10], flex[:10, :4], wp[:10], tr[:10])
+    with pytest.raises(MappingError, match="wrist_pos must have shape"):
+        sm.step_block(t[:10], flex[:10], wp[:9], tr[:10])
+    with pytest.raises(MappingError, match="tracked must have shape"):
+        sm.step_block(t[:10], flex[:10], wp[:10], tr[:10, None])
+    with pytest.raises(MappingError, match=r"t must have shape \(N,\)"):
+        sm.step_block(t[:10, None], flex[:10], wp[:10], tr[:10])
+    assert _state(sm) == before
+
+
+def test_non_finite_input_names_the_frame_and_changes_nothing(walk) -> None:
+    take, mapping = walk
+    t, flex, wp, tr = (np.array(a[:100]) for a in _arrays(take))
+    col = ["thumb", "index", "middle", "ring", "pinky"].index(mapping.topology.fingers[0])
+    bad = flex.copy()
+    bad[70, col] = math.nan
+    ref, sm = StreamingMapper(mapping), StreamingMapper(mapping)
+    ref.step_block(t[:50], flex[:50], wp[:50], tr[:50])
+    sm.step_block(t[:50], flex[:50], wp[:50], tr[:50])
+    with pytest.raises(MappingError, match=r"frame 70 \(t = .*\) is not finite"):
+        sm.step_block(t[50:], bad[50:], wp[50:], tr[50:])
+    assert _state(sm) == _state(ref)
+    for k in range(50, 70):
+        sm.step(float(t[k]), flex[k], wp[k], bool(tr[k]))
+    with pytest.raises(MappingError, match="frame 70 "):
+        sm.step(float(t[70]), bad[70], wp[70], bool(tr[70]))
+    with pytest.raises(MappingError, match="frame 70 "):
+        sm.step(math.inf, flex[70], wp[70], bool(tr[70]))
+    ref.step_block(t[50:70], flex[50:70], wp[50:70], tr[50:70])
+    assert _state(sm) == _state(ref)
+    unmapped = next(c for c in range(5) if c not in sm._col)
+    odd = flex[70:].copy()
+    odd[:, unmapped] = math.nan  # a finger the mapping does not use is not read
+    sm.step_block(t[70:], odd, wp[70:], tr[70:])
+
+
+def test_perform_take_in_blocks_or_frame_by_frame(walk, takes) -> None:
+    _, mapping = walk
+    take = takes["zigzag"]
+    a = perform_take(mapping, take)
+    b = perform_take(mapping, take, block=None)
+    c = perform_take(mapping, take, block=1000, seconds=3.0)
+    for x, y in ((a.poses, b.poses), (a.phase, b.phase), (a.lift, b.lift)):
+        assert np.max(np.abs(x - y)) <= TOL
+    assert np.array_equal(a.t, b.t) and c.poses.shape[0] == c.t.size < take.n_frames
+    assert np.max(np.abs(c.poses - b.poses[:c.t.size])) <= TOL
+    # Block latencies are each block's time shared by its frames: equal within a block.
+    assert np.all(a.latency_s > 0) and np.all(a.latency_s[:60] == a.latency_s[0])
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(MappingError, match="block must be"):
+            perform_take(mapping, take, block=bad)  # type: ignore[arg-type]
