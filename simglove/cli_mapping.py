@@ -84,7 +84,7 @@ def cmd_perform(args: argparse.Namespace) -> int:
 
     mapping, base = _mapping_and_base(args)
     take = _take(args.glove, base, args.seconds, args.seed)
-    ed = edit(base, mapping, take, seconds=args.seconds)
+    ed = edit(base, mapping, take, seconds=args.seconds, block=None)  # per-frame latency, as live
     write_bvh(ed.motion, args.out)
     lat = ed.performance.latency_s * 1e6
     print(f"edited motion ({ed.motion.n_frames} frames, {ed.motion.duration:.1f} s) -> {args.out}; "

@@ -18,7 +18,7 @@ from simglove.canonical import JOINT_NAMES
 from simglove.glove.take import GloveTake, load_take
 from simglove.mapping.capture import BaseSignals, Capture, capture
 from simglove.mapping.model import Mapping
-from simglove.mapping.perform import Performance, perform_take
+from simglove.mapping.perform import PERFORM_BLOCK, Performance, perform_take
 from simglove.motion.motion import Motion
 from simglove.motion.rotations import quat_rotate
 
@@ -137,19 +137,22 @@ class Edit:
 
 
 def edit(
-    base: Base, mapping: Mapping, take: GloveTake, *, seconds: float | None = None, root: str = "feet"
+    base: Base, mapping: Mapping, take: GloveTake, *, seconds: float | None = None, root: str = "feet",
+    block: int | None = PERFORM_BLOCK,
 ) -> Edit:
     """The reproduction stage: ``take`` through ``mapping`` onto ``base``'s humanoid.
 
     ``root``: ``feet`` (default) solves the root from the supporting foot (:func:`foot_lock`: no foot
     sliding, the wrist steers and lifts); ``wrist`` is the paper's root, the scaled wrist path.
+    ``block``: as :func:`~simglove.mapping.perform.perform_take` (``None`` maps frame by frame, as live
+    input would, and times each frame: use it where the per-frame latency is reported).
     """
     from simglove.body.footlock import foot_lock
     from simglove.errors import ValidationError, unknown_choice
 
     if root not in ROOT_MODES:
         raise ValidationError(unknown_choice("root mode", root, ROOT_MODES))
-    perf = perform_take(mapping, take, seconds=seconds)
+    perf = perform_take(mapping, take, seconds=seconds, block=block)
     fps = take.rate_hz
     # Resample onto a uniform clock: glove frames carry measured times, BVH needs a fixed frame time.
     t_u = np.arange(int(np.floor(perf.t[-1] * fps + 1e-9)) + 1) / fps

@@ -63,7 +63,7 @@ def _one(scenario: str, seed: int, *, seconds: float | None, physics: bool) -> d
 
     base, cap, ident = _captured(seed)
     take = glove_take(f"virtual:{scenario}", seed=seed, duration_s=seconds)
-    ed = edit(base, cap.mapping, take)
+    ed = edit(base, cap.mapping, take, block=None)  # per-frame latency, as live
     P = ed.performance.poses
     from simglove.canonical import JOINT_NAMES
 

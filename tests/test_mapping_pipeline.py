@@ -8,15 +8,19 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from simglove.body.retarget import foot_lowest_z
 from simglove.canonical import JOINT_NAMES
 from simglove.errors import MappingError
 from simglove.glove.take import GloveTake
+from simglove.mapping.capture import wrist_rise
 from simglove.mapping.curves import RescaledCurve
 from simglove.mapping.model import load_mapping, save_mapping
 from simglove.mapping.perform import DELAY_FRAMES, StreamingMapper
+from simglove.metrics import foot_metrics
 from simglove.motion.bvh import read_bvh
 from simglove.motion.gait import builtin_walk
 from simglove.pipeline import CAPTURE_SECONDS, capture_stage, edit, glove_take, identity_rms, prepare_base
+from simglove.sim.kinematic import play_kinematic
 
 LEGS = ("left_hip_flex", "right_hip_flex", "left_knee", "right_knee")
 
@@ -86,6 +90,11 @@ def test_mapping_json_round_trip(walk, tmp_path) -> None:
     (tmp_path / "bad.json").write_text(json.dumps(d))
     with pytest.raises(MappingError, match="knots"):
         load_mapping(tmp_path / "bad.json")
+    # A mapping written before the lift deadband was measured loads with the old fixed 6 mm.
+    d = json.loads(p.read_text())
+    d["root"].pop("lift_deadband_m")
+    (tmp_path / "old.json").write_text(json.dumps(d))
+    assert load_mapping(tmp_path / "old.json").root.lift_deadband == pytest.approx(0.006)
     (tmp_path / "nojson.json").write_text("{")
     with pytest.raises(MappingError, match="not JSON"):
         load_mapping(tmp_path / "nojson.json")
@@ -126,9 +135,38 @@ def test_hop_lifts_the_root_with_the_wrist(walk) -> None:
     # The lift comes from the wrist: the root is high when the wrist was, a mapper delay earlier.
     wz = np.interp(ed.performance.t + hop.t[0], hop.t, hop.wrist_pos[:, 2])
     high, low = wz > np.percentile(wz, 75), wz < np.percentile(wz, 25)
-    assert z[high].mean() > z[low].mean() + 0.03
+    # Only the rise beyond the capture's walking bob lifts (the lift deadband): ~2 cm between quartiles,
+    assert z[high].mean() > z[low].mean() + 0.015
+    # which, on the foot-locked root, takes both feet off the floor for real flights.
+    fm = foot_metrics(play_kinematic(base.humanoid, ed.trajectory).feet, ed.trajectory.fps)
+    assert fm["flight_phases"] >= 10 and fm["flight_time_mean_ms"] >= 80.0
     # Both legs move together in a hop.
     assert np.corrcoef(_joint(ed, "left_hip_flex"), _joint(ed, "right_hip_flex"))[0, 1] > 0.5
+
+
+def test_wrist_rise_follows_the_desk_down_at_once_and_up_slowly() -> None:
+    t = np.arange(5) / 10.0
+    z = np.array([0.10, 0.08, 0.09, 0.09, 0.07])
+    # Level: 0.10, 0.08 (down at once), then up by dt/tau = 0.05 of the gap each frame, then down to 0.07.
+    lvl2 = 0.08 + 0.05 * 0.01
+    lvl3 = lvl2 + 0.05 * (0.09 - lvl2)
+    expect = [0.0, 0.0, 0.09 - lvl2, 0.09 - lvl3, 0.0]
+    assert np.allclose(wrist_rise(t, z, desk_tau_s=2.0), expect)
+
+
+def test_a_walking_hand_does_not_lift_the_body(walk) -> None:
+    """The hand's bob while its fingers walk is the capture's deadband, not a hop: the walk keeps a
+    foot on the floor (the foot lock), while the hop's wrist still lifts the body (test above)."""
+    base, take, cap = walk
+    bob = np.percentile(wrist_rise(take.t, take.wrist_pos[:, 2]), 99)
+    assert cap.mapping.root.lift_deadband == pytest.approx(max(bob, 0.006))
+    for name in ("walk", "zigzag"):
+        ed = edit(base, cap.mapping, glove_take(f"virtual:{name}"))
+        assert np.mean(ed.performance.lift > 0.001) < 0.03, name
+        lowest = foot_lowest_z(base.humanoid, ed.trajectory.qpos)
+        assert np.mean(lowest.min(axis=1) > 0.01) < 0.02, name  # both feet off the floor: a walk does not fly
+    hop = edit(base, cap.mapping, glove_take("virtual:hop"))
+    assert np.mean(hop.performance.lift > 0.01) > 0.2
 
 
 def test_zigzag_turns_the_heading_with_the_wrist(walk) -> None:

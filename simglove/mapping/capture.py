@@ -131,6 +131,27 @@ def _bridge(t: F, x: F, ok: NDArray[np.bool_]) -> F:
     return np.stack([np.interp(t, t[ok], x[ok, i]) for i in range(x.shape[1])], 1)
 
 
+def wrist_rise(t: F, z: F, desk_tau_s: float | None = None) -> F:
+    """``(T,)`` the wrist's rise (m) above the desk level, by the streaming mapper's rule: the level
+    follows the wrist down at once and up with time constant ``desk_tau_s`` (default the mapper's
+    :data:`~simglove.mapping.perform.DESK_TAU_S`). ``t (T,)`` s, ``z (T,)`` m."""
+    from simglove.mapping.perform import DESK_TAU_S
+
+    tau = DESK_TAU_S if desk_tau_s is None else desk_tau_s
+    out = np.empty(len(z))
+    desk, t_last = None, None
+    for i, (ti, zi) in enumerate(zip(np.asarray(t, float).tolist(), np.asarray(z, float).tolist(),
+                                     strict=True)):
+        dt = 0.0 if t_last is None else max(ti - t_last, 0.0)
+        t_last = ti
+        if desk is None or zi < desk:
+            desk = zi
+        else:
+            desk += min(1.0, dt / tau) * (zi - desk)
+        out[i] = zi - desk
+    return out
+
+
 def root_scale(base: BaseSignals, take: GloveTake, base_speed: float) -> RootScale:
     """Body-vs-wrist travel: the scale and heading offset that turn wrist motion into root motion."""
     ok = np.asarray(take.tracked, bool)
@@ -149,8 +170,13 @@ def root_scale(base: BaseSignals, take: GloveTake, base_speed: float) -> RootSca
     bz = base.root_pos[:, 2] - np.polyval(np.polyfit(base.t, base.root_pos[:, 2], 1), base.t)
     wz = w[:, 2] - np.polyval(np.polyfit(take.t, w[:, 2], 1), take.t)
     lift = float(np.clip(np.std(bz) / max(float(np.std(wz)), 1e-4), 2.0, 30.0))
+    # The hand's own bob while mimicking a walk is not a lift (the legs bob the body already).
+    from simglove.mapping.perform import LIFT_DEADBAND_M
+
+    bob = float(np.percentile(wrist_rise(np.asarray(take.t), w[:, 2]), 99.0))
     return RootScale(scale=base_speed / wrist_speed, heading_offset=_yaw_of(bd) - _yaw_of(d),
-                     wrist_height=float(np.mean(w[:, 2])), wrist_speed=wrist_speed, lift_scale=lift)
+                     wrist_height=float(np.mean(w[:, 2])), wrist_speed=wrist_speed, lift_scale=lift,
+                     lift_deadband=max(LIFT_DEADBAND_M, bob))
 
 
 def typical_range(t: F, x: F, sync: SyncResult) -> tuple[float, float]:

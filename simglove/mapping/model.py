@@ -97,6 +97,10 @@ class RootScale:
         wrist_speed: the wrist's mean travel speed during the capture, m/s.
         lift_scale: body rise per wrist rise, m/m: the body's vertical bob over the wrist's during the
             capture (the hand's vertical motion is not scaled like its travel).
+        lift_deadband: wrist rise (m, take frame) above the desk level that is still walking, not a
+            lift: the 99th percentile of the capture's own rise (the hand's bob while its fingers stay
+            on the desk; :func:`~simglove.mapping.capture.wrist_rise`). Only the rise beyond it lifts
+            the body, so a walk's bob does not become flight (the legs already bob the body).
     """
 
     scale: float
@@ -104,10 +108,13 @@ class RootScale:
     wrist_height: float
     wrist_speed: float
     lift_scale: float = 5.0
+    lift_deadband: float = 0.006
 
     def __post_init__(self) -> None:
-        vals = (self.scale, self.heading_offset, self.wrist_height, self.wrist_speed, self.lift_scale)
-        if not all(np.isfinite(v) for v in vals) or self.scale <= 0 or self.lift_scale <= 0:
+        vals = (self.scale, self.heading_offset, self.wrist_height, self.wrist_speed, self.lift_scale,
+                self.lift_deadband)
+        if not all(np.isfinite(v) for v in vals) or self.scale <= 0 or self.lift_scale <= 0 \
+                or self.lift_deadband < 0:
             raise MappingError(f"root scale: invalid values {vals}")
 
 
@@ -158,7 +165,7 @@ class Mapping:
             "base_cycle": self.base.to_dict(),
             "root": {"scale": self.root.scale, "heading_offset_rad": self.root.heading_offset,
                      "wrist_height_m": self.root.wrist_height, "wrist_speed_m_per_s": self.root.wrist_speed,
-                     "lift_scale": self.root.lift_scale},
+                     "lift_scale": self.root.lift_scale, "lift_deadband_m": self.root.lift_deadband},
             "smoothing": self.smoothing.to_dict(),
             "sync": self.sync,
             "calibration": np.asarray(self.calibration).tolist(),
@@ -185,7 +192,7 @@ class Mapping:
                 base=BaseCycle.from_dict(d["base_cycle"]),
                 root=RootScale(float(r["scale"]), float(r["heading_offset_rad"]),
                                float(r["wrist_height_m"]), float(r["wrist_speed_m_per_s"]),
-                               float(r["lift_scale"])),
+                               float(r["lift_scale"]), float(r.get("lift_deadband_m", 0.006))),
                 smoothing=SmoothingSettings.from_dict(d["smoothing"]),
                 sync=dict(d["sync"]),
                 calibration=np.array(d["calibration"], dtype=np.int64).reshape(5, 2),

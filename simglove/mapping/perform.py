@@ -11,7 +11,8 @@ Per frame, O(1) work and no look-ahead:
 3. the undriven joints and the pelvis tilt come from the base cycle at the performance's own phase (the
    index finger's progress through its half-cycles), so a faster hand advances the whole body faster;
 4. the root moves with the wrist, scaled and turned as the capture measured; it heads where the wrist
-   travels, and lifts when the wrist rises above its captured height (a hop).
+   travels, and lifts when the wrist rises above the desk level by more than the hand's own bob while
+   it walked in the capture (``RootScale.lift_deadband``): a hop lifts the body, a walk's bob does not.
 
 Whole takes go through :meth:`StreamingMapper.step_block` (:mod:`~simglove.mapping.block`): the same
 poses and state as frame by frame, several times faster per frame.
@@ -51,7 +52,8 @@ _TOL = 2.5 / 63.0
 #: Frames between a glove frame and the pose it yields (see DelayedPhase).
 DELAY_FRAMES = 8
 SMOOTH_FRAMES = 7
-#: Wrist rise (m, take frame) above the desk level ignored before it lifts the body: the hand's bob.
+#: Smallest wrist rise (m, take frame) above the desk level ignored before it lifts the body; a capture
+#: raises it to the hand's own bob (``RootScale.lift_deadband``), which the mapper uses.
 LIFT_DEADBAND_M = 0.006
 #: Time constant (s) of the wrist travel direction that sets the heading.
 HEADING_TAU_S = 0.6
@@ -112,7 +114,7 @@ class StreamingMapper:
         self._hinges = self.pose[7:]
         self.lift = 0.0  # m the last pose's root was raised by the wrist
         self._frames = 0  # frames seen (the trackers keep their state across reset)
-        self._deadband = LIFT_DEADBAND_M  # m, step and step_block both read it here
+        self._deadband = mapping.root.lift_deadband  # m, step and step_block both read it here
         self.reset()
 
     def reset(self, start_xy: tuple[float, float] = (0.0, 0.0), heading: float = 0.0) -> None:
