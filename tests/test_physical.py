@@ -204,3 +204,35 @@ def test_swing_clearance_keeps_a_skimming_walk_up() -> None:
     assert not m["fell"]
     assert m["assist_support_mean_mg"] < 0.15 and m["foot_skate_touch_mm_per_frame"] <= 2.0
     assert m["penetration_max_mm"] <= 6.0
+
+
+def test_swing_feedback_lifts_a_swing_foot_the_simulation_drags() -> None:
+    """The clearance's feedback part (SwingClearance.feedback_deg): while the clip swings a foot and
+    stands on the other, a simulated swing foot within 2 cm of the floor gets extra knee and hip
+    flexion at the control tick. Only then; and it cuts the touching skate of the slow walk (1.5 ->
+    1.1 mm/frame: the skate of a swing foot dragged along the floor)."""
+    from simglove.canonical import JOINT_NAMES
+    from simglove.sim.condition import SwingClearance
+
+    h, ref = retarget_motion(builtin_walk(speed=1.1, cadence=100, duration=6.0))
+    plain = play_physical(h, ref, assist="auto", swing_clearance=SwingClearance(feedback_deg=0.0))
+    assert "clearance_offset" not in plain.extras
+    rec = play_physical(h, ref, assist="auto")
+    off = rec.extras["clearance_offset"]
+    act = h.actuator_of_hinge
+    for k, side in enumerate(("left", "right")):
+        knee = off[:, act[JOINT_NAMES.index(f"{side}_knee")]]
+        hip = off[:, act[JOINT_NAMES.index(f"{side}_hip_flex")]]
+        on = knee > 0
+        assert 0.01 < on.mean() < 0.3 and np.array_equal(knee, hip)
+        assert knee.max() <= np.radians(20.0) + 1e-12
+        assert np.all(rec.feet[on, k, :, 2].min(axis=1) < 0.02)  # only a low simulated foot is lifted
+        assert not np.any(on & (off[:, act[JOINT_NAMES.index(f"{('right', 'left')[k]}_knee")]] > 0))
+    others = np.ones(off.shape[1], dtype=bool)
+    legs = [f"{s}_{j}" for s in ("left", "right") for j in ("knee", "hip_flex")]
+    others[[act[JOINT_NAMES.index(n)] for n in legs]] = False
+    assert not off[:, others].any()
+    with_fb = physical_metrics(rec, ref, h)
+    without = physical_metrics(plain, ref, h)
+    assert not with_fb["fell"] and not without["fell"]
+    assert with_fb["foot_skate_touch_mm_per_frame"] < 0.85 * without["foot_skate_touch_mm_per_frame"]

@@ -9,6 +9,10 @@ motions"). This pre-pass lifts every swing of the *targets* -- never the referen
 measured against -- by extra knee and hip flexion, a half-sine over the swing (zero at lift-off and at
 the strike, so the landing posture is the clip's).
 
+A second, *feedback* part (:class:`SwingFeedback`) acts at the control ticks on the simulated state: a
+simulated swing foot within 2 cm of the floor while the clip swings it (single support) gets more knee
+and hip flexion, so a foot the physics drags along the floor is lifted.
+
 A foot swings while its lowest point is more than :attr:`SwingClearance.height_m` above the clip's floor
 (:func:`~simglove.sim.reference.floor_drift`) for at least :attr:`SwingClearance.min_swing_s`.
 """
@@ -17,6 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
@@ -36,32 +41,44 @@ class SwingClearance:
         knee_deg, hip_deg: peak extra knee / hip flexion, degrees.
         height_m: a reference foot whose lowest point is higher than this above the clip floor swings.
         min_swing_s: shorter swings (a heel-toe flicker) are left alone.
+        feedback_deg: peak extra knee / hip flexion of the feedback part (:class:`SwingFeedback`; 0 off).
+        feedback_band_m: the feedback acts while the simulated swing foot is this close to the floor.
+        feedback_end: the feedback leaves the last share of each swing (the landing) alone.
     """
 
     knee_deg: float = 20.0
     hip_deg: float = 20.0
     height_m: float = 0.002
     min_swing_s: float = 0.1
+    feedback_deg: float = 20.0
+    feedback_band_m: float = 0.02
+    feedback_end: float = 0.25
 
     def __post_init__(self) -> None:
-        for name in ("knee_deg", "hip_deg", "height_m", "min_swing_s"):
+        for name in ("knee_deg", "hip_deg", "height_m", "min_swing_s", "feedback_deg", "feedback_band_m"):
             v = getattr(self, name)
             if not np.isfinite(v) or v < 0:
                 raise ValidationError(f"swing clearance {name} must be finite and >= 0, got {v}")
+        if not 0 <= self.feedback_end < 1:
+            raise ValidationError(f"swing clearance feedback_end must be in [0, 1), got {self.feedback_end}")
+        if self.feedback_deg > 0 and self.feedback_band_m <= 0:
+            raise ValidationError("swing clearance feedback_band_m must be > 0 with the feedback on")
 
 
 def swing_offsets(humanoid: Humanoid, qpos: F, fps: float, floor: F,
-                  cfg: SwingClearance | None = None) -> F:
+                  cfg: SwingClearance | None = None, lowest: F | None = None) -> F:
     """``(T, 28)`` hinge target offsets (rad, canonical order) lifting each swing of ``qpos``.
 
-    ``floor``: ``(T,)`` the clip's floor height (m), as :func:`~simglove.sim.reference.floor_drift`.
+    ``floor``: ``(T,)`` the clip's floor height (m), as :func:`~simglove.sim.reference.floor_drift`;
+    ``lowest``: ``(T, 2)`` the feet's lowest points (m, :func:`~simglove.body.retarget.foot_lowest_z`),
+    computed when not given.
     """
     cfg = cfg or SwingClearance()
     T = qpos.shape[0]
     out = np.zeros((T, len(JOINT_NAMES)))
     if cfg.knee_deg == 0 and cfg.hip_deg == 0:
         return out
-    z = foot_lowest_z(humanoid, qpos) - floor[:, None]
+    z = (foot_lowest_z(humanoid, qpos) if lowest is None else lowest) - floor[:, None]
     n_min = max(1, int(np.ceil(cfg.min_swing_s * fps)))
     for k, s in enumerate(SIDES):
         sw = np.concatenate([[False], z[:, k] > cfg.height_m, [False]])
@@ -73,4 +90,78 @@ def swing_offsets(humanoid: Humanoid, qpos: F, fps: float, floor: F,
             bump = np.sin(np.pi * (np.arange(n) + 0.5) / n)
             out[a:b, JOINT_NAMES.index(f"{s}_knee")] += np.radians(cfg.knee_deg) * bump
             out[a:b, JOINT_NAMES.index(f"{s}_hip_flex")] += np.radians(cfg.hip_deg) * bump
+    return out
+
+
+class SwingFeedback:
+    """Swing clearance from the *simulated* swing foot, at every control tick.
+
+    While the reference swings one foot and stands on the other (outside the last
+    :attr:`SwingClearance.feedback_end` of the swing, so the landing is left to the clip) and the simulated
+    swing foot's lowest corner is within :attr:`SwingClearance.feedback_band_m` of the floor, that leg's
+    knee and hip flexion targets get ``feedback_deg · (1 - z / band)`` extra (``z`` clipped at 0).
+
+    Args:
+        humanoid: the humanoid (foot geoms, actuator order).
+        m: the physics model.
+        swing: ``(B, 2)`` bool per control bound: the reference swings the foot (feedback window).
+        full: ``(B, 2)`` bool: the reference swings the foot (whole swing): no feedback while the other
+            foot swings too (a hop's flight, where the legs push off the floor).
+        cfg: the clearance configuration.
+    """
+
+    def __init__(self, humanoid: Humanoid, m: mujoco.MjModel, swing: NDArray[np.bool_],
+                 full: NDArray[np.bool_], cfg: SwingClearance) -> None:
+        act = humanoid.actuator_of_hinge
+        self.active = (swing & ~full[:, ::-1]).tolist()
+        self.geoms = [[int(g) for g in humanoid.foot_geoms[s]] for s in SIDES]
+        self.half = [[tuple(float(x) for x in m.geom_size[g]) for g in gs] for gs in self.geoms]
+        self.idx = [(int(act[JOINT_NAMES.index(f"{s}_knee")]), int(act[JOINT_NAMES.index(f"{s}_hip_flex")]))
+                    for s in SIDES]
+        self.gain = float(np.radians(cfg.feedback_deg))
+        self.band = float(cfg.feedback_band_m)
+        self.out = np.zeros(act.shape[0])
+
+    def lowest(self, d: mujoco.MjData, k: int) -> float:
+        """Lowest corner height (m) of foot ``k``'s boxes in ``d`` (its current kinematics)."""
+        z = np.inf
+        for g, (sx, sy, sz) in zip(self.geoms[k], self.half[k], strict=True):
+            r = d.geom_xmat[g]
+            z = min(z, float(d.geom_xpos[g, 2]) - abs(float(r[6])) * sx - abs(float(r[7])) * sy
+                    - abs(float(r[8])) * sz)
+        return z
+
+    def offsets(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
+        """``(n_hinges,)`` target offsets (rad, actuator order) for the tick at bound ``s``."""
+        out = self.out
+        act = self.active[s]
+        if not (act[0] or act[1]):
+            if out.any():
+                out[:] = 0.0
+            return out
+        out[:] = 0.0
+        for k in (0, 1):
+            if act[k]:
+                z = self.lowest(d, k)
+                if z < self.band:
+                    g = self.gain * (1.0 - max(z, 0.0) / self.band)
+                    kn, hp = self.idx[k]
+                    out[kn] = g
+                    out[hp] = g
+        return out
+
+
+def swing_mask(lowest: F, fps: float, cfg: SwingClearance, end: float | None = None) -> NDArray[np.bool_]:
+    """``(T, 2)`` bool: the reference swings each foot (``lowest``: ``(T, 2)`` lowest foot points above
+    the floor, m; the swings of :func:`swing_offsets`), the last ``end`` share of each swing excluded
+    (default :attr:`SwingClearance.feedback_end`)."""
+    e = cfg.feedback_end if end is None else end
+    out = np.zeros(lowest.shape, dtype=bool)
+    n_min = max(1, int(np.ceil(cfg.min_swing_s * fps)))
+    for k in range(lowest.shape[1]):
+        sw = np.concatenate([[False], lowest[:, k] > cfg.height_m, [False]])
+        edges = np.flatnonzero(np.diff(sw.astype(np.int8)))
+        for a, b in zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True):
+            if b - a >= n_min:
+                out[a:a + int(np.ceil((b - a) * (1 - e))), k] = True
     return out

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter1d
 
 from simglove.body.builder import Humanoid
-from simglove.body.retarget import QposTrajectory
+from simglove.body.retarget import QposTrajectory, foot_lowest_z
 from simglove.errors import SimulationError, ValidationError, unknown_choice
 from simglove.metrics import CONTACT_HEIGHT_M, physical_metrics  # noqa: F401 (re-exported)
 from simglove.sim.assist import (
@@ -41,7 +41,7 @@ from simglove.sim.assist import (
     add_assist_actuators,
 )
 from simglove.sim.balance import BALANCE_DT, BalanceConfig, BalanceController, balance_reference
-from simglove.sim.condition import SwingClearance, swing_offsets
+from simglove.sim.condition import SwingClearance, SwingFeedback, swing_mask, swing_offsets
 from simglove.sim.falls import MAX_SPEED, FallDetector, check_numerics, tilt_from_xmat
 from simglove.sim.record import Recording
 from simglove.sim.reference import (
@@ -187,7 +187,10 @@ def play_physical(
         swing_clearance: lift each swing of the servo targets by extra knee and hip flexion
             (:mod:`simglove.sim.condition`; ``True``: :class:`~simglove.sim.condition.SwingClearance`'s
             defaults, or a config; ``False`` off). Not applied with ``balance``, which has its own.
-            The reference (tracking figures, assist target) is untouched.
+            The reference (tracking figures, assist target) is untouched. Its feedback part
+            (:class:`~simglove.sim.condition.SwingFeedback`, ``feedback_deg > 0``) lifts a simulated
+            swing foot that is near the floor at each control tick; ``extras["clearance_offset"]``
+            ``(T, 28)`` rad (actuator order) logs it.
         reground: follow the reference's floor drift (:func:`floor_drift`): the root height of the
             physics reference (start pose, assist target, fall threshold) is taken above the clip's own
             floor, which the simulation makes level.
@@ -252,9 +255,11 @@ def play_physical(
     floor = floor_drift(humanoid, qtgt, fps, lowest=low) if reground else np.zeros(T)
     qref[:, 2] -= floor
     qtgt[:, 2] -= floor
+    sc = None
     if swing_clearance is not False and not balance:
         sc = swing_clearance if isinstance(swing_clearance, SwingClearance) else SwingClearance()
-        qtgt[:, hq] += swing_offsets(humanoid, qtgt, fps, np.zeros(T), sc)
+        feet_z = foot_lowest_z(humanoid, qtgt)  # the clip floor is z = 0 from here
+        qtgt[:, hq] += swing_offsets(humanoid, qtgt, fps, np.zeros(T), sc, lowest=feet_z)
     qvel = reference_velocities(m, qtgt, fps)
     n_steps = int(np.rint((T - 1) / fps / dt))
     # Segments: from each frame record to the next, cut further so that no control tick is more than
@@ -301,6 +306,10 @@ def play_physical(
         mujoco.mj_subtreeVel(m, d)
         d.qvel[:2] += bref.com_vel[0, :2] - d.subtree_linvel[0, :2]
         mujoco.mj_forward(m, d)
+    elif sc is not None and sc.feedback_deg > 0:
+        at = np.clip(np.rint(fi).astype(np.int64), 0, T - 1)  # the frame of each control bound
+        ctl = SwingFeedback(humanoid, m, swing_mask(feet_z, fps, sc)[at],
+                            swing_mask(feet_z, fps, sc, end=0.0)[at], sc)
     return _simulate(humanoid, m, d, cfg, bounds, U, root_q, root_v, tilt_ref, rec_step, fps,
                      stop_on_fall, progress, floor, t_start, ctl, push)
 
@@ -309,7 +318,7 @@ def _simulate(
     humanoid: Humanoid, m: mujoco.MjModel, d: mujoco.MjData, cfg: AssistConfig, bounds: NDArray[np.int64],
     U: F, root_q: F, root_v: F, tilt_ref: F, rec_step: NDArray[np.int64], fps: float,
     stop_on_fall: bool, progress: bool, floor: F, t_start: float,
-    ctl: BalanceController | None = None,
+    ctl: BalanceController | SwingFeedback | None = None,
     push: tuple[float, float, tuple[float, float, float]] | None = None,
 ) -> Recording:
     """The stepping loop of :func:`play_physical`.
@@ -457,5 +466,5 @@ def _simulate(
         "qvel": out_v[:n], "wall_s": ex_wall[:n],
     }
     if ex_bal is not None:
-        extras["balance_offset"] = ex_bal[:n]
+        extras["balance_offset" if isinstance(ctl, BalanceController) else "clearance_offset"] = ex_bal[:n]
     return Recording(out_q[:n], fps, out_x[:n], feet, out_com[:n], "physical", extras)
