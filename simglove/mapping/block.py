@@ -29,6 +29,7 @@ from simglove.errors import MappingError
 from simglove.mapping.curves import TABLE_SIZE, MappingCurve, RescaledCurve
 from simglove.mapping.online import PhaseBlock
 from simglove.mapping.perform import (
+    _INV_BLEND,
     DESK_TAU_S,
     DROPOUT_COAST_S,
     HEADING_TAU_S,
@@ -246,7 +247,35 @@ def _curves(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], poses: F) -
         rix = np.array([np.repeat(np.arange(len(pb.runs)), [b - a for a, b, *_ in pb.runs]) for pb in pbs])
         rows = np.array(first)[:, None] + rix[tb.pair_finger]
         y = bank(np.array(offs, dtype=np.intp)[rows], np.array(prm).T[:, rows], xf[tb.pair_finger])
+    _switch_offsets(sm, pbs, y)
     poses[:, tb.pair_col] = y.T
+
+
+def _switch_offsets(sm: StreamingMapper, pbs: list[PhaseBlock], y: F) -> None:
+    """``step``'s switch offsets (:data:`~simglove.mapping.perform.SWITCH_BLEND_S`) on the curve values
+    ``y (pairs, N)``, in place: a switch can only come at the start of a run, and an offset decays over
+    the frames after it; writes each pair's switch state back."""
+    for p, pr in enumerate(sm._pairs):
+        pb, yp = pbs[pr.finger], y[p]
+        prev, y_last, delta, t_sw = pr.dir, pr.y, pr.delta, pr.t_sw
+        for a, b, up, _ in pb.runs:
+            d = "rising" if up else "falling"
+            if d != prev:
+                if prev is not None:
+                    delta = y_last - float(yp[a])
+                prev, t_sw = d, pb.t[a]
+            if delta:
+                u = (np.array(pb.t[a:b]) - t_sw) * _INV_BLEND
+                late = np.flatnonzero(u >= 1.0)
+                k = b - a if late.size == 0 else int(late[0])
+                if k:
+                    lo, hi = pr.hard
+                    seg = yp[a:a + k] + delta * (1.0 - u[:k]) * (1.0 - u[:k])
+                    yp[a:a + k] = np.minimum(np.maximum(seg, lo), hi)
+                if late.size:
+                    delta = 0.0
+            y_last = float(yp[b - 1])
+        pr.dir, pr.y, pr.delta, pr.t_sw = prev, y_last, delta, t_sw
 
 
 _TAUS = np.array([[0.15], [HEADING_TAU_S], [DESK_TAU_S]])

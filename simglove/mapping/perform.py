@@ -59,6 +59,13 @@ LIFT_DEADBAND_M = 0.006
 HEADING_TAU_S = 0.6
 #: Time constant (s) with which the desk level follows a wrist that stays up.
 DESK_TAU_S = 3.0
+#: Where the rising and the falling curve meet (a tip or pit) they disagree: the finger is flat there
+#: while the joint still moves, so neither curve knows where in that motion the joint is (20-25 deg
+#: on the knees as captured, 40-90 deg once Eq. 1 rescales them for a run or big strides). The jump
+#: is not passed on as a pop: at a switch the difference to the last output is carried as an offset
+#: that decays to zero over this long (s), quadratically (docs/mapping.md: the price in identity RMS).
+SWITCH_BLEND_S = 0.1
+_INV_BLEND = 1.0 / SWITCH_BLEND_S
 #: How long (s) a lost wrist keeps its last velocity before the root stops.
 DROPOUT_COAST_S = 0.5
 
@@ -70,6 +77,10 @@ class _Pair:
     curves: dict[str, MappingCurve]
     hard: tuple[float, float]
     live: dict[str, MappingCurve | RescaledCurve]
+    dir: str | None = None  # direction of the last frame
+    y: float = 0.0  # output of the last frame, rad
+    delta: float = 0.0  # switch offset still decaying, rad
+    t_sw: float = 0.0  # delayed-moment time of the last switch, s
 
 
 class StreamingMapper:
@@ -235,7 +246,22 @@ class StreamingMapper:
         hinges += self._tab[i]
         for pr in self._pairs:
             trk = self._trk[pr.finger]
-            hinges[pr.hinge] = self._curve(pr, trk.direction, trk.typical_range())(trk.x)
+            c = self._curve(pr, trk.direction, trk.typical_range())
+            y = c(trk.x)
+            if trk.direction != pr.dir:
+                if pr.dir is not None:
+                    pr.delta = pr.y - y
+                pr.dir, pr.t_sw = trk.direction, trk.t
+            if pr.delta:
+                u = (trk.t - pr.t_sw) * _INV_BLEND
+                if u < 1.0:
+                    y += pr.delta * (1.0 - u) * (1.0 - u)
+                    lo, hi = pr.hard
+                    y = lo if y < lo else hi if y > hi else y
+                else:
+                    pr.delta = 0.0
+            pr.y = y
+            hinges[pr.hinge] = y
         lift = self._root(t, float(wrist_pos[0]), float(wrist_pos[1]), float(wrist_pos[2]), bool(tracked))
         self.lift = lift
         q0, q1, q2, q3 = (a + w * d for a, d in zip(self._ql[i], self._dql[i], strict=True))
