@@ -1,5 +1,6 @@
 """Mapping benchmarks: the whole capture fit of a 30 s take, and the streaming mapper on it, frame by
-frame (the live path: amortised, p50, p99) and in blocks of 60 frames (how whole takes are mapped)."""
+frame (the live path: amortised, p50, p99) and in blocks: of PERFORM_BLOCK frames (how perform_take
+and edit map whole takes) and of 60 (a one-second buffer of a live glove)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ BLOCK = 60
 
 def run() -> list[dict]:
     from simglove.mapping.capture import capture
-    from simglove.mapping.perform import StreamingMapper
+    from simglove.mapping.perform import PERFORM_BLOCK, StreamingMapper
     from simglove.motion.gait import builtin_walk
     from simglove.pipeline import glove_take, prepare_base
 
@@ -34,12 +35,14 @@ def run() -> list[dict]:
         lat[k] = clock() - t0
     step_us = (clock() - t_all) / n / 1000.0
 
-    def blocks() -> None:
-        bm = StreamingMapper(mapping)
-        for a in range(0, n, BLOCK):
-            bm.step_block(t[a:a + BLOCK], flex[a:a + BLOCK], wp[a:a + BLOCK], tr[a:a + BLOCK])
+    def blocks(size: int) -> float:
+        def go() -> None:
+            bm = StreamingMapper(mapping)
+            for a in range(0, n, size):
+                bm.step_block(t[a:a + size], flex[a:a + size], wp[a:a + size], tr[a:a + size])
+        return best_of(go) / n * 1e6
 
-    block_us = best_of(blocks) / n * 1e6
+    block_us, take_us = blocks(BLOCK), blocks(PERFORM_BLOCK)
     return [
         {"name": "capture fit, 30 s take", "value": fit_s * 1000.0, "unit": "ms", "target": "<= 100"},
         {"name": "streaming mapper, per-frame step", "value": step_us, "unit": "us/frame", "target": ""},
@@ -47,8 +50,10 @@ def run() -> list[dict]:
          "unit": "us", "target": ""},
         {"name": "streaming mapper, per-frame step, p99", "value": float(np.percentile(lat, 99)) / 1000,
          "unit": "us", "target": ""},
+        {"name": f"streaming mapper, perform_take (blocks of {PERFORM_BLOCK})", "value": take_us,
+         "unit": "us/frame", "target": "<= 10"},
         {"name": f"streaming mapper, blocks of {BLOCK}", "value": block_us, "unit": "us/frame",
-         "target": "<= 10"},
+         "target": ""},
         {"name": f"streaming mapper, step / blocks of {BLOCK}", "value": step_us / block_us, "unit": "x",
          "target": ""},
     ]

@@ -12,7 +12,7 @@ frame is looked up at once in a bank of the curves' tables, with the scalar look
 
 Agreement: the state afterwards is identical; the poses are too, but for the root's yaw, whose
 cos/sin come from numpy rather than ``math`` (they may differ in the last bit). Cost on a 30 s take
-(``bench/bench_mapping.py``): about 9 µs a frame in blocks of 60, 5 µs in one block, against 44 µs
+(``bench/bench_mapping.py``): about 10 µs a frame in blocks of 60, 6.5 in blocks of 240, against 47 µs
 for ``step``; below about 5 frames a block costs more than as many steps.
 """
 
@@ -135,6 +135,18 @@ class _Tables:
         self.pair_col = np.array([7 + pr.hinge for pr in sm._pairs], dtype=np.intp)
         self.bank = _CurveBank(sm._pairs) if sm._pairs else None
         self.two_finger = self.pair_finger[self.bank.two] if self.bank is not None else self.pair_finger
+        # Each finger's pairs (rows of the curve values): a slice when they are contiguous, as in the
+        # default topology, else an index array; and their hard limits as columns.
+        self.finger_rows: list[tuple[slice | NDArray[np.intp], list[int], F, F]] = []
+        for f in range(len(sm.fingers)):
+            rows = [p for p, pr in enumerate(sm._pairs) if pr.finger == f]
+            if not rows:
+                continue
+            sel = slice(rows[0], rows[-1] + 1) if rows == list(range(rows[0], rows[-1] + 1)) \
+                else np.array(rows, dtype=np.intp)
+            lo = np.array([[sm._pairs[p].hard[0]] for p in rows])
+            hi = np.array([[sm._pairs[p].hard[1]] for p in rows])
+            self.finger_rows.append((sel, rows, lo, hi))
 
 
 #: ``yaw * tilt`` per component: ``cw q_k + sign_k sw q_(3-k)``.
@@ -247,35 +259,62 @@ def _curves(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], poses: F) -
         rix = np.array([np.repeat(np.arange(len(pb.runs)), [b - a for a, b, *_ in pb.runs]) for pb in pbs])
         rows = np.array(first)[:, None] + rix[tb.pair_finger]
         y = bank(np.array(offs, dtype=np.intp)[rows], np.array(prm).T[:, rows], xf[tb.pair_finger])
-    _switch_offsets(sm, pbs, y)
+    _switch_offsets(sm, tb, pbs, y)
     poses[:, tb.pair_col] = y.T
 
 
-def _switch_offsets(sm: StreamingMapper, pbs: list[PhaseBlock], y: F) -> None:
+def _switch_offsets(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], y: F) -> None:
     """``step``'s switch offsets (:data:`~simglove.mapping.perform.SWITCH_BLEND_S`) on the curve values
-    ``y (pairs, N)``, in place: a switch can only come at the start of a run, and an offset decays over
-    the frames after it; writes each pair's switch state back."""
-    for p, pr in enumerate(sm._pairs):
-        pb, yp = pbs[pr.finger], y[p]
-        prev, y_last, delta, t_sw = pr.dir, pr.y, pr.delta, pr.t_sw
+    ``y (pairs, N)``, in place and with ``step``'s arithmetic; writes the switch state back.
+
+    A switch can only come at the start of a run, and its window (the frames until ``1 - u`` reaches
+    0 or the next switch, with their ``1 - u``) is the finger's: found once per finger, then each of
+    its pairs takes its own offset through the windows in order (an offset starts from the pair's
+    output just before the switch, earlier windows applied)."""
+    pairs = sm._pairs
+    n = y.shape[1]
+    for _, rows, _, _ in tb.finger_rows:
+        pr0 = pairs[rows[0]]
+        pb = pbs[pr0.finger]
+        tl = pb.t
+        prev, t_sw = pr0.dir, pr0.t_sw  # the same for every pair of a finger
+        # Windows: (first frame, switch or carried in, frames' 1 - u); the last may stay open.
+        wins: list[tuple[int, bool, list[float]]] = []
+        cur: list[float] | None = [] if prev is not None else None  # None: no offset can be running
+        if cur is not None:
+            wins.append((0, False, cur))
         for a, b, up, _ in pb.runs:
             d = "rising" if up else "falling"
             if d != prev:
                 if prev is not None:
-                    delta = y_last - float(yp[a])
-                prev, t_sw = d, pb.t[a]
-            if delta:
-                u = (np.array(pb.t[a:b]) - t_sw) * _INV_BLEND
-                late = np.flatnonzero(u >= 1.0)
-                k = b - a if late.size == 0 else int(late[0])
-                if k:
-                    lo, hi = pr.hard
-                    seg = yp[a:a + k] + delta * (1.0 - u[:k]) * (1.0 - u[:k])
-                    yp[a:a + k] = np.minimum(np.maximum(seg, lo), hi)
-                if late.size:
-                    delta = 0.0
-            y_last = float(yp[b - 1])
-        pr.dir, pr.y, pr.delta, pr.t_sw = prev, y_last, delta, t_sw
+                    cur = []
+                    wins.append((a, True, cur))
+                prev, t_sw = d, tl[a]
+            if cur is not None and len(cur) == a - wins[-1][0]:  # the window is still open
+                for k in range(a, b):
+                    om = 1.0 - (tl[k] - t_sw) * _INV_BLEND
+                    if om <= 0.0:
+                        cur = None
+                        break
+                    cur.append(om)
+        still_open = cur is not None and wins and len(wins[-1][2]) == n - wins[-1][0]
+        for p in rows:
+            pr = pairs[p]
+            yp = y[p]
+            delta = pr.delta
+            yl = yp.tolist() if wins else None
+            lo, hi = pr.hard
+            for a, is_switch, oms in wins:
+                if is_switch:
+                    delta = (yl[a - 1] if a else pr.y) - yl[a]
+                if delta and oms:
+                    for k, om in enumerate(oms, a):
+                        v = yl[k] + delta * om * om
+                        yl[k] = lo if v < lo else hi if v > hi else v
+                    yp[a:a + len(oms)] = yl[a:a + len(oms)]
+            pr.dir, pr.t_sw = prev, t_sw
+            pr.delta = delta if (still_open and wins) else 0.0
+            pr.y = yl[-1] if yl is not None else float(yp[-1])
 
 
 _TAUS = np.array([[0.15], [HEADING_TAU_S], [DESK_TAU_S]])

@@ -253,9 +253,9 @@ class StreamingMapper:
                     pr.delta = pr.y - y
                 pr.dir, pr.t_sw = trk.direction, trk.t
             if pr.delta:
-                u = (trk.t - pr.t_sw) * _INV_BLEND
-                if u < 1.0:
-                    y += pr.delta * (1.0 - u) * (1.0 - u)
+                om = 1.0 - (trk.t - pr.t_sw) * _INV_BLEND
+                if om > 0.0:
+                    y += pr.delta * om * om
                     lo, hi = pr.hard
                     y = lo if y < lo else hi if y > hi else y
                 else:
@@ -312,8 +312,9 @@ class Performance:
     lift: F
 
 
-#: Frames per :meth:`StreamingMapper.step_block` call in :func:`perform_take` (1 s at 60 Hz).
-PERFORM_BLOCK = 60
+#: Frames per :meth:`StreamingMapper.step_block` call in :func:`perform_take` (4 s at 60 Hz; larger
+#: blocks share the per-call cost over more frames: ~10 µs a frame in blocks of 60, 6.5 in 240).
+PERFORM_BLOCK = 240
 
 
 def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = None,
