@@ -99,3 +99,11 @@ def test_resources_resolve_and_list() -> None:
         model_path("foot")
     with pytest.raises(ScenarioError, match="walk"):
         scenario_path("nope")
+
+
+def test_a_bundled_name_wins_over_a_same_named_local_file(tmp_path, monkeypatch) -> None:
+    (tmp_path / "run").write_text("#!/bin/sh\nexec something\n")  # e.g. bench/run, a script
+    monkeypatch.chdir(tmp_path)
+    assert load_scenario("run").name == "run"
+    (tmp_path / "mine").write_text(scenario_path("walk").read_text())
+    assert load_scenario("mine").gait == load_scenario("walk").gait  # not bundled: the file

@@ -304,7 +304,8 @@ def scenario_from_dict(data: dict[str, Any], *, default_name: str = "custom") ->
 
 
 def load_scenario(spec: str | os.PathLike[str]) -> Scenario:
-    """A bundled scenario by name (``"walk"``) or a TOML file path (``"my.toml"``).
+    """A bundled scenario by name (``"walk"``) or a TOML file path (``"my.toml"``; a bare name is a file
+    only when no bundled scenario has it).
 
     Raises:
         ScenarioError: unknown name (the message lists the bundled ones), unreadable file, bad
@@ -312,7 +313,9 @@ def load_scenario(spec: str | os.PathLike[str]) -> Scenario:
     """
     s = os.fspath(spec)
     p = Path(s)
-    if s.endswith(".toml") or os.sep in s or p.is_file():
+    bundled = not s.endswith(".toml") and os.sep not in s and s in scenario_names()
+    # A bundled name wins over a same-named file in the working directory (``bench/run`` is a script).
+    if not bundled and (s.endswith(".toml") or os.sep in s or p.is_file()):
         if not p.is_file():
             if os.sep not in s and s.endswith(".toml") and s[:-5] in scenario_names():
                 p = scenario_path(s)
