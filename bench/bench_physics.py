@@ -124,6 +124,32 @@ def suite(assist: str = "auto", mocap: str | None = None) -> list[tuple[str, dic
     return out
 
 
+EDITED = ("walk", "zigzag", "hop", "run", "big-strides")
+
+
+def edited_suite(assist: str = "auto", seconds: float = 20.0) -> list[tuple[str, dict, dict]]:
+    """Issue 6's edited motions: the virtual hand mimics the built-in walk (capture), then performs each
+    scenario of :data:`EDITED` (reproduction, foot-locked root); each plays kinematically and
+    physically for ``seconds``. Returns ``(label, kinematic metrics, physical metrics)``."""
+    from simglove.metrics import motion_metrics, physical_metrics
+    from simglove.motion.gait import builtin_walk
+    from simglove.pipeline import CAPTURE_SECONDS, capture_stage, edit, glove_take, prepare_base
+    from simglove.sim.kinematic import play_kinematic
+    from simglove.sim.physical import play_physical
+
+    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
+    cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
+    h = base.humanoid
+    out = []
+    for name in EDITED:
+        e = edit(base, cap.mapping, glove_take(f"virtual:{name}", duration_s=seconds + 1.0),
+                 seconds=seconds + 0.5)
+        mk = motion_metrics(play_kinematic(h, e.trajectory), h)
+        mp = physical_metrics(play_physical(h, e.trajectory, assist=assist), e.trajectory, h)
+        out.append((f"edited {name}", mk, mp))
+    return out
+
+
 def suite_table(rows: list[tuple[str, dict, dict]]) -> str:
     """Markdown table of :func:`suite`: a kinematic and a physical line per motion."""
     from simglove.sim.compare import _fmt
@@ -143,6 +169,8 @@ if __name__ == "__main__":
     if "--suite" in sys.argv:
         mocap = next((a.split("=", 1)[1] for a in sys.argv if a.startswith("--mocap=")), None)
         print(suite_table(suite(mocap=mocap)))
+    elif "--edited" in sys.argv:
+        print(suite_table(edited_suite()))
     else:
         for row in run():
             print(f"{row['name']:<62} {row['value']:8.2f} {row['unit']:<3} (target {row['target']})")
