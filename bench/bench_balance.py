@@ -49,8 +49,8 @@ def run() -> list[dict]:
 def motions(duration: float = DURATION_S):
     """``(label, humanoid, trajectory)`` of the acceptance motions."""
     from simglove.motion.bvh import read_bvh
+    from simglove.motion.probes import load_any
     from simglove.pipeline import capture_stage, edit, glove_take, loop_trajectory, prepare_base
-    from simglove.sim.compare import load_any
 
     out = []
     base = prepare_base(builtin_walk(duration=duration))
@@ -89,7 +89,7 @@ def seed_motion(kind: str, seed: int, duration: float = DURATION_S):
     """One robustness motion: the built-in walk with cadence and stride each scaled by a random factor
     in [0.7, 1.3] (speed = stride·cadence), walked straight (``walk``), on a 3 m circle (``turn``) or
     on the zigzag probe's path (``zigzag``, turns alternating every 1.5 s)."""
-    from simglove.sim.compare import bend_path
+    from simglove.motion.probes import bend_path
 
     rng = np.random.default_rng(seed)
     cad_f, stride_f = rng.uniform(0.7, 1.3, size=2)

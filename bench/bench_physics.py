@@ -109,7 +109,8 @@ def suite(assist: str = "auto", mocap: str | None = None) -> list[tuple[str, dic
     and physically; returns ``(label, kinematic metrics, physical metrics)`` per motion."""
     from pathlib import Path
 
-    from simglove.sim.compare import compare, load_any
+    from simglove.motion.probes import load_any
+    from simglove.sim.compare import compare
 
     specs = list(SUITE)
     if mocap:

@@ -14,7 +14,8 @@ from typing import Any
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from simglove import playback
-    from simglove.sim.compare import compare, load_any, render_side_by_side, write_report
+    from simglove.motion.probes import load_any
+    from simglove.sim.compare import compare, render_side_by_side, write_report
 
     motion = load_any(args.motion, length_unit=args.unit, seconds=args.seconds)
     t0 = time.perf_counter()

@@ -10,14 +10,8 @@ import pytest
 
 from simglove.cli import main
 from simglove.errors import ValidationError
-from simglove.sim.compare import (
-    compare,
-    load_any,
-    metrics_table,
-    probe_motion,
-    render_side_by_side,
-    write_report,
-)
+from simglove.motion.probes import load_any, probe_motion
+from simglove.sim.compare import compare, metrics_table, render_side_by_side, write_report
 
 
 @pytest.fixture(scope="module")
