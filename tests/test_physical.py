@@ -236,3 +236,27 @@ def test_swing_feedback_lifts_a_swing_foot_the_simulation_drags() -> None:
     without = physical_metrics(plain, ref, h)
     assert not with_fb["fell"] and not without["fell"]
     assert with_fb["foot_skate_touch_mm_per_frame"] < 0.85 * without["foot_skate_touch_mm_per_frame"]
+
+
+def test_playback_gains_keep_the_edited_hop_up() -> None:
+    """The glove-edited hop (issue 6) crouches lower every cycle on the foundation's gains table (knee
+    160 N·m) until it pitches over (~5 s on this 10 s take, 9.5 s on the 20 s one); the playback's
+    stronger knees, hip flexors and ankles (sim/gains.py PLAYBACK_GAINS, within an adult's joint
+    strength) push it back up every cycle: it stands, using more knee torque than the table allows."""
+    from simglove.canonical import JOINT_NAMES
+    from simglove.motion.gait import builtin_walk
+    from simglove.pipeline import CAPTURE_SECONDS, capture_stage, edit, glove_take, prepare_base
+    from simglove.sim.gains import GAINS, PLAYBACK_GAINS
+
+    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
+    cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
+    ref = edit(base, cap.mapping, glove_take("virtual:hop", duration_s=11.0), seconds=10.5).trajectory
+    h = base.humanoid
+    table = physical_metrics(play_physical(h, ref, assist="auto", gains={}), ref, h)
+    assert table["fell"]
+    rec = play_physical(h, ref, assist="auto")
+    m = physical_metrics(rec, ref, h)
+    assert not m["fell"] and rec.n_frames == ref.n_frames
+    knees = rec.extras["actuator_force"][:, [h.actuator_of_hinge[JOINT_NAMES.index(f"{s}_knee")]
+                                             for s in ("left", "right")]]
+    assert GAINS["knee"].torque_limit < np.abs(knees).max() <= PLAYBACK_GAINS["knee"].torque_limit + 1e-6

@@ -62,6 +62,21 @@ BALANCE_GAINS: dict[str, Gains] = {
 }
 
 
+#: Gains of the physics model in physical playback without the balance layer (``play_physical``'s
+#: default ``gains``; :func:`simglove.sim.physical.physics_model`): the table above with stiffer knees,
+#: hip flexion and ankles, for the push-offs of hops and jumps. Torque limits stay within the range of an
+#: adult's joint strength (70 kg): knee 300 N·m (4.3 N·m/kg: the top of knee-extensor strength, which
+#: landings and jumps reach), hip flexion 300 N·m (unchanged), ankle 200 N·m (plantarflexors 150-250).
+#: Measured (``docs/physics.md``, "Edited motions and the swing clearance"): with the table above the
+#: glove-edited hop fell at 9.2-10.1 s in six start offsets; with these it stands 20 s in all six, and
+#: every motion that stood still stands. The knee's limit is what matters: at 250 N·m the hop still fell.
+PLAYBACK_GAINS: dict[str, Gains] = {
+    "hip_flex": Gains(kp=400.0, torque_limit=300.0),
+    "knee": Gains(kp=300.0, torque_limit=300.0),
+    "ankle": Gains(kp=250.0, torque_limit=200.0),
+}
+
+
 def gains_for(group: str) -> Gains:
     """The :class:`Gains` of ``group``; the error lists the groups."""
     try:

@@ -43,6 +43,7 @@ from simglove.sim.assist import (
 from simglove.sim.balance import BALANCE_DT, BalanceConfig, BalanceController, balance_reference
 from simglove.sim.condition import SwingClearance, SwingFeedback, swing_mask, swing_offsets
 from simglove.sim.falls import MAX_SPEED, FallDetector, check_numerics, tilt_from_xmat
+from simglove.sim.gains import Gains
 from simglove.sim.record import Recording
 from simglove.sim.reference import (
     CONTACT_TOUCH_M,
@@ -90,31 +91,39 @@ def assist_target(qref: F, qvel: F, fps: float, smooth_s: float) -> tuple[F, F]:
     return root, vel
 
 
-def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False) -> mujoco.MjModel:
+def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False,
+                  gains: dict[str, Gains] | None = None) -> mujoco.MjModel:
     """A fresh model of ``humanoid`` for physical playback (compiled once per humanoid and assist
     limits, then copied).
 
     * Each hinge's position actuator becomes the same PD servo on an *integrated* target: a ``general``
       actuator with ``dyntype="integrator"`` whose activation is the target angle and whose control is
-      the target's rate, so MuJoCo itself ramps the target linearly between control updates (same kp,
-      kv and ``forcerange`` as the humanoid's table, :mod:`simglove.sim.gains`). The playback loop then
-      steps several physics steps per Python call.
+      the target's rate, so MuJoCo itself ramps the target linearly between control updates. kp and
+      ``forcerange`` are the humanoid's table (:mod:`simglove.sim.gains`) with the groups of ``gains``
+      replaced (default: :data:`~simglove.sim.gains.PLAYBACK_GAINS`, or
+      :data:`~simglove.sim.gains.BALANCE_GAINS` with ``balance``; ``{}``: the table itself); kv keeps
+      the table's damping ratio. The playback loop then steps several physics steps per Python call.
     * The six root assist actuators are appended (saturating at ``cfg``'s limits).
     * Contacts are stiffened to :data:`CONTACT_SOLREF` (the default 20 ms time constant lets a heel
       strike sink a centimetre or more).
     """
     mass = humanoid.total_mass
     limits = (cfg.max_force_frac * mass * GRAVITY, cfg.max_torque_per_kg * mass)
-    key = (*limits, 1.0) if balance else limits
-    return _cached(humanoid, key, lambda: _build_physics_model(humanoid, *limits, balance=balance))
+    if gains is None:
+        from simglove.sim.gains import BALANCE_GAINS, PLAYBACK_GAINS
+
+        gains = BALANCE_GAINS if balance else PLAYBACK_GAINS
+    key = (*limits, *(x for g in sorted(gains) for x in (g, gains[g].kp, gains[g].torque_limit))) \
+        if gains else limits
+    return _cached(humanoid, key, lambda: _build_physics_model(humanoid, *limits, gains=gains))
 
 
 def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: float,
-                         balance: bool = False) -> mujoco.MjModel:
+                         gains: dict[str, Gains] | None = None) -> mujoco.MjModel:
     import xml.etree.ElementTree as ET
 
     from simglove.canonical import joint
-    from simglove.sim.gains import BALANCE_GAINS, GAINS
+    from simglove.sim.gains import GAINS
 
     base = humanoid.model
     root = ET.fromstring(humanoid.xml)
@@ -126,8 +135,8 @@ def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: f
         kp, kv = float(a.gainprm[0]), float(-a.biasprm[2])
         lo, hi = (float(x) for x in a.forcerange)
         group = joint(el.get("joint")).group
-        if balance and group in BALANCE_GAINS:  # the balance layer's stiffer legs and trunk
-            old, new = GAINS[group], BALANCE_GAINS[group]
+        if gains and group in gains:  # e.g. the balance layer's stiffer legs and trunk
+            old, new = GAINS[group], gains[group]
             kv *= np.sqrt(new.kp / old.kp)  # same damping ratio
             kp *= new.kp / old.kp
             lo, hi = lo * new.torque_limit / old.torque_limit, hi * new.torque_limit / old.torque_limit
@@ -160,6 +169,7 @@ def play_physical(
     balance: bool | BalanceConfig = False,
     push: tuple[float, float, tuple[float, float, float]] | None = None,
     swing_clearance: bool | SwingClearance = True,
+    gains: dict[str, Gains] | None = None,
 ) -> Recording:
     """Play ``reference`` on the simulated humanoid; returns a ``"physical"`` :class:`Recording`.
 
@@ -191,6 +201,9 @@ def play_physical(
             (:class:`~simglove.sim.condition.SwingFeedback`, ``feedback_deg > 0``) lifts a simulated
             swing foot that is near the floor at each control tick; ``extras["clearance_offset"]``
             ``(T, 28)`` rad (actuator order) logs it.
+        gains: per joint group, kp and torque limit replacing the humanoid's table in the physics model
+            (:func:`physics_model`; default :data:`~simglove.sim.gains.PLAYBACK_GAINS`, or
+            :data:`~simglove.sim.gains.BALANCE_GAINS` with ``balance``; ``{}`` plays the table).
         reground: follow the reference's floor drift (:func:`floor_drift`): the root height of the
             physics reference (start pose, assist target, fall threshold) is taken above the clip's own
             floor, which the simulation makes level.
@@ -214,7 +227,7 @@ def play_physical(
         raise ValidationError(unknown_choice("feedforward", feedforward, FEEDFORWARD_MODES))
     base = assist_config or AssistConfig()
     cfg = replace(base, mode=assist, parts=tuple(assist_parts))
-    m = physics_model(humanoid, cfg, balance=bool(balance))
+    m = physics_model(humanoid, cfg, balance=bool(balance), gains=gains)
     d = mujoco.MjData(m)
     fps = float(reference.fps)
     dt = float(m.opt.timestep)

@@ -308,11 +308,11 @@ def _feet_from(gpos: F, gmat: F, sizes: F) -> F:
     return pts.reshape(T, 2, 16, 3)
 
 
-_MODEL_CACHE: weakref.WeakKeyDictionary[Humanoid, dict[tuple[float, float], mujoco.MjModel]] = (
+_MODEL_CACHE: weakref.WeakKeyDictionary[Humanoid, dict[tuple[object, ...], mujoco.MjModel]] = (
     weakref.WeakKeyDictionary())
 
 
-def _cached(humanoid: Humanoid, key: tuple[float, float], build: Callable[[], mujoco.MjModel],
+def _cached(humanoid: Humanoid, key: tuple[object, ...], build: Callable[[], mujoco.MjModel],
             ) -> mujoco.MjModel:
     """A copy of the model ``build()`` makes for ``humanoid`` and ``key``, compiled once."""
     per = _MODEL_CACHE.setdefault(humanoid, {})
