@@ -5,7 +5,8 @@ playback with the balance layer, and its cost against a bare ``mj_step`` loop ov
 as ``bench/bench_physics.py`` measures it); ``--figures`` the motion table (fell / fall time, skate,
 hip and knee tracking RMS against the mapped targets, lean ratio, assist RMS, RTF); ``--seeds N`` the
 seed-robustness fall rate (walk, zigzag, turn, cadence and stride varied ±30 %); ``--push`` the 200 N,
-0.2 s pelvis push mid-walk.
+0.2 s pelvis push mid-walk. ``--grid``: the figures of the five-motion grid only (:data:`GRID`);
+``--mode wrench`` / ``--set k=v,...`` pick the controller and its :class:`BalanceConfig` fields.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import simglove  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 from simglove.body import retarget_motion
 from simglove.motion.gait import builtin_walk
 from simglove.sim.assist import AssistConfig
+from simglove.sim.balance import BalanceConfig
 from simglove.sim.physical import physics_model, play_physical
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -29,10 +31,10 @@ DURATION_S = 20.0
 MOCAP = Path("/work/shared/mocap")
 
 
-def run() -> list[dict]:
+def run(balance: bool | BalanceConfig = True) -> list[dict]:
     h, ref = retarget_motion(builtin_walk(duration=DURATION_S))
     t0 = time.perf_counter()
-    rec = play_physical(h, ref, assist="off", balance=True, stop_on_fall=False)
+    rec = play_physical(h, ref, assist="off", balance=balance, stop_on_fall=False)
     wall = time.perf_counter() - t0
     sim_s = (rec.n_frames - 1) / rec.fps
     bare = min(bare_loop_s(physics_model(h, AssistConfig(mode="off"), balance=True), rec,
@@ -69,11 +71,19 @@ def motions(duration: float = DURATION_S):
     return out
 
 
-def figures(duration: float = DURATION_S, balance: bool = True, assist: str = "off") -> list[dict]:
+GRID = ("built-in walk", "edited walk (virtual hand)", "edited zigzag (virtual hand)", "CMU 07_01 looped",
+        "CMU 08_10 looped")
+
+
+def figures(duration: float = DURATION_S, balance: bool | BalanceConfig = True, assist: str = "off",
+            only: tuple[str, ...] | None = None) -> list[dict]:
+    """The motion table; ``only``: these labels (e.g. :data:`GRID`, ``--grid``)."""
     from simglove.metrics import physical_metrics
 
     rows = []
     for label, h, ref in motions(duration):
+        if only is not None and label not in only:
+            continue
         rec = play_physical(h, ref, assist=assist, balance=balance)
         m = physical_metrics(rec, ref, h)
         rows.append({"motion": label, "length_s": (ref.n_frames - 1) / ref.fps, "fell": m["fell"],
@@ -129,17 +139,31 @@ def push(balance: bool = True, force: float = 200.0, at: float = 2.0) -> dict:
     return {"push_at_s": at, "fell": ft is not None, "fall_s": ft}
 
 
+def balance_config(argv: list[str]) -> BalanceConfig:
+    """``--mode simbicon|wrench`` and ``--set k=v,k=v`` (BalanceConfig fields) from the command line."""
+    kw: dict = {}
+    if "--mode" in argv:
+        kw["mode"] = argv[argv.index("--mode") + 1]
+    if "--set" in argv:
+        for item in argv[argv.index("--set") + 1].split(","):
+            k, v = item.split("=")
+            kw[k] = v.lower() == "true" if v.lower() in ("true", "false") else float(v)
+    return BalanceConfig(**kw)
+
+
 def main(argv: list[str]) -> None:
-    if "--figures" in argv:
+    if "--figures" in argv or "--grid" in argv:
         assist = argv[argv.index("--assist") + 1] if "--assist" in argv else "off"
-        for r in figures(balance="--no-balance" not in argv, assist=assist):
+        bal = False if "--no-balance" in argv else balance_config(argv)
+        only = GRID if "--grid" in argv else None
+        for r in figures(balance=bal, assist=assist, only=only):
             print(" | ".join(f"{v:.2f}" if isinstance(v, float) else str(v) for v in r.values()))
     elif "--seeds" in argv:
         print(seeds(int(argv[argv.index("--seeds") + 1])))
     elif "--push" in argv:
         print(push())
     else:
-        for r in run():
+        for r in run(balance_config(argv)):
             print(f"{r['name']}: {r['value']:.2f} {r['unit']} (target {r['target']})")
 
 

@@ -89,3 +89,111 @@ def test_200n_push_mid_walk_is_survived(walk, force):
     h, ref = walk
     rec = play_physical(h, ref, assist="off", balance=True, push=(1.0, 0.2, force))
     assert _fall_time(rec) is None
+
+
+# --- mode="wrench" (contact-consistent balance, simglove.sim.wrench) ---------------------------------
+
+
+def _standing(h):
+    """A data at the walk's first pose, lowered onto the floor, with its foot corners and distributor."""
+    import mujoco
+
+    from simglove.canonical import SIDES
+    from simglove.sim.wrench import WrenchDistributor
+
+    m = h.new_model()
+    d = mujoco.MjData(m)
+    leg = np.array([[m.joint(f"{sd}_{k}").id for k in ("hip_flex", "hip_add", "hip_rot", "knee", "ankle_flex",
+                                                       "ankle_inv", "toe")] for sd in SIDES])
+    wd = WrenchDistributor(m, h.foot_geoms, SIDES, leg)
+    return m, d, wd, leg
+
+
+def test_wrench_distribution_reproduces_a_feasible_wrench_and_respects_friction(walk):
+    import mujoco
+
+    from simglove.sim.wrench import distribute_wrench
+
+    h, ref = walk
+    m, d, wd, _ = _standing(h)
+    d.qpos[:] = ref.qpos[0]
+    mujoco.mj_forward(m, d)
+    pts = wd.corners(d)
+    pts[:, 2] = 0.0  # both feet flat on the floor
+    com = d.subtree_com[0].copy()
+    com[:2] = pts[:, :2].mean(axis=0)  # COM above the support
+    want = np.array([30.0, -20.0, 700.0, 8.0, -10.0, 2.0])
+    for exact in (False, True):
+        f, got = distribute_wrench(pts, com, want[:3], want[3:], 0.8, exact=exact)
+        assert np.allclose(got, want, atol=0.02 * 700.0)
+        # The forces are the ones reported and lie inside the friction pyramid.
+        r = pts - com
+        assert np.allclose(np.concatenate([f.sum(axis=0), np.cross(r, f).sum(axis=0)]), got)
+        assert np.all(f[:, 2] >= -1e-9)
+        assert np.all(np.abs(f[:, :2]) <= 0.8 * f[:, 2:3] + 1e-6)
+    # An infeasible pull (more than μ·N sideways, or pulling the floor) is cut to the cone.
+    f, got = distribute_wrench(pts, com, np.array([900.0, 0.0, 700.0]), np.zeros(3), 0.8)
+    assert np.all(np.abs(f[:, :2]) <= 0.8 * f[:, 2:3] + 1e-6) and got[0] < 0.8 * got[2] + 1e-6
+    f, got = distribute_wrench(pts, com, np.array([0.0, 0.0, -100.0]), np.zeros(3), 0.8)
+    assert np.allclose(f, 0.0)
+
+
+def test_wrench_leg_torques_match_mj_jac_and_gravity(walk):
+    import mujoco
+
+    from simglove.sim.wrench import contact_jacobian_torques
+
+    h, ref = walk
+    m, d, wd, leg = _standing(h)
+    d.qpos[:] = ref.qpos[7]
+    mujoco.mj_forward(m, d)
+    pts = wd.corners(d)
+    f = np.random.default_rng(3).normal(size=pts.shape) * 50.0
+    dof = m.jnt_dofadr[leg.reshape(-1)]
+    gen = contact_jacobian_torques(m, d, pts, wd.cbody, f)
+    assert np.allclose(wd.leg_torques(d, pts, np.arange(pts.shape[0]), f), -gen[dof], atol=1e-9)
+    # The closed-form gravity torque is MuJoCo's static bias force on the leg hinges.
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(m, d)
+    assert np.allclose(wd.gravity_torques(d), d.qfrc_bias[dof], atol=1e-9)
+
+
+def test_wrench_mode_outlasts_plain_servos_and_reproduces_its_wrench_when_standing(walk):
+    from simglove.errors import ValidationError
+
+    h, ref = walk
+    plain = _fall_time(play_physical(h, ref, assist="off", swing_clearance=False))
+    rec = play_physical(h, ref, assist="off", balance=BalanceConfig(mode="wrench"))
+    bal = _fall_time(rec)
+    assert plain is not None and plain < 1.0
+    assert bal is None or bal > 2.0 * plain  # measured: no fall in the 3 s clip (20 s walk: no fall)
+    assert np.all(np.isfinite(rec.extras["balance_offset"]))
+    with pytest.raises(ValidationError):
+        play_physical(h, ref, assist="off", balance=BalanceConfig(mode="nope"), seconds=0.1)
+
+
+def test_wrench_controller_tick_on_the_start_pose(walk):
+    """At the first tick (both feet down, the start pose) the distributed contact forces reproduce the
+    desired vertical force and the pelvis torque, inside the friction cone."""
+    import mujoco
+
+    from simglove.sim.assist import AssistConfig
+    from simglove.sim.balance import BalanceController
+    from simglove.sim.physical import physics_model
+
+    h, ref = walk
+    m = physics_model(h, AssistConfig(mode="off"), balance=True)
+    d = mujoco.MjData(m)
+    q = np.asarray(ref.qpos)
+    d.qpos[:] = q[0]
+    mujoco.mj_kinematics(m, d)
+    ctl = BalanceController(h, m, balance_reference(h, q, ref.fps, np.zeros(1)), BalanceConfig(mode="wrench"))
+    d.qpos[2] -= ctl.wd.corners(d)[:, 2].min()
+    mujoco.mj_forward(m, d)
+    off = ctl.offsets(d, 0, 0.008)
+    assert off.shape == (len(h.hinge_qpos),) and np.all(np.abs(off) <= ctl.max_off + 1e-12)
+    want, got, f = ctl.last_wrench_des, ctl.last_wrench, ctl.last_force
+    assert f.shape[0] >= 4
+    assert abs(got[2] - want[2]) < 0.05 * want[2]
+    assert np.linalg.norm(got[3:] - want[3:]) < 0.2 * max(np.linalg.norm(want[3:]), 20.0)
+    assert np.all(np.abs(f[:, :2]) <= ctl.cfg.mu * f[:, 2:3] + 1e-6)

@@ -22,6 +22,10 @@ At every control tick (:data:`BALANCE_DT`) it adds offsets to the servo targets;
   ankle, foot as the base): a horizontal PD force toward the reference's COM course and velocity.
 * Gravity compensation is the playback's own feed-forward (``docs/physics.md``).
 
+``BalanceConfig(mode="wrench")`` replaces the trunk torque and the virtual force by a desired centroidal
+wrench distributed over the simulated contact points inside friction pyramids
+(:mod:`simglove.sim.wrench`); the swing-hip placement is kept.
+
 Everything is in world / geometry terms (joint axes from ``xaxis``), so no sign convention of the joint
 table is needed. The hip torque offsets are converted to target offsets by ``/kp`` (the servos are PD on
 the target) and clamped to the servo's ``forcerange``.
@@ -54,6 +58,8 @@ COM_SMOOTH_S = 0.25
 #: swings.
 STANCE_SPEED_MIN = 0.25
 STANCE_SPEED_MAX = 0.6
+#: Controllers of :class:`BalanceConfig` ``mode``.
+BALANCE_MODES = ("simbicon", "wrench")
 
 
 @dataclass(frozen=True)
@@ -73,6 +79,21 @@ class BalanceConfig:
         swing_knee_deg, swing_hip_deg: extra knee / hip flexion through swing (clearance; without it
             the clip's skimming swing feet catch the floor).
         clamp: offsets are clamped to this fraction of the servo's torque range / kp.
+        mode: ``simbicon`` (trunk torque through the stance hips, virtual COM force by Jacobian
+            transpose) or ``wrench`` (a desired centroidal wrench distributed over the simulated
+            contact points inside friction pyramids, :mod:`simglove.sim.wrench`); both keep the
+            swing-hip placement.
+        w_kp, w_kd: ``wrench``: horizontal COM acceleration PD toward the reference course, 1/s² and
+            1/s; w_amax: its saturation, m/s²; w_relative: the COM offset is taken relative to the
+            stance feet (as ``simbicon``'s virtual force) instead of absolute.
+        w_z_kp, w_z_kd: ``wrench``: vertical COM acceleration PD toward the course's height.
+        mu, contact_band: ``wrench``: friction pyramid coefficient; foot corners within this height
+            (m) of the floor may push.
+        w_reg, torque_weight: ``wrench``: NNLS regulariser (load spread) and weight of the torque rows
+            (the pelvis torque has priority over the COM force: 1-3 measured worse).
+        w_yaw_scale: ``wrench``: share of the pelvis torque's yaw part (0.3 measured worse than 0).
+        trunk_hips: ``wrench``: share of ``simbicon``'s pelvis torque through the stance hips added on
+            top of the distributed wrench (0: none).
     """
 
     trunk_kp: float = 1000.0
@@ -89,6 +110,19 @@ class BalanceConfig:
     swing_knee_deg: float = 20.0
     swing_hip_deg: float = 10.0
     clamp: float = 1.0
+    mode: str = "simbicon"
+    w_kp: float = 0.0
+    w_kd: float = 2.0
+    w_amax: float = 3.0
+    w_z_kp: float = 100.0
+    w_z_kd: float = 20.0
+    w_relative: bool = False
+    mu: float = 0.8
+    contact_band: float = 0.01
+    w_reg: float = 0.05
+    torque_weight: float = 10.0
+    w_yaw_scale: float = 0.0
+    trunk_hips: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -173,7 +207,7 @@ class BalanceController:
     order, rad) for the current state."""
 
     def __init__(self, humanoid: Humanoid, m: mujoco.MjModel, ref: BalanceReference,
-                 cfg: BalanceConfig | None = None) -> None:
+                 cfg: BalanceConfig | None = None, tau_ff: F | None = None) -> None:
         self.cfg = cfg or BalanceConfig()
         self.ref = ref
         s = float(np.sum(m.body_mass)) / 70.0
@@ -210,8 +244,38 @@ class BalanceController:
         self.stance = ref.stance.tolist()
         self.foot_z0 = tuple(float(z) for z in ref.foot_z0)
         self._el, self._tw, self._ew, self._wv = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(12)
+        if c.mode not in BALANCE_MODES:
+            from simglove.errors import ValidationError, unknown_choice
+
+            raise ValidationError(unknown_choice("balance mode", c.mode, BALANCE_MODES))
+        self.wrench = c.mode == "wrench"
+        if self.wrench:
+            from simglove.sim.wrench import WrenchDistributor
+
+            self.mass = float(np.sum(m.body_mass))
+            self.wleg_j = np.array([[m.joint(f"{sd}_{k}").id for k in
+                                     ("hip_flex", "hip_add", "hip_rot", "knee", "ankle_flex", "ankle_inv",
+                                      "toe")] for sd in SIDES])  # (2, 7)
+            self.wleg_a = np.vectorize(act_of_joint.get)(self.wleg_j).reshape(-1)
+            self.wd = WrenchDistributor(m, humanoid.foot_geoms, SIDES, self.wleg_j)
+            self.inv_kp_wleg = 1.0 / self.kp[self.wleg_a]
+            # The playback's feed-forward (B, nh) in actuator order, N·m, which the contact torques
+            # replace on the legs; None: there is none (feedforward="off").
+            self.tau_ff = None if tau_ff is None else np.asarray(tau_ff)[:, self.wleg_a]
+            self.vz = 0.0
+            self.prev_z: float | None = None
+            self.last_force = np.zeros((0, 3))
+            self.last_points = np.zeros((0, 3))
+            self.last_wrench = np.zeros(6)
+            self.last_wrench_des = np.zeros(6)
 
     def offsets(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
+        """Target offsets (actuator order, rad) at segment ``s`` (``mode`` picks the controller)."""
+        if self.wrench:
+            return self._offsets_wrench(d, s, tick_s)
+        return self._offsets_simbicon(d, s, tick_s)
+
+    def _offsets_simbicon(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
         """Target offsets (actuator order, rad) at segment ``s``; ``d`` holds a state after
         ``mj_step1`` or a step (positions, ``xaxis``, ``xanchor``, ``subtree_com`` current).
 
@@ -294,6 +358,101 @@ class BalanceController:
             off[la[b]] += u * (a0[0] * rx + a0[1] * ry + a0[2] * rz) + u * self.swing_hip
             off[la[b + 1]] += u * (a1[0] * rx + a1[1] * ry + a1[2] * rz)
             # Clearance: a swing foot that skims the floor in the clip catches it in physics.
+            off[la[b + 3]] += u * self.swing_knee
+        np.clip(off, -self.max_off, self.max_off, out=off)
+        return off
+
+    def _offsets_wrench(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
+        """``mode="wrench"``: the desired centroidal wrench distributed over the simulated contact points
+        (:mod:`simglove.sim.wrench`), as leg torques replacing the feed-forward, plus the swing-hip
+        placement of ``simbicon``."""
+        from simglove.sim.wrench import GRAVITY, distribute_wrench
+
+        r, c, off = self.ref, self.cfg, self.off
+        com = d.subtree_com[0]
+        cx, cy, cz = float(com[0]), float(com[1]), float(com[2])
+        if self.prev_com is None:
+            self.vx, self.vy = float(r.com_vel[s, 0]), float(r.com_vel[s, 1])
+            self.vz = float(r.com_vel[s, 2])
+        elif tick_s > 0:
+            a = min(1.0, tick_s / 0.02)
+            self.vx += a * ((cx - self.prev_com[0]) / tick_s - self.vx)
+            self.vy += a * ((cy - self.prev_com[1]) / tick_s - self.vy)
+            self.vz += a * ((cz - float(self.prev_z)) / tick_s - self.vz)
+        self.prev_com = (cx, cy)
+        self.prev_z = cz
+        st0, st1 = self.stance[s]
+        xp = d.xpos
+        f0, f1 = xp[self.foot_b[0]], xp[self.foot_b[1]]
+        z0, z1 = self.foot_z0
+        sa0 = min(1.0, max(0.0, (z0 + 2.0 * STANCE_BAND_M - float(f0[2])) / STANCE_BAND_M))
+        sa1 = min(1.0, max(0.0, (z1 + 2.0 * STANCE_BAND_M - float(f1[2])) / STANCE_BAND_M))
+        sw0, sw1 = (sa0, sa1) if sa0 + sa1 > 0 else (st0, st1)
+        off[:] = 0.0
+        # Pelvis orientation PD (world torque), as simbicon.
+        q = d.qpos[3:7]
+        mujoco.mju_subQuat(self._el, r.quat[s], q)
+        tl = self.trunk_kp * self._el - self.trunk_kd * d.qvel[3:6]
+        mujoco.mju_rotVecQuat(self._tw, tl, q)
+        mujoco.mju_rotVecQuat(self._ew, self._el, q)
+        tw = self._tw
+        tw[2] *= c.w_yaw_scale
+        nt = math.sqrt(float(tw @ tw))
+        if nt > self.trunk_max:
+            tw *= self.trunk_max / nt
+        rc, rf = r.com[s], r.foot[s]
+        dvx, dvy = self.vx - float(r.com_vel[s, 0]), self.vy - float(r.com_vel[s, 1])
+        tot = sw0 + sw1
+        if c.w_relative and tot > 0:
+            w0, w1 = sw0 / tot, sw1 / tot
+            dx = cx - (w0 * f0[0] + w1 * f1[0]) - (rc[0] - (w0 * rf[0, 0] + w1 * rf[1, 0]))
+            dy = cy - (w0 * f0[1] + w1 * f1[1]) - (rc[1] - (w0 * rf[0, 1] + w1 * rf[1, 1]))
+        else:
+            dx, dy = cx - float(rc[0]), cy - float(rc[1])
+        ax_, ay_ = -c.w_kp * dx - c.w_kd * dvx, -c.w_kp * dy - c.w_kd * dvy
+        na = math.hypot(ax_, ay_)
+        if na > c.w_amax:
+            ax_, ay_ = ax_ * c.w_amax / na, ay_ * c.w_amax / na
+        az_ = c.w_z_kp * (float(rc[2]) - cz) + c.w_z_kd * (float(r.com_vel[s, 2]) - self.vz)
+        az_ = min(max(az_, -0.8 * GRAVITY), 1.0 * GRAVITY)
+        fdes = self.mass * np.array([ax_, ay_, GRAVITY + az_])
+        pts = self.wd.corners(d)
+        h = pts[:, 2]
+        sel = np.flatnonzero(h < c.contact_band)
+        f, ach = distribute_wrench(pts[sel], com, fdes, tw, c.mu, reg=c.w_reg, torque_weight=c.torque_weight,
+                                   heights=h[sel])
+        self.last_points, self.last_force, self.last_wrench = pts[sel], f, ach
+        self.last_wrench_des = np.concatenate([fdes, tw])
+        tau = self.wd.gravity_torques(d) + self.wd.leg_torques(d, pts, sel, f)
+        if self.tau_ff is not None:
+            tau -= self.tau_ff[s]
+        off[self.wleg_a] = tau * self.inv_kp_wleg
+        if c.trunk_hips > 0 and tot > 0:
+            ax = d.xaxis[self.leg_flat]
+            th = -(ax[self.hip_rows] @ tw) * c.trunk_hips
+            wv = np.repeat([sw0 / tot, sw1 / tot], 3)
+            off[self.leg_act[self.hip_rows]] += wv * th * self.inv_kp_leg[self.hip_rows]
+        # Swing-hip placement feedback (simbicon's).
+        k_st = 0 if sw0 + 1e-3 * st0 >= sw1 + 1e-3 * st1 else 1
+        k = 1 - k_st
+        stk = st1 if k else st0
+        if stk < 1.0:
+            fs = f1 if k_st else f0
+            ex = c.cd * (cx - float(fs[0]) - (rc[0] - rf[k_st, 0])) + c.cv * dvx
+            ey = c.cd * (cy - float(fs[1]) - (rc[1] - rf[k_st, 1])) + c.cv * dvy
+            ew = self._ew
+            rx, ry, rz = ey + c.swing_world * ew[0], -ex + c.swing_world * ew[1], c.swing_world * ew[2]
+            nr = math.sqrt(rx * rx + ry * ry + rz * rz)
+            if nr > self.max_hip:
+                g = self.max_hip / nr
+                rx, ry, rz = rx * g, ry * g, rz * g
+            u = 1.0 - stk
+            b = 6 * k
+            ax = d.xaxis[self.leg_j[k]]
+            a0, a1 = ax[0], ax[1]
+            la = self.leg_act
+            off[la[b]] += u * (a0[0] * rx + a0[1] * ry + a0[2] * rz) + u * self.swing_hip
+            off[la[b + 1]] += u * (a1[0] * rx + a1[1] * ry + a1[2] * rz)
             off[la[b + 3]] += u * self.swing_knee
         np.clip(off, -self.max_off, self.max_off, out=off)
         return off

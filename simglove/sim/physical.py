@@ -314,7 +314,9 @@ def play_physical(
     if balance:
         bcfg = balance if isinstance(balance, BalanceConfig) else None
         bref = balance_reference(humanoid, qtgt, fps, fi)
-        ctl = BalanceController(humanoid, m, bref, bcfg)
+        ff_act = np.zeros_like(tau_ff)
+        ff_act[:, act] = tau_ff  # actuator order, N·m (the wrench mode replaces it on the legs)
+        ctl = BalanceController(humanoid, m, bref, bcfg, tau_ff=ff_act)
         # Start at the course's speed, not the clip's intra-step root velocity.
         mujoco.mj_subtreeVel(m, d)
         d.qvel[:2] += bref.com_vel[0, :2] - d.subtree_linvel[0, :2]
