@@ -250,15 +250,26 @@ def foot_lowest_z(humanoid: Humanoid, qpos: F) -> F:
     """``(T, 2)`` lowest point (m) of the left and right foot geometry per frame (boxes: lowest corner)."""
     m = humanoid.model
     data = mujoco.MjData(m)
-    out = np.empty((qpos.shape[0], 2))
-    ids = [humanoid.foot_geoms[s] for s in SIDES]
-    for t in range(qpos.shape[0]):
-        data.qpos[:] = qpos[t]
-        mujoco.mj_kinematics(m, data)
-        for k, g in enumerate(ids):
-            R = data.geom_xmat[g].reshape(-1, 3, 3)
-            z = data.geom_xpos[g, 2] - np.einsum("gj,gj->g", np.abs(R[:, 2, :]), m.geom_size[g])
-            out[t, k] = z.min()
+    T = qpos.shape[0]
+    ids = [np.asarray(humanoid.foot_geoms[s]) for s in SIDES]
+    allg = np.concatenate(ids)
+    g0, g1 = int(allg.min()), int(allg.max()) + 1  # copy a contiguous block per frame (a memcpy)
+    xp = np.empty((T, g1 - g0, 3))
+    xm = np.empty((T, g1 - g0, 9))
+    kin, xpos, xmat, qp = mujoco.mj_kinematics, data.geom_xpos[g0:g1], data.geom_xmat[g0:g1], data.qpos
+    for t in range(T):
+        qp[:] = qpos[t]
+        kin(m, data)
+        xp[t] = xpos
+        xm[t] = xmat
+    sel = allg - g0
+    # A box's lowest corner: its centre minus the half-sizes projected on world z.
+    low = xp[:, sel, 2] - np.einsum("tgj,gj->tg", np.abs(xm[:, sel, 6:9]), m.geom_size[allg])
+    out = np.empty((T, 2))
+    a = 0
+    for k, g in enumerate(ids):
+        out[:, k] = low[:, a:a + g.size].min(axis=1)
+        a += g.size
     return out
 
 

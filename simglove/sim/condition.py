@@ -19,6 +19,7 @@ A foot swings while its lowest point is more than :attr:`SwingClearance.height_m
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -114,8 +115,12 @@ class SwingFeedback:
                  full: NDArray[np.bool_], cfg: SwingClearance) -> None:
         act = humanoid.actuator_of_hinge
         self.active = (swing & ~full[:, ::-1]).tolist()
-        self.geoms = [[int(g) for g in humanoid.foot_geoms[s]] for s in SIDES]
-        self.half = [[tuple(float(x) for x in m.geom_size[g]) for g in gs] for gs in self.geoms]
+        # Per foot box: flat indices of its centre's z and its rotation's world-z row, and half-sizes.
+        self.boxes = [[(3 * int(g) + 2, 9 * int(g) + 6, *(float(x) for x in m.geom_size[g]))
+                       for g in humanoid.foot_geoms[s]] for s in SIDES]
+        self._d: mujoco.MjData | None = None
+        self._xpos: F = np.zeros(0)
+        self._xmat: F = np.zeros(0)
         self.idx = [(int(act[JOINT_NAMES.index(f"{s}_knee")]), int(act[JOINT_NAMES.index(f"{s}_hip_flex")]))
                     for s in SIDES]
         self.gain = float(np.radians(cfg.feedback_deg))
@@ -124,26 +129,30 @@ class SwingFeedback:
 
     def lowest(self, d: mujoco.MjData, k: int) -> float:
         """Lowest corner height (m) of foot ``k``'s boxes in ``d`` (its current kinematics)."""
-        z = np.inf
-        for g, (sx, sy, sz) in zip(self.geoms[k], self.half[k], strict=True):
-            r = d.geom_xmat[g]
-            z = min(z, float(d.geom_xpos[g, 2]) - abs(float(r[6])) * sx - abs(float(r[7])) * sy
-                    - abs(float(r[8])) * sz)
-        return z
+        if d is not self._d:  # flat views of the data's arrays, taken once
+            self._d, self._xpos, self._xmat = d, d.geom_xpos.reshape(-1), d.geom_xmat.reshape(-1)
+        xp, xm = self._xpos, self._xmat
+        z = math.inf
+        for iz, ir, sx, sy, sz in self.boxes[k]:
+            c = xp[iz] - abs(xm[ir]) * sx - abs(xm[ir + 1]) * sy - abs(xm[ir + 2]) * sz
+            if c < z:
+                z = c
+        return float(z)
 
-    def offsets(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
-        """``(n_hinges,)`` target offsets (rad, actuator order) for the tick at bound ``s``."""
-        out = self.out
+    def offsets(self, d: mujoco.MjData, s: int, tick_s: float) -> F | None:
+        """``(n_hinges,)`` target offsets (rad, actuator order) for the tick at bound ``s``, or ``None``
+        when there are none (most ticks: the loop then skips the addition)."""
         act = self.active[s]
         if not (act[0] or act[1]):
-            if out.any():
-                out[:] = 0.0
-            return out
-        out[:] = 0.0
+            return None
+        out = None
         for k in (0, 1):
             if act[k]:
                 z = self.lowest(d, k)
                 if z < self.band:
+                    if out is None:
+                        out = self.out
+                        out[:] = 0.0
                     g = self.gain * (1.0 - max(z, 0.0) / self.band)
                     kn, hp = self.idx[k]
                     out[kn] = g

@@ -403,7 +403,7 @@ def _simulate(
     norm = mujoco.mju_norm
     prev_k = 0
     ex_bal = np.zeros((T, nh)) if ctl is not None else None
-    off = np.zeros(nh)
+    off = zero_off = np.zeros(nh)
     for s, (k, n) in enumerate(zip(bounds.tolist(), seg_len.tolist(), strict=True)):
         split = k == next_rec
         if split:
@@ -411,10 +411,11 @@ def _simulate(
         # Control tick (every segment start).
         tick_s = max(k - prev_k, 1) * dt
         prev_k = k
-        if ctl is not None:
-            off = ctl.offsets(d, s, tick_s)
+        if ctl is not None and (o := ctl.offsets(d, s, tick_s)) is not None:
+            off = o
             target[:] = U[s] + off
         else:
+            off = zero_off
             target[:] = U[s]
         ctrl[:] = rate[s]
         if push is not None:
@@ -449,7 +450,7 @@ def _simulate(
                 stop_at = min(stop_at, k + after_fall)
             ex_fallen[j] = falls.code
             ex_af[j] = hinge_force
-            if ex_bal is not None:
+            if ex_bal is not None and off is not zero_off:  # ex_bal starts at zero
                 ex_bal[j] = off
             ex_wall[j] = time.perf_counter() - t_start
             j += 1
