@@ -11,6 +11,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from simglove import __version__
 from simglove.errors import SimgloveError
@@ -21,13 +22,26 @@ Handler = Callable[[argparse.Namespace], int]
 _PLUGINS = ("simglove.cli_glove", "simglove.cli_hand", "simglove.cli_mapping", "simglove.cli_sim")
 
 
+#: ``--balance MODE`` choices (:data:`simglove.sim.balance.BALANCE_MODES`; a copy keeps --help fast).
+_BALANCE_MODES = ("simbicon", "wrench")
+
+
+def _balance(mode: str | None) -> Any:
+    """``--balance``'s value as ``play_physical``'s ``balance`` argument (False when not given)."""
+    if mode is None:
+        return False
+    from simglove.sim.balance import BalanceConfig
+
+    return BalanceConfig(mode=mode)
+
+
 def _cmd_play(args: argparse.Namespace) -> int:
     from simglove import playback
 
     motion = playback.trim(playback.load_motion(args.motion, length_unit=args.unit), args.seconds)
     physics = {}
     if args.mode == "physical":
-        physics = {"assist": args.assist, "balance": args.balance}
+        physics = {"assist": args.assist, "balance": _balance(args.balance)}
     t0 = time.perf_counter()
     pb = playback.play(motion, mode=args.mode, **physics)
     wall = time.perf_counter() - t0
@@ -54,7 +68,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from simglove.demo import run_demo
 
     out = Path(args.out)
-    data = run_demo(out, args.scenario, assist=args.assist, seconds=args.seconds, balance=args.balance)
+    data = run_demo(out, args.scenario, assist=args.assist, seconds=args.seconds,
+                    balance=_balance(args.balance))
     single = out / "compare.mp4"
     if single.exists():  # the top-level clip a newcomer looks for first
         shutil.copyfile(single, out.parent / f"{out.name}.mp4")
@@ -83,8 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="what the hand performs (default: hop)")
     demo.add_argument("--assist", choices=("off", "auto", "full"), default="auto",
                       help="root assist of the physical playback (default: auto)")
-    demo.add_argument("--balance", action="store_true",
-                      help="add the (experimental) balance layer to the physical playback")
+    demo.add_argument("--balance", nargs="?", const="simbicon", choices=_BALANCE_MODES, metavar="MODE",
+                      help="add the (experimental) balance layer to the physical playback: simbicon "
+                           "(the default when MODE is left out) or wrench")
     demo.add_argument("--seconds", type=float, help="length of the performance (default: the scenario's)")
     demo.set_defaults(func=_cmd_demo)
 
@@ -94,8 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--mode", choices=("kinematic", "physical"), default="kinematic")
     play.add_argument("--assist", choices=("off", "auto", "full"), default="auto",
                       help="root assist for physical playback (default: auto)")
-    play.add_argument("--balance", action="store_true",
-                      help="physical playback: add the balance layer (experimental; docs/physics.md)")
+    play.add_argument("--balance", nargs="?", const="simbicon", choices=_BALANCE_MODES, metavar="MODE",
+                      help="physical playback: add the balance layer (experimental; docs/physics.md): "
+                           "simbicon (the default when MODE is left out) or wrench")
     play.add_argument("--seconds", type=float, help="play only the first S seconds")
     play.add_argument("--unit", help="BVH length unit (m, cm, mm, inch, cmu or metres per unit); "
                       "inferred from the skeleton's height when omitted")

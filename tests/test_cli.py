@@ -80,3 +80,17 @@ def test_play_physical_with_balance(tmp_path) -> None:
                  "--seconds", "2", "--metrics", str(metrics)]) == 0
     m = json.loads(metrics.read_text())
     assert m["mode"] == "physical" and m["assist_force_rms_mg"] == 0.0
+
+
+def test_play_physical_balance_modes(tmp_path, capsys) -> None:
+    from simglove.cli import _BALANCE_MODES
+    from simglove.sim.balance import BALANCE_MODES
+
+    assert _BALANCE_MODES == BALANCE_MODES
+    metrics = tmp_path / "w.json"
+    assert main(["play", "--motion", "builtin:walk", "--mode", "physical", "--assist", "off", "--balance",
+                 "wrench", "--seconds", "1", "--metrics", str(metrics)]) == 0
+    assert json.loads(metrics.read_text())["fell"] is False
+    with pytest.raises(SystemExit) as exc:
+        main(["play", "--motion", "builtin:walk", "--mode", "physical", "--balance", "qp"])
+    assert exc.value.code == 2 and "simbicon" in capsys.readouterr().err
