@@ -98,9 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="what the hand performs (default: hop)")
     demo.add_argument("--assist", choices=("off", "auto", "full"), default="auto",
                       help="root assist of the physical playback (default: auto)")
-    demo.add_argument("--balance", nargs="?", const="simbicon", choices=_BALANCE_MODES, metavar="MODE",
-                      help="add the (experimental) balance layer to the physical playback: simbicon "
-                           "(the default when MODE is left out) or wrench")
+    demo.add_argument("--balance", nargs="?", const="wrench", choices=_BALANCE_MODES, metavar="MODE",
+                      help="add the (experimental) balance layer to the physical playback: wrench (the "
+                           "default when MODE is left out: contact forces) or simbicon")
     demo.add_argument("--seconds", type=float, help="length of the performance (default: the scenario's)")
     demo.set_defaults(func=_cmd_demo)
 
@@ -110,9 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--mode", choices=("kinematic", "physical"), default="kinematic")
     play.add_argument("--assist", choices=("off", "auto", "full"), default="auto",
                       help="root assist for physical playback (default: auto)")
-    play.add_argument("--balance", nargs="?", const="simbicon", choices=_BALANCE_MODES, metavar="MODE",
+    play.add_argument("--balance", nargs="?", const="wrench", choices=_BALANCE_MODES, metavar="MODE",
                       help="physical playback: add the balance layer (experimental; docs/physics.md): "
-                           "simbicon (the default when MODE is left out) or wrench")
+                           "wrench (the default when MODE is left out: contact forces) or simbicon")
     play.add_argument("--seconds", type=float, help="play only the first S seconds")
     play.add_argument("--unit", help="BVH length unit (m, cm, mm, inch, cmu or metres per unit); "
                       "inferred from the skeleton's height when omitted")

@@ -197,3 +197,40 @@ def test_wrench_controller_tick_on_the_start_pose(walk):
     assert abs(got[2] - want[2]) < 0.05 * want[2]
     assert np.linalg.norm(got[3:] - want[3:]) < 0.2 * max(np.linalg.norm(want[3:]), 20.0)
     assert np.all(np.abs(f[:, :2]) <= ctl.cfg.mu * f[:, 2:3] + 1e-6)
+
+
+def test_smoothed_reference_removes_frame_jumps(walk):
+    """The wrench mode plays the clip smoothed (REF_SMOOTH_S): a one-frame jump in the clip becomes a
+    target offset back toward the smoothed angle; the root quaternion stays unit."""
+    from simglove.sim.balance import REF_SMOOTH_S, smooth_reference
+
+    h, ref = walk
+    q = np.asarray(ref.qpos)[:90].copy()
+    j = h.hinge_qpos[3]
+    q[40, j] += 0.5  # a glove-edit style spike
+    qs = smooth_reference(q, ref.fps, REF_SMOOTH_S)
+    assert abs(qs[40, j] - q[40, j]) > 0.3 and np.allclose(np.linalg.norm(qs[:, 3:7], axis=1), 1.0)
+    fi = np.arange(90, dtype=np.float64)
+    br = balance_reference(h, q, ref.fps, fi, smooth_s=REF_SMOOTH_S)
+    assert br.hinge_dq is not None and br.hinge_dq[40, 3] < -0.3
+    assert balance_reference(h, q, ref.fps, fi).hinge_dq is None  # default: played as is
+
+
+def test_wrench_default_smooth_start_on_a_jittered_clip(walk):
+    """Default layer (wrench, smoothed clip, smoothed start velocities): a clip whose first frames jump
+    (root height by 5 cm, joints) does not crouch at its start."""
+    h, ref = walk
+    q = np.asarray(ref.qpos)[:90].copy()
+    q[1:4, 2] -= 0.05
+    q[1:4, h.hinge_qpos] += 0.15
+    from simglove.body.retarget import QposTrajectory
+
+    jit = QposTrajectory(qpos=q, fps=ref.fps, ground_offset=ref.ground_offset)
+    assert BalanceConfig().mode == "wrench"
+    rec = play_physical(h, jit, assist="off", balance=True, seconds=1.0, stop_on_fall=False)
+    raw = play_physical(h, jit, assist="off", balance=BalanceConfig(ref_smooth_s=0.0, smooth_start=False),
+                        seconds=1.0, stop_on_fall=False)
+    drop = rec.com[0, 2] - rec.com[:30, 2].min()
+    drop_raw = raw.com[0, 2] - raw.com[:30, 2].min()
+    # Measured: 2.5 cm against 0.71 m (the unsmoothed start crouches and collapses, as the edited zigzag).
+    assert drop < 0.1 < 0.3 < drop_raw and not rec.extras["fallen"][:30].any()

@@ -94,3 +94,5 @@ def test_play_physical_balance_modes(tmp_path, capsys) -> None:
     with pytest.raises(SystemExit) as exc:
         main(["play", "--motion", "builtin:walk", "--mode", "physical", "--balance", "qp"])
     assert exc.value.code == 2 and "simbicon" in capsys.readouterr().err
+    assert main(["play", "--motion", "builtin:walk", "--mode", "physical", "--assist", "off", "--balance",
+                 "simbicon", "--seconds", "1"]) == 0

@@ -58,6 +58,11 @@ COM_SMOOTH_S = 0.25
 #: swings.
 STANCE_SPEED_MIN = 0.25
 STANCE_SPEED_MAX = 0.6
+#: Gaussian smoothing (s, sigma) of the reference the balance layer plays (:func:`balance_reference`):
+#: the glove-edited clips jump between frames (root height by 5 cm, joints at 30-65 rad/s in one
+#: frame); the layer offsets the servo targets to the smoothed angles and velocity leads and takes the
+#: stance, course and orientation from the smoothed clip. ``BalanceConfig.ref_smooth_s`` overrides it.
+REF_SMOOTH_S = 0.05
 #: Controllers of :class:`BalanceConfig` ``mode``.
 BALANCE_MODES = ("simbicon", "wrench")
 
@@ -94,6 +99,13 @@ class BalanceConfig:
         w_yaw_scale: ``wrench``: share of the pelvis torque's yaw part (0.3 measured worse than 0).
         trunk_hips: ``wrench``: share of ``simbicon``'s pelvis torque through the stance hips added on
             top of the distributed wrench (0: none).
+        w_torque_scale: ``wrench``: share of the pelvis torque asked of the contacts (the rest, with
+            ``trunk_hips``, from the stance hips).
+        smooth_start: at the first tick, set the body's joint and root angular velocities to the
+            smoothed reference's and its vertical velocity to the course's (:meth:`BalanceController.
+            start_state`; the edited clips' first-frame velocities made the zigzag crouch and fall).
+        ref_smooth_s: smoothing of the played reference (s, sigma; None: :data:`REF_SMOOTH_S` for
+            ``wrench``, 0 (off) for ``simbicon``, which measured worse with it).
     """
 
     trunk_kp: float = 1000.0
@@ -110,7 +122,7 @@ class BalanceConfig:
     swing_knee_deg: float = 20.0
     swing_hip_deg: float = 10.0
     clamp: float = 1.0
-    mode: str = "simbicon"
+    mode: str = "wrench"
     w_kp: float = 0.0
     w_kd: float = 2.0
     w_amax: float = 3.0
@@ -123,6 +135,9 @@ class BalanceConfig:
     torque_weight: float = 10.0
     w_yaw_scale: float = 0.0
     trunk_hips: float = 0.0
+    ref_smooth_s: float | None = None
+    w_torque_scale: float = 1.0
+    smooth_start: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,6 +150,9 @@ class BalanceReference:
         foot: ``(B, 2, 3)`` reference foot body positions (m).
         quat: ``(B, 4)`` reference pelvis orientation (wxyz).
         foot_z0: ``(2,)`` height of each foot body when the foot is flat on the floor (m).
+        hinge_dq, hinge_dv: ``(B, H)`` smoothed minus played hinge angle (rad) and velocity (rad/s),
+            hinge order (zeros without smoothing).
+        smooth_s: the smoothing they were made with (s); qtgt, fps, fi: the inputs (to redo it).
     """
 
     stance: F
@@ -143,14 +161,47 @@ class BalanceReference:
     foot: F
     quat: F
     foot_z0: F
+    hinge_dq: F | None = None
+    hinge_dv: F | None = None
+    smooth_s: float = 0.0
+    qtgt: F | None = None
+    fps: float = 0.0
+    fi: F | None = None
 
 
-def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F) -> BalanceReference:
+def smooth_reference(qtgt: F, fps: float, smooth_s: float) -> F:
+    """``qtgt (T, nq)`` Gaussian-smoothed over time (sigma ``smooth_s``; root quaternion sign-aligned,
+    smoothed and renormalised)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    if smooth_s <= 0 or qtgt.shape[0] < 3:
+        return qtgt.copy()
+    sig = smooth_s * fps
+    q = gaussian_filter1d(qtgt, sig, axis=0, mode="nearest")
+    qq = qtgt[:, 3:7].copy()
+    sign = np.cumprod(np.where(np.sum(qq[1:] * qq[:-1], axis=1) < 0, -1.0, 1.0))
+    qq[1:] *= sign[:, None]
+    qq = gaussian_filter1d(qq, sig, axis=0, mode="nearest")
+    q[:, 3:7] = qq / np.linalg.norm(qq, axis=1, keepdims=True)
+    return q
+
+
+def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F,
+                      smooth_s: float = 0.0) -> BalanceReference:
     """What the balance layer needs of the (floor-corrected) reference ``qtgt (T, nq)`` at ``fps``,
-    sampled at fractional frames ``fi (B,)``."""
-    from simglove.sim.reference import _feet_from, _foot_geometry, _lerp_rows
+    sampled at fractional frames ``fi (B,)``; ``smooth_s``: taken from the clip smoothed by this much
+    (:func:`smooth_reference`), with the hinge offsets to it."""
+    from simglove.sim.reference import _feet_from, _foot_geometry, _lerp_rows, reference_velocities
 
     m = humanoid.model
+    raw = qtgt
+    hinge_dq = hinge_dv = None
+    if smooth_s > 0 and qtgt.shape[0] >= 3:
+        qtgt = smooth_reference(raw, fps, smooth_s)
+        hq, hd = humanoid.hinge_qpos, humanoid.hinge_dof
+        dv = reference_velocities(m, qtgt, fps) - reference_velocities(m, raw, fps)
+        hinge_dq = _lerp_rows(qtgt[:, hq] - raw[:, hq], fi)
+        hinge_dv = _lerp_rows(dv[:, hd], fi)
     d = mujoco.MjData(m)
     geoms, sizes = _foot_geometry(humanoid, m)
     feet_b = [m.body(f"{s}_foot").id for s in SIDES]
@@ -192,7 +243,9 @@ def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F) -> Balance
     quat = _lerp_rows(qtgt[:, 3:7], fi)
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)
     return BalanceReference(_lerp_rows(st, fi), _lerp_rows(com, fi), _lerp_rows(cv, fi),
-                            _lerp_rows(foot, fi), quat, np.percentile(foot[..., 2], 5, axis=0))
+                            _lerp_rows(foot, fi), quat, np.percentile(foot[..., 2], 5, axis=0),
+                            hinge_dq, hinge_dv, float(smooth_s) if hinge_dq is not None else 0.0, raw,
+                            float(fps), np.asarray(fi))
 
 
 def _quat_mat(q: F) -> F:
@@ -209,9 +262,16 @@ class BalanceController:
     def __init__(self, humanoid: Humanoid, m: mujoco.MjModel, ref: BalanceReference,
                  cfg: BalanceConfig | None = None, tau_ff: F | None = None) -> None:
         self.cfg = cfg or BalanceConfig()
+        c = self.cfg
+        self.m = m
+        self._started = not c.smooth_start
+        sm = c.ref_smooth_s
+        if sm is None:
+            sm = REF_SMOOTH_S if c.mode == "wrench" else 0.0
+        if ref.qtgt is not None and ref.fi is not None and abs(sm - ref.smooth_s) > 1e-12:
+            ref = balance_reference(humanoid, ref.qtgt, ref.fps, ref.fi, smooth_s=sm)
         self.ref = ref
         s = float(np.sum(m.body_mass)) / 70.0
-        c = self.cfg
         self.trunk_kp, self.trunk_kd = c.trunk_kp * s, c.trunk_kd * s
         self.com_kp, self.com_kd, self.com_max = c.com_kp * s, c.com_kd * s, c.com_max * s
         self.max_hip = np.radians(c.max_hip_deg)
@@ -241,6 +301,11 @@ class BalanceController:
         self.hip_rows = np.array([0, 1, 2, 6, 7, 8])
         self.inv_kp_leg = 1.0 / self.kp[self.leg_act]
         self.max_off = c.clamp * self.lim / self.kp
+        act = humanoid.actuator_of_hinge
+        self.base = np.zeros((ref.stance.shape[0], nh))  # (B, nh) smoothing offsets, actuator order
+        if ref.hinge_dq is not None:
+            kv = -m.actuator_biasprm[:nh, 2]
+            self.base[:, act] = ref.hinge_dq + (kv[act] / self.kp[act]) * ref.hinge_dv
         self.stance = ref.stance.tolist()
         self.foot_z0 = tuple(float(z) for z in ref.foot_z0)
         self._el, self._tw, self._ew, self._wv = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(12)
@@ -271,9 +336,31 @@ class BalanceController:
 
     def offsets(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
         """Target offsets (actuator order, rad) at segment ``s`` (``mode`` picks the controller)."""
+        if not self._started:
+            self._started = True
+            if s == 0:
+                self.start_state(d)
         if self.wrench:
             return self._offsets_wrench(d, s, tick_s)
         return self._offsets_simbicon(d, s, tick_s)
+
+    def start_state(self, d: mujoco.MjData) -> None:
+        """Start velocities from the smoothed reference: hinge and root angular velocities of the smoothed
+        clip's first frame, vertical COM velocity of the course (``mj_forward`` after). Called at the
+        first tick with ``smooth_start`` unless the caller did it before (``play_physical`` does)."""
+        self._started = True
+        r = self.ref
+        if r.qtgt is None or r.smooth_s <= 0 or r.qtgt.shape[0] < 3:
+            return
+        from simglove.sim.reference import reference_velocities
+
+        n = min(r.qtgt.shape[0], max(3, int(np.ceil(8 * r.smooth_s * r.fps))))
+        qs = smooth_reference(r.qtgt[:n], r.fps, r.smooth_s)
+        qv = reference_velocities(self.m, qs, r.fps)[0]
+        d.qvel[6:] = qv[6:]
+        d.qvel[3:6] = qv[3:6]
+        d.qvel[2] = float(r.com_vel[0, 2])
+        mujoco.mj_forward(self.m, d)
 
     def _offsets_simbicon(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
         """Target offsets (actuator order, rad) at segment ``s``; ``d`` holds a state after
@@ -301,7 +388,7 @@ class BalanceController:
         sa1 = min(1.0, max(0.0, (z1 + 2.0 * STANCE_BAND_M - float(f1[2])) / STANCE_BAND_M))
         sw0, sw1 = (sa0, sa1) if sa0 + sa1 > 0 else (st0, st1)
         tot = sw0 + sw1
-        off[:] = 0.0
+        off[:] = self.base[s]
         if tot <= 0:
             return off
         w0, w1 = sw0 / tot, sw1 / tot
@@ -336,7 +423,7 @@ class BalanceController:
         tf[self.hip_rows] -= ax[self.hip_rows] @ tw
         wv = self._wv
         wv[:6], wv[6:] = w0, w1
-        off[self.leg_act] = wv * tf * self.inv_kp_leg
+        off[self.leg_act] += wv * tf * self.inv_kp_leg
         # Swing-hip placement feedback for a foot the reference swings, relative to the stance foot.
         k_st = 0 if sw0 + 1e-3 * st0 >= sw1 + 1e-3 * st1 else 1
         k = 1 - k_st
@@ -388,7 +475,7 @@ class BalanceController:
         sa0 = min(1.0, max(0.0, (z0 + 2.0 * STANCE_BAND_M - float(f0[2])) / STANCE_BAND_M))
         sa1 = min(1.0, max(0.0, (z1 + 2.0 * STANCE_BAND_M - float(f1[2])) / STANCE_BAND_M))
         sw0, sw1 = (sa0, sa1) if sa0 + sa1 > 0 else (st0, st1)
-        off[:] = 0.0
+        off[:] = self.base[s]
         # Pelvis orientation PD (world torque), as simbicon.
         q = d.qpos[3:7]
         mujoco.mju_subQuat(self._el, r.quat[s], q)
@@ -419,14 +506,14 @@ class BalanceController:
         pts = self.wd.corners(d)
         h = pts[:, 2]
         sel = np.flatnonzero(h < c.contact_band)
-        f, ach = distribute_wrench(pts[sel], com, fdes, tw, c.mu, reg=c.w_reg, torque_weight=c.torque_weight,
-                                   heights=h[sel])
+        f, ach = distribute_wrench(pts[sel], com, fdes, tw * c.w_torque_scale, c.mu, reg=c.w_reg,
+                                   torque_weight=c.torque_weight, heights=h[sel])
         self.last_points, self.last_force, self.last_wrench = pts[sel], f, ach
-        self.last_wrench_des = np.concatenate([fdes, tw])
+        self.last_wrench_des = np.concatenate([fdes, tw * c.w_torque_scale])
         tau = self.wd.gravity_torques(d) + self.wd.leg_torques(d, pts, sel, f)
         if self.tau_ff is not None:
             tau -= self.tau_ff[s]
-        off[self.wleg_a] = tau * self.inv_kp_wleg
+        off[self.wleg_a] += tau * self.inv_kp_wleg
         if c.trunk_hips > 0 and tot > 0:
             ax = d.xaxis[self.leg_flat]
             th = -(ax[self.hip_rows] @ tw) * c.trunk_hips

@@ -321,6 +321,8 @@ def play_physical(
         mujoco.mj_subtreeVel(m, d)
         d.qvel[:2] += bref.com_vel[0, :2] - d.subtree_linvel[0, :2]
         mujoco.mj_forward(m, d)
+        if ctl.cfg.smooth_start:
+            ctl.start_state(d)  # joint and turning velocities of the smoothed clip (balance.py)
     elif sc is not None and sc.feedback_deg > 0:
         at = np.clip(np.rint(fi).astype(np.int64), 0, T - 1)  # the frame of each control bound
         ctl = SwingFeedback(humanoid, m, swing_mask(feet_z, fps, sc)[at],
