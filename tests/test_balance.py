@@ -234,3 +234,47 @@ def test_wrench_default_smooth_start_on_a_jittered_clip(walk):
     drop_raw = raw.com[0, 2] - raw.com[:30, 2].min()
     # Measured: 2.5 cm against 0.71 m (the unsmoothed start crouches and collapses, as the edited zigzag).
     assert drop < 0.1 < 0.3 < drop_raw and not rec.extras["fallen"][:30].any()
+
+
+def test_wrench_row_weights_trade_torque_for_horizontal_force(walk):
+    """A roll torque that one foot cannot produce by its centre of pressure: with the torque rows first
+    (default) the contacts make it as sideways force; weighting the horizontal force rows (``w_fxy_weight``)
+    keeps the force and gives up torque; ``yaw_weight`` 0 leaves the yaw moment free."""
+    import mujoco
+
+    from simglove.sim.wrench import distribute_wrench
+
+    h, ref = walk
+    m, d, wd, _ = _standing(h)
+    d.qpos[:] = ref.qpos[0]
+    mujoco.mj_forward(m, d)
+    pts = wd.corners(d)[wd.side == 0]  # the left foot alone
+    pts[:, 2] = 0.0
+    com = np.array([*pts[:, :2].mean(axis=0), 0.9])
+    force, torque = np.array([0.0, 0.0, 700.0]), np.array([200.0, 0.0, 0.0])
+    _, a = distribute_wrench(pts, com, force, torque, 0.8, torque_weight=10.0)
+    _, b = distribute_wrench(pts, com, force, torque, 0.8, torque_weight=10.0, force_xy_weight=10.0)
+    assert abs(a[3] - 200.0) < 20.0 and abs(a[1]) > 150.0  # the torque, at ~200 N sideways
+    assert abs(b[1]) < 0.5 * abs(a[1]) and abs(b[3] - 200.0) > abs(a[3] - 200.0)
+    twist = np.array([0.0, 0.0, 60.0])
+    _, c = distribute_wrench(pts, com, force, twist, 0.8, torque_weight=10.0, yaw_weight=0.0)
+    _, e = distribute_wrench(pts, com, force, twist, 0.8, torque_weight=10.0)
+    assert abs(c[5]) < 1e-6 + 0.2 * abs(e[5]) and abs(e[5] - 60.0) < 10.0
+
+
+def test_balance_controller_modes_share_one_class(walk):
+    """The wrench tick lives in simglove.sim.wrench (WrenchMode, mixed into BalanceController); both modes
+    run from the same controller and only wrench builds the distributor."""
+    from simglove.sim.assist import AssistConfig
+    from simglove.sim.balance import BalanceController
+    from simglove.sim.physical import physics_model
+    from simglove.sim.wrench import WrenchMode
+
+    h, ref = walk
+    m = physics_model(h, AssistConfig(mode="off"), balance=True)
+    q = np.asarray(ref.qpos)
+    br = balance_reference(h, q, ref.fps, np.zeros(1))
+    w = BalanceController(h, m, br, BalanceConfig(mode="wrench"))
+    s = BalanceController(h, m, br, BalanceConfig(mode="simbicon"))
+    assert isinstance(w, WrenchMode) and w.wrench and hasattr(w, "wd")
+    assert not s.wrench and not hasattr(s, "wd")

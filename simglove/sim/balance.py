@@ -22,9 +22,10 @@ At every control tick (:data:`BALANCE_DT`) it adds offsets to the servo targets;
   ankle, foot as the base): a horizontal PD force toward the reference's COM course and velocity.
 * Gravity compensation is the playback's own feed-forward (``docs/physics.md``).
 
-``BalanceConfig(mode="wrench")`` replaces the trunk torque and the virtual force by a desired centroidal
-wrench distributed over the simulated contact points inside friction pyramids
-(:mod:`simglove.sim.wrench`); the swing-hip placement is kept.
+``BalanceConfig(mode="wrench")`` (the default) replaces the trunk torque and the virtual force by a
+desired centroidal wrench distributed over the simulated contact points inside friction pyramids
+(:mod:`simglove.sim.wrench`, whose :class:`~simglove.sim.wrench.WrenchMode` holds that tick); the
+swing-hip placement is kept.
 
 Everything is in world / geometry terms (joint axes from ``xaxis``), so no sign convention of the joint
 table is needed. The hip torque offsets are converted to target offsets by ``/kp`` (the servos are PD on
@@ -42,6 +43,7 @@ from numpy.typing import NDArray
 
 from simglove.body.builder import Humanoid
 from simglove.canonical import SIDES
+from simglove.sim.wrench import WrenchMode
 
 F = NDArray[np.float64]
 
@@ -106,6 +108,8 @@ class BalanceConfig:
             start_state`; the edited clips' first-frame velocities made the zigzag crouch and fall).
         ref_smooth_s: smoothing of the played reference (s, sigma; None: :data:`REF_SMOOTH_S` for
             ``wrench``, 0 (off) for ``simbicon``, which measured worse with it).
+        w_fxy_weight, w_yaw_weight: ``wrench``: weight of the horizontal force rows (1) and of the yaw
+            torque row (None: ``torque_weight``) in the distribution (3-10 / 0-3 measured no better).
     """
 
     trunk_kp: float = 1000.0
@@ -138,6 +142,8 @@ class BalanceConfig:
     ref_smooth_s: float | None = None
     w_torque_scale: float = 1.0
     smooth_start: bool = True
+    w_fxy_weight: float = 1.0
+    w_yaw_weight: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -255,9 +261,9 @@ def _quat_mat(q: F) -> F:
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
-class BalanceController:
+class BalanceController(WrenchMode):
     """The per-tick balance feedback; :meth:`offsets` returns the hinge target offsets (actuator
-    order, rad) for the current state."""
+    order, rad) for the current state (``mode="wrench"``: :class:`~simglove.sim.wrench.WrenchMode`)."""
 
     def __init__(self, humanoid: Humanoid, m: mujoco.MjModel, ref: BalanceReference,
                  cfg: BalanceConfig | None = None, tau_ff: F | None = None) -> None:
@@ -279,16 +285,14 @@ class BalanceController:
         self.swing_knee, self.swing_hip = np.radians(c.swing_knee_deg), np.radians(c.swing_hip_deg)
         nh = humanoid.actuator_of_hinge.shape[0]
         self.nh = nh
-        act_of_joint = {}
-        for a in range(nh):
-            act_of_joint[int(m.actuator_trnid[a, 0])] = a
+        self.act_of_joint = {int(m.actuator_trnid[a, 0]): a for a in range(nh)}
         self.hip_j = np.array([[m.joint(f"{sd}_hip_{k}").id for k in ("flex", "add", "rot")]
                                for sd in SIDES])  # (2, 3)
         self.leg_j = np.array([[m.joint(f"{sd}_{k}").id for k in
                                 ("hip_flex", "hip_add", "hip_rot", "knee", "ankle_flex", "ankle_inv")]
                                for sd in SIDES])  # (2, 6)
-        self.hip_a = np.vectorize(act_of_joint.get)(self.hip_j)
-        self.leg_a = np.vectorize(act_of_joint.get)(self.leg_j)
+        self.hip_a = np.vectorize(self.act_of_joint.get)(self.hip_j)
+        self.leg_a = np.vectorize(self.act_of_joint.get)(self.leg_j)
         self.kp = m.actuator_gainprm[:nh, 0].copy()
         self.lim = m.actuator_forcerange[:nh, 1].copy()
         self.foot_b = np.array([m.body(f"{sd}_foot").id for sd in SIDES])
@@ -315,24 +319,7 @@ class BalanceController:
             raise ValidationError(unknown_choice("balance mode", c.mode, BALANCE_MODES))
         self.wrench = c.mode == "wrench"
         if self.wrench:
-            from simglove.sim.wrench import WrenchDistributor
-
-            self.mass = float(np.sum(m.body_mass))
-            self.wleg_j = np.array([[m.joint(f"{sd}_{k}").id for k in
-                                     ("hip_flex", "hip_add", "hip_rot", "knee", "ankle_flex", "ankle_inv",
-                                      "toe")] for sd in SIDES])  # (2, 7)
-            self.wleg_a = np.vectorize(act_of_joint.get)(self.wleg_j).reshape(-1)
-            self.wd = WrenchDistributor(m, humanoid.foot_geoms, SIDES, self.wleg_j)
-            self.inv_kp_wleg = 1.0 / self.kp[self.wleg_a]
-            # The playback's feed-forward (B, nh) in actuator order, N·m, which the contact torques
-            # replace on the legs; None: there is none (feedforward="off").
-            self.tau_ff = None if tau_ff is None else np.asarray(tau_ff)[:, self.wleg_a]
-            self.vz = 0.0
-            self.prev_z: float | None = None
-            self.last_force = np.zeros((0, 3))
-            self.last_points = np.zeros((0, 3))
-            self.last_wrench = np.zeros(6)
-            self.last_wrench_des = np.zeros(6)
+            self._init_wrench(humanoid, m, tau_ff)
 
     def offsets(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
         """Target offsets (actuator order, rad) at segment ``s`` (``mode`` picks the controller)."""
@@ -362,6 +349,68 @@ class BalanceController:
         d.qvel[2] = float(r.com_vel[0, 2])
         mujoco.mj_forward(self.m, d)
 
+    # --- parts shared by both modes -----------------------------------------------------------------
+
+    def _sim_stance(self, d: mujoco.MjData, st0: float, st1: float) -> tuple[F, F, float, float]:
+        """Foot positions and where the body actually stands: a foot near its flat-on-the-floor height
+        carries load (the reference's timing can be ahead of a lagging body); none: the reference's."""
+        xp = d.xpos
+        f0, f1 = xp[self.foot_b[0]], xp[self.foot_b[1]]
+        z0, z1 = self.foot_z0
+        sa0 = min(1.0, max(0.0, (z0 + 2.0 * STANCE_BAND_M - float(f0[2])) / STANCE_BAND_M))
+        sa1 = min(1.0, max(0.0, (z1 + 2.0 * STANCE_BAND_M - float(f1[2])) / STANCE_BAND_M))
+        sw0, sw1 = (sa0, sa1) if sa0 + sa1 > 0 else (st0, st1)
+        return f0, f1, sw0, sw1
+
+    def _trunk_torque(self, d: mujoco.MjData, s: int, yaw_scale: float) -> F:
+        """Pelvis orientation PD, world torque on the pelvis (rotation to the reference, MuJoCo's
+        quaternion difference in the pelvis frame, turned to the world), yaw part scaled, saturated.
+        Also leaves the world orientation error in ``self._ew``."""
+        q = d.qpos[3:7]
+        mujoco.mju_subQuat(self._el, self.ref.quat[s], q)
+        tl = self.trunk_kp * self._el - self.trunk_kd * d.qvel[3:6]
+        mujoco.mju_rotVecQuat(self._tw, tl, q)
+        mujoco.mju_rotVecQuat(self._ew, self._el, q)
+        tw = self._tw
+        tw[2] *= yaw_scale
+        nt = math.sqrt(float(tw @ tw))
+        if nt > self.trunk_max:
+            tw *= self.trunk_max / nt
+        return tw
+
+    def _swing_placement(self, d: mujoco.MjData, s: int, f0: F, f1: F, sw: tuple[float, float],
+                         st: tuple[float, float], cx: float, cy: float, dvx: float, dvy: float) -> None:
+        """Swing-hip placement feedback for a foot the reference swings, relative to the stance foot
+        (added to ``self.off``), and the swing clearance."""
+        c, off = self.cfg, self.off
+        (sw0, sw1), (st0, st1) = sw, st
+        k_st = 0 if sw0 + 1e-3 * st0 >= sw1 + 1e-3 * st1 else 1
+        k = 1 - k_st
+        stk = st1 if k else st0
+        if stk >= 1.0:
+            return
+        rc, rf = self.ref.com[s], self.ref.foot[s]
+        fs = f1 if k_st else f0
+        ex = c.cd * (cx - float(fs[0]) - (rc[0] - rf[k_st, 0])) + c.cv * dvx
+        ey = c.cd * (cy - float(fs[1]) - (rc[1] - rf[k_st, 1])) + c.cv * dvy
+        ew = self._ew  # the swing thigh is held in the world (SIMBICON): add the pelvis's error
+        rx, ry, rz = ey + c.swing_world * ew[0], -ex + c.swing_world * ew[1], c.swing_world * ew[2]
+        nr = math.sqrt(rx * rx + ry * ry + rz * rz)
+        if nr > self.max_hip:
+            g = self.max_hip / nr
+            rx, ry, rz = rx * g, ry * g, rz * g
+        u = 1.0 - stk
+        b = 6 * k
+        ax = d.xaxis[self.leg_j[k]]
+        a0, a1 = ax[0], ax[1]
+        la = self.leg_act
+        off[la[b]] += u * (a0[0] * rx + a0[1] * ry + a0[2] * rz) + u * self.swing_hip
+        off[la[b + 1]] += u * (a1[0] * rx + a1[1] * ry + a1[2] * rz)
+        # Clearance: a swing foot that skims the floor in the clip catches it in physics.
+        off[la[b + 3]] += u * self.swing_knee
+
+    # --- mode="simbicon" -----------------------------------------------------------------------------
+
     def _offsets_simbicon(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
         """Target offsets (actuator order, rad) at segment ``s``; ``d`` holds a state after
         ``mj_step1`` or a step (positions, ``xaxis``, ``xanchor``, ``subtree_com`` current).
@@ -379,31 +428,13 @@ class BalanceController:
             self.vy += a * ((cy - self.prev_com[1]) / tick_s - self.vy)
         self.prev_com = (cx, cy)
         st0, st1 = self.stance[s]
-        xp = d.xpos
-        f0, f1 = xp[self.foot_b[0]], xp[self.foot_b[1]]
-        z0, z1 = self.foot_z0
-        # Where the body actually stands: a foot near its flat-on-the-floor height carries load; the
-        # hips of those feet hold the trunk (the reference's timing can be ahead of a lagging body).
-        sa0 = min(1.0, max(0.0, (z0 + 2.0 * STANCE_BAND_M - float(f0[2])) / STANCE_BAND_M))
-        sa1 = min(1.0, max(0.0, (z1 + 2.0 * STANCE_BAND_M - float(f1[2])) / STANCE_BAND_M))
-        sw0, sw1 = (sa0, sa1) if sa0 + sa1 > 0 else (st0, st1)
+        f0, f1, sw0, sw1 = self._sim_stance(d, st0, st1)
         tot = sw0 + sw1
         off[:] = self.base[s]
         if tot <= 0:
             return off
         w0, w1 = sw0 / tot, sw1 / tot
-        # Pelvis orientation PD, world torque on the pelvis (rotation to the reference, MuJoCo's
-        # quaternion difference in the pelvis frame, turned to the world).
-        q = d.qpos[3:7]
-        mujoco.mju_subQuat(self._el, r.quat[s], q)
-        tl = self.trunk_kp * self._el - self.trunk_kd * d.qvel[3:6]
-        mujoco.mju_rotVecQuat(self._tw, tl, q)
-        mujoco.mju_rotVecQuat(self._ew, self._el, q)
-        tw = self._tw
-        tw[2] *= c.yaw_scale
-        nt = math.sqrt(float(tw @ tw))
-        if nt > self.trunk_max:
-            tw *= self.trunk_max / nt
+        tw = self._trunk_torque(d, s, c.yaw_scale)
         # Virtual COM force (horizontal) toward the reference COM course relative to the stance feet.
         rc, rf = r.com[s], r.foot[s]
         dx = cx - (w0 * f0[0] + w1 * f1[0]) - (rc[0] - (w0 * rf[0, 0] + w1 * rf[1, 0]))
@@ -424,122 +455,6 @@ class BalanceController:
         wv = self._wv
         wv[:6], wv[6:] = w0, w1
         off[self.leg_act] += wv * tf * self.inv_kp_leg
-        # Swing-hip placement feedback for a foot the reference swings, relative to the stance foot.
-        k_st = 0 if sw0 + 1e-3 * st0 >= sw1 + 1e-3 * st1 else 1
-        k = 1 - k_st
-        stk = st1 if k else st0
-        if stk < 1.0:
-            fs = f1 if k_st else f0
-            ex = c.cd * (cx - float(fs[0]) - (rc[0] - rf[k_st, 0])) + c.cv * dvx
-            ey = c.cd * (cy - float(fs[1]) - (rc[1] - rf[k_st, 1])) + c.cv * dvy
-            ew = self._ew  # the swing thigh is held in the world (SIMBICON): add the pelvis's error
-            rx, ry, rz = ey + c.swing_world * ew[0], -ex + c.swing_world * ew[1], c.swing_world * ew[2]
-            nr = math.sqrt(rx * rx + ry * ry + rz * rz)
-            if nr > self.max_hip:
-                g = self.max_hip / nr
-                rx, ry, rz = rx * g, ry * g, rz * g
-            u = 1.0 - stk
-            b = 6 * k
-            a0, a1 = ax[b], ax[b + 1]
-            la = self.leg_act
-            off[la[b]] += u * (a0[0] * rx + a0[1] * ry + a0[2] * rz) + u * self.swing_hip
-            off[la[b + 1]] += u * (a1[0] * rx + a1[1] * ry + a1[2] * rz)
-            # Clearance: a swing foot that skims the floor in the clip catches it in physics.
-            off[la[b + 3]] += u * self.swing_knee
-        np.clip(off, -self.max_off, self.max_off, out=off)
-        return off
-
-    def _offsets_wrench(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
-        """``mode="wrench"``: the desired centroidal wrench distributed over the simulated contact points
-        (:mod:`simglove.sim.wrench`), as leg torques replacing the feed-forward, plus the swing-hip
-        placement of ``simbicon``."""
-        from simglove.sim.wrench import GRAVITY, distribute_wrench
-
-        r, c, off = self.ref, self.cfg, self.off
-        com = d.subtree_com[0]
-        cx, cy, cz = float(com[0]), float(com[1]), float(com[2])
-        if self.prev_com is None:
-            self.vx, self.vy = float(r.com_vel[s, 0]), float(r.com_vel[s, 1])
-            self.vz = float(r.com_vel[s, 2])
-        elif tick_s > 0:
-            a = min(1.0, tick_s / 0.02)
-            self.vx += a * ((cx - self.prev_com[0]) / tick_s - self.vx)
-            self.vy += a * ((cy - self.prev_com[1]) / tick_s - self.vy)
-            self.vz += a * ((cz - float(self.prev_z)) / tick_s - self.vz)
-        self.prev_com = (cx, cy)
-        self.prev_z = cz
-        st0, st1 = self.stance[s]
-        xp = d.xpos
-        f0, f1 = xp[self.foot_b[0]], xp[self.foot_b[1]]
-        z0, z1 = self.foot_z0
-        sa0 = min(1.0, max(0.0, (z0 + 2.0 * STANCE_BAND_M - float(f0[2])) / STANCE_BAND_M))
-        sa1 = min(1.0, max(0.0, (z1 + 2.0 * STANCE_BAND_M - float(f1[2])) / STANCE_BAND_M))
-        sw0, sw1 = (sa0, sa1) if sa0 + sa1 > 0 else (st0, st1)
-        off[:] = self.base[s]
-        # Pelvis orientation PD (world torque), as simbicon.
-        q = d.qpos[3:7]
-        mujoco.mju_subQuat(self._el, r.quat[s], q)
-        tl = self.trunk_kp * self._el - self.trunk_kd * d.qvel[3:6]
-        mujoco.mju_rotVecQuat(self._tw, tl, q)
-        mujoco.mju_rotVecQuat(self._ew, self._el, q)
-        tw = self._tw
-        tw[2] *= c.w_yaw_scale
-        nt = math.sqrt(float(tw @ tw))
-        if nt > self.trunk_max:
-            tw *= self.trunk_max / nt
-        rc, rf = r.com[s], r.foot[s]
-        dvx, dvy = self.vx - float(r.com_vel[s, 0]), self.vy - float(r.com_vel[s, 1])
-        tot = sw0 + sw1
-        if c.w_relative and tot > 0:
-            w0, w1 = sw0 / tot, sw1 / tot
-            dx = cx - (w0 * f0[0] + w1 * f1[0]) - (rc[0] - (w0 * rf[0, 0] + w1 * rf[1, 0]))
-            dy = cy - (w0 * f0[1] + w1 * f1[1]) - (rc[1] - (w0 * rf[0, 1] + w1 * rf[1, 1]))
-        else:
-            dx, dy = cx - float(rc[0]), cy - float(rc[1])
-        ax_, ay_ = -c.w_kp * dx - c.w_kd * dvx, -c.w_kp * dy - c.w_kd * dvy
-        na = math.hypot(ax_, ay_)
-        if na > c.w_amax:
-            ax_, ay_ = ax_ * c.w_amax / na, ay_ * c.w_amax / na
-        az_ = c.w_z_kp * (float(rc[2]) - cz) + c.w_z_kd * (float(r.com_vel[s, 2]) - self.vz)
-        az_ = min(max(az_, -0.8 * GRAVITY), 1.0 * GRAVITY)
-        fdes = self.mass * np.array([ax_, ay_, GRAVITY + az_])
-        pts = self.wd.corners(d)
-        h = pts[:, 2]
-        sel = np.flatnonzero(h < c.contact_band)
-        f, ach = distribute_wrench(pts[sel], com, fdes, tw * c.w_torque_scale, c.mu, reg=c.w_reg,
-                                   torque_weight=c.torque_weight, heights=h[sel])
-        self.last_points, self.last_force, self.last_wrench = pts[sel], f, ach
-        self.last_wrench_des = np.concatenate([fdes, tw * c.w_torque_scale])
-        tau = self.wd.gravity_torques(d) + self.wd.leg_torques(d, pts, sel, f)
-        if self.tau_ff is not None:
-            tau -= self.tau_ff[s]
-        off[self.wleg_a] += tau * self.inv_kp_wleg
-        if c.trunk_hips > 0 and tot > 0:
-            ax = d.xaxis[self.leg_flat]
-            th = -(ax[self.hip_rows] @ tw) * c.trunk_hips
-            wv = np.repeat([sw0 / tot, sw1 / tot], 3)
-            off[self.leg_act[self.hip_rows]] += wv * th * self.inv_kp_leg[self.hip_rows]
-        # Swing-hip placement feedback (simbicon's).
-        k_st = 0 if sw0 + 1e-3 * st0 >= sw1 + 1e-3 * st1 else 1
-        k = 1 - k_st
-        stk = st1 if k else st0
-        if stk < 1.0:
-            fs = f1 if k_st else f0
-            ex = c.cd * (cx - float(fs[0]) - (rc[0] - rf[k_st, 0])) + c.cv * dvx
-            ey = c.cd * (cy - float(fs[1]) - (rc[1] - rf[k_st, 1])) + c.cv * dvy
-            ew = self._ew
-            rx, ry, rz = ey + c.swing_world * ew[0], -ex + c.swing_world * ew[1], c.swing_world * ew[2]
-            nr = math.sqrt(rx * rx + ry * ry + rz * rz)
-            if nr > self.max_hip:
-                g = self.max_hip / nr
-                rx, ry, rz = rx * g, ry * g, rz * g
-            u = 1.0 - stk
-            b = 6 * k
-            ax = d.xaxis[self.leg_j[k]]
-            a0, a1 = ax[0], ax[1]
-            la = self.leg_act
-            off[la[b]] += u * (a0[0] * rx + a0[1] * ry + a0[2] * rz) + u * self.swing_hip
-            off[la[b + 1]] += u * (a1[0] * rx + a1[1] * ry + a1[2] * rz)
-            off[la[b + 3]] += u * self.swing_knee
+        self._swing_placement(d, s, f0, f1, (sw0, sw1), (st0, st1), cx, cy, dvx, dvy)
         np.clip(off, -self.max_off, self.max_off, out=off)
         return off

@@ -19,9 +19,13 @@ Every balance tick (:data:`~simglove.sim.balance.BALANCE_DT`):
 * They *replace* the playback's gravity feed-forward on the legs (which used the clip's contacts):
   the offset is ``(τ − τ_ff) / kp``; the swing leg keeps SIMBICON foot placement
   (:class:`~simglove.sim.balance.BalanceController`).
+
+:class:`WrenchMode` is that tick, mixed into :class:`~simglove.sim.balance.BalanceController`.
 """
 
 from __future__ import annotations
+
+import math
 
 import mujoco
 import numpy as np
@@ -47,12 +51,14 @@ def foot_corners(d: mujoco.MjData, geoms: NDArray[np.int64], local: F) -> F:
 
 def distribute_wrench(points: F, com: F, force: F, torque: F, mu: float = 0.8, *, reg: float = 0.05,
                       torque_weight: float = 1.0, heights: F | None = None, hover_m: float = 0.005,
-                      exact: bool = False, passes: int = 8) -> tuple[F, F]:
+                      exact: bool = False, passes: int = 8, force_xy_weight: float = 1.0,
+                      yaw_weight: float | None = None) -> tuple[F, F]:
     """Contact forces at ``points (n, 3)`` that best produce the wrench ``force`` (N) and ``torque``
     (N·m about ``com``), inside friction pyramids of coefficient ``mu``.
 
     ``argmin |W (A λ − w)|² + |r ⊙ λ|²`` over edge magnitudes ``λ >= 0`` (exact NNLS), ``W`` weighting
-    the torque rows by ``torque_weight``; ``r = reg·(1 + (h / hover_m)²)`` with ``h`` the point's height
+    the torque rows by ``torque_weight`` (the yaw row by ``yaw_weight`` if given) and the horizontal force
+    rows by ``force_xy_weight``; ``r = reg·(1 + (h / hover_m)²)`` with ``h`` the point's height
     (``heights``) so load spreads and prefers the points on the floor. ``exact``: SciPy's NNLS (~0.6 ms
     for 16 points); else active-set passes of the closed form ``λ = R⁻²Aᵀ(A R⁻² Aᵀ + I)⁻¹ b`` (6×6
     solves; negative edges dropped and the rest solved again, what is still negative after ``passes``
@@ -70,7 +76,8 @@ def distribute_wrench(points: F, com: F, force: F, torque: F, mu: float = 0.8, *
     A[3], A[4], A[5] = ry * ez - rz * ey, rz * ex - rx * ez, rx * ey - ry * ex
     A = A.reshape(6, 4 * n)
     b = np.concatenate([force, torque])
-    w = np.array([1.0, 1.0, 1.0, torque_weight, torque_weight, torque_weight])
+    yw = torque_weight if yaw_weight is None else yaw_weight
+    w = np.array([force_xy_weight, force_xy_weight, 1.0, torque_weight, torque_weight, yw])
     rr = np.full(n, reg) if heights is None else reg * (1.0 + (np.maximum(heights, 0.0) / hover_m) ** 2)
     Aw, bw = A * w[:, None], b * w
     if exact:
@@ -157,3 +164,86 @@ class WrenchDistributor:
         x = d.xanchor[self.flat]
         mom = Ms - np.cross(x, Fs)
         return -(d.xaxis[self.flat] * mom).sum(axis=1)
+
+
+class WrenchMode:
+    """``BalanceConfig(mode="wrench")``'s part of :class:`~simglove.sim.balance.BalanceController` (a
+    mixin: it uses the controller's state and its shared ``_sim_stance``, ``_trunk_torque`` and
+    ``_swing_placement``)."""
+
+    def _init_wrench(self, humanoid, m: mujoco.MjModel, tau_ff: F | None) -> None:
+        from simglove.canonical import SIDES
+
+        self.mass = float(np.sum(m.body_mass))
+        self.wleg_j = np.array([[m.joint(f"{sd}_{k}").id for k in
+                                 ("hip_flex", "hip_add", "hip_rot", "knee", "ankle_flex", "ankle_inv", "toe")]
+                                for sd in SIDES])  # (2, 7)
+        self.wleg_a = np.vectorize(self.act_of_joint.get)(self.wleg_j).reshape(-1)
+        self.wd = WrenchDistributor(m, humanoid.foot_geoms, SIDES, self.wleg_j)
+        self.inv_kp_wleg = 1.0 / self.kp[self.wleg_a]
+        # The playback's feed-forward (B, nh) in actuator order, N·m, which the contact torques replace
+        # on the legs; None: there is none (feedforward="off").
+        self.tau_ff = None if tau_ff is None else np.asarray(tau_ff)[:, self.wleg_a]
+        self.vz = 0.0
+        self.prev_z: float | None = None
+        self.last_force = np.zeros((0, 3))
+        self.last_points = np.zeros((0, 3))
+        self.last_wrench = np.zeros(6)
+        self.last_wrench_des = np.zeros(6)
+
+    def _offsets_wrench(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
+        """The desired centroidal wrench distributed over the simulated contact points, as leg torques
+        replacing the feed-forward, plus the swing-hip placement of ``simbicon``."""
+        r, c, off = self.ref, self.cfg, self.off
+        com = d.subtree_com[0]
+        cx, cy, cz = float(com[0]), float(com[1]), float(com[2])
+        if self.prev_com is None:
+            self.vx, self.vy = float(r.com_vel[s, 0]), float(r.com_vel[s, 1])
+            self.vz = float(r.com_vel[s, 2])
+        elif tick_s > 0:
+            a = min(1.0, tick_s / 0.02)
+            self.vx += a * ((cx - self.prev_com[0]) / tick_s - self.vx)
+            self.vy += a * ((cy - self.prev_com[1]) / tick_s - self.vy)
+            self.vz += a * ((cz - float(self.prev_z)) / tick_s - self.vz)
+        self.prev_com = (cx, cy)
+        self.prev_z = cz
+        st0, st1 = self.stance[s]
+        f0, f1, sw0, sw1 = self._sim_stance(d, st0, st1)
+        off[:] = self.base[s]
+        tw = self._trunk_torque(d, s, c.w_yaw_scale)
+        rc, rf = r.com[s], r.foot[s]
+        dvx, dvy = self.vx - float(r.com_vel[s, 0]), self.vy - float(r.com_vel[s, 1])
+        tot = sw0 + sw1
+        if c.w_relative and tot > 0:
+            w0, w1 = sw0 / tot, sw1 / tot
+            dx = cx - (w0 * f0[0] + w1 * f1[0]) - (rc[0] - (w0 * rf[0, 0] + w1 * rf[1, 0]))
+            dy = cy - (w0 * f0[1] + w1 * f1[1]) - (rc[1] - (w0 * rf[0, 1] + w1 * rf[1, 1]))
+        else:
+            dx, dy = cx - float(rc[0]), cy - float(rc[1])
+        ax_, ay_ = -c.w_kp * dx - c.w_kd * dvx, -c.w_kp * dy - c.w_kd * dvy
+        na = math.hypot(ax_, ay_)
+        if na > c.w_amax:
+            ax_, ay_ = ax_ * c.w_amax / na, ay_ * c.w_amax / na
+        az_ = c.w_z_kp * (float(rc[2]) - cz) + c.w_z_kd * (float(r.com_vel[s, 2]) - self.vz)
+        az_ = min(max(az_, -0.8 * GRAVITY), 1.0 * GRAVITY)
+        fdes = self.mass * np.array([ax_, ay_, GRAVITY + az_])
+        pts = self.wd.corners(d)
+        h = pts[:, 2]
+        sel = np.flatnonzero(h < c.contact_band)
+        f, ach = distribute_wrench(pts[sel], com, fdes, tw * c.w_torque_scale, c.mu, reg=c.w_reg,
+                                   torque_weight=c.torque_weight, heights=h[sel],
+                                   force_xy_weight=c.w_fxy_weight, yaw_weight=c.w_yaw_weight)
+        self.last_points, self.last_force, self.last_wrench = pts[sel], f, ach
+        self.last_wrench_des = np.concatenate([fdes, tw * c.w_torque_scale])
+        tau = self.wd.gravity_torques(d) + self.wd.leg_torques(d, pts, sel, f)
+        if self.tau_ff is not None:
+            tau -= self.tau_ff[s]
+        off[self.wleg_a] += tau * self.inv_kp_wleg
+        if c.trunk_hips > 0 and tot > 0:
+            ax = d.xaxis[self.leg_flat]
+            th = -(ax[self.hip_rows] @ tw) * c.trunk_hips
+            wv = np.repeat([sw0 / tot, sw1 / tot], 3)
+            off[self.leg_act[self.hip_rows]] += wv * th * self.inv_kp_leg[self.hip_rows]
+        self._swing_placement(d, s, f0, f1, (sw0, sw1), (st0, st1), cx, cy, dvx, dvy)
+        np.clip(off, -self.max_off, self.max_off, out=off)
+        return off
