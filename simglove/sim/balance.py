@@ -43,28 +43,22 @@ from numpy.typing import NDArray
 
 from simglove.body.builder import Humanoid
 from simglove.canonical import SIDES
+from simglove.sim.balance_ref import (  # noqa: F401 (re-exported)
+    COM_SMOOTH_S,
+    REF_SMOOTH_S,
+    STANCE_BAND_M,
+    STANCE_SPEED_MAX,
+    STANCE_SPEED_MIN,
+    BalanceReference,
+    balance_reference,
+    smooth_reference,
+)
 from simglove.sim.wrench import WrenchMode
 
 F = NDArray[np.float64]
 
 #: Control tick of the balance layer (s); the playback's segments are cut at least this often.
 BALANCE_DT = 0.008
-#: A reference foot this low (m, lowest corner above the clip floor) stands fully; weight fades to 0 at
-#: twice the band.
-STANCE_BAND_M = 0.02
-#: Gaussian smoothing (s, sigma) of the reference COM course: a kinematic clip's intra-step COM motion
-#: is often unphysical (the built-in walk's forward speed swings 0.5-2.7 m/s every step); the balance
-#: layer tracks the course and speed the motion asks for, about one step's average.
-COM_SMOOTH_S = 0.25
-#: A reference foot moving slower than this (m/s, horizontally) stands fully; faster than the max, it
-#: swings.
-STANCE_SPEED_MIN = 0.25
-STANCE_SPEED_MAX = 0.6
-#: Gaussian smoothing (s, sigma) of the reference the balance layer plays (:func:`balance_reference`):
-#: the glove-edited clips jump between frames (root height by 5 cm, joints at 30-65 rad/s in one
-#: frame); the layer offsets the servo targets to the smoothed angles and velocity leads and takes the
-#: stance, course and orientation from the smoothed clip. ``BalanceConfig.ref_smooth_s`` overrides it.
-REF_SMOOTH_S = 0.05
 #: Controllers of :class:`BalanceConfig` ``mode``.
 BALANCE_MODES = ("simbicon", "wrench")
 
@@ -144,114 +138,6 @@ class BalanceConfig:
     smooth_start: bool = True
     w_fxy_weight: float = 1.0
     w_yaw_weight: float | None = None
-
-
-@dataclass(frozen=True, eq=False)
-class BalanceReference:
-    """Reference quantities at the playback's segment bounds.
-
-    Attributes:
-        stance: ``(B, 2)`` stance weight of the left / right foot (0 swing .. 1 stance).
-        com: ``(B, 3)`` reference COM (m); ``com_vel``: ``(B, 3)`` its velocity (m/s).
-        foot: ``(B, 2, 3)`` reference foot body positions (m).
-        quat: ``(B, 4)`` reference pelvis orientation (wxyz).
-        foot_z0: ``(2,)`` height of each foot body when the foot is flat on the floor (m).
-        hinge_dq, hinge_dv: ``(B, H)`` smoothed minus played hinge angle (rad) and velocity (rad/s),
-            hinge order (zeros without smoothing).
-        smooth_s: the smoothing they were made with (s); qtgt, fps, fi: the inputs (to redo it).
-    """
-
-    stance: F
-    com: F
-    com_vel: F
-    foot: F
-    quat: F
-    foot_z0: F
-    hinge_dq: F | None = None
-    hinge_dv: F | None = None
-    smooth_s: float = 0.0
-    qtgt: F | None = None
-    fps: float = 0.0
-    fi: F | None = None
-
-
-def smooth_reference(qtgt: F, fps: float, smooth_s: float) -> F:
-    """``qtgt (T, nq)`` Gaussian-smoothed over time (sigma ``smooth_s``; root quaternion sign-aligned,
-    smoothed and renormalised)."""
-    from scipy.ndimage import gaussian_filter1d
-
-    if smooth_s <= 0 or qtgt.shape[0] < 3:
-        return qtgt.copy()
-    sig = smooth_s * fps
-    q = gaussian_filter1d(qtgt, sig, axis=0, mode="nearest")
-    qq = qtgt[:, 3:7].copy()
-    sign = np.cumprod(np.where(np.sum(qq[1:] * qq[:-1], axis=1) < 0, -1.0, 1.0))
-    qq[1:] *= sign[:, None]
-    qq = gaussian_filter1d(qq, sig, axis=0, mode="nearest")
-    q[:, 3:7] = qq / np.linalg.norm(qq, axis=1, keepdims=True)
-    return q
-
-
-def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F,
-                      smooth_s: float = 0.0) -> BalanceReference:
-    """What the balance layer needs of the (floor-corrected) reference ``qtgt (T, nq)`` at ``fps``,
-    sampled at fractional frames ``fi (B,)``; ``smooth_s``: taken from the clip smoothed by this much
-    (:func:`smooth_reference`), with the hinge offsets to it."""
-    from simglove.sim.reference import _feet_from, _foot_geometry, _lerp_rows, reference_velocities
-
-    m = humanoid.model
-    raw = qtgt
-    hinge_dq = hinge_dv = None
-    if smooth_s > 0 and qtgt.shape[0] >= 3:
-        qtgt = smooth_reference(raw, fps, smooth_s)
-        hq, hd = humanoid.hinge_qpos, humanoid.hinge_dof
-        dv = reference_velocities(m, qtgt, fps) - reference_velocities(m, raw, fps)
-        hinge_dq = _lerp_rows(qtgt[:, hq] - raw[:, hq], fi)
-        hinge_dv = _lerp_rows(dv[:, hd], fi)
-    d = mujoco.MjData(m)
-    geoms, sizes = _foot_geometry(humanoid, m)
-    feet_b = [m.body(f"{s}_foot").id for s in SIDES]
-    T = qtgt.shape[0]
-    gp = np.empty((T, geoms.shape[0], 3))
-    gm = np.empty((T, geoms.shape[0], 9))
-    com = np.empty((T, 3))
-    foot = np.empty((T, 2, 3))
-    for t in range(T):
-        d.qpos[:] = qtgt[t]
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        gp[t] = d.geom_xpos[geoms]
-        gm[t] = d.geom_xmat[geoms]
-        com[t] = d.subtree_com[0]
-        foot[t] = d.xpos[feet_b]
-    h = _feet_from(gp, gm, sizes)[..., 2].min(axis=2)  # (T, 2) lowest corner per foot
-    h = h - h.min(axis=1, keepdims=True).clip(max=0.0)  # a sunk clip frame: relative to its lowest
-    st = np.clip(2.0 - h / STANCE_BAND_M, 0.0, 1.0)
-    if T > 1:  # a low foot that moves is swinging (the clip's swing feet may skim the floor)
-        sp = np.linalg.norm(np.gradient(foot[..., :2], 1.0 / fps, axis=0), axis=-1)
-        st *= np.clip((STANCE_SPEED_MAX - sp) / (STANCE_SPEED_MAX - STANCE_SPEED_MIN), 0.0, 1.0)
-    none = st.sum(axis=1) == 0  # flight: keep the lower foot as the reference one, weight 0
-    del none
-    if T > 1:
-        from scipy.ndimage import gaussian_filter1d
-
-        # Padded by linear extrapolation (the edge velocity held, not zeroed), smoothed, cropped.
-        sig = COM_SMOOTH_S * fps
-        n = int(np.ceil(3 * sig))
-        k = min(T - 1, max(1, round(0.2 * fps)))
-        v0, v1 = (com[k] - com[0]) / k, (com[-1] - com[-1 - k]) / k
-        pad = np.concatenate([com[0] - v0 * np.arange(n, 0, -1)[:, None], com,
-                              com[-1] + v1 * np.arange(1, n + 1)[:, None]])
-        com = gaussian_filter1d(pad, sig, axis=0, mode="nearest")[n:n + T]
-        cv = np.gradient(com, 1.0 / fps, axis=0)
-    else:
-        cv = np.zeros_like(com)
-    quat = _lerp_rows(qtgt[:, 3:7], fi)
-    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
-    return BalanceReference(_lerp_rows(st, fi), _lerp_rows(com, fi), _lerp_rows(cv, fi),
-                            _lerp_rows(foot, fi), quat, np.percentile(foot[..., 2], 5, axis=0),
-                            hinge_dq, hinge_dv, float(smooth_s) if hinge_dq is not None else 0.0, raw,
-                            float(fps), np.asarray(fi))
 
 
 def _quat_mat(q: F) -> F:
