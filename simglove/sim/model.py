@@ -1,0 +1,80 @@
+"""The physics model of physical playback: the humanoid with its servos on integrated targets, the root
+assist's actuators and stiffened contacts (:func:`physics_model`; ``docs/physics.md``, "Model and
+actuation")."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from simglove.body.builder import Humanoid
+from simglove.errors import SimulationError
+from simglove.sim.assist import GRAVITY, AssistConfig, add_assist_actuators
+from simglove.sim.gains import Gains
+from simglove.sim.reference import _cached
+
+#: Contact ``solref`` (time constant s, damping ratio) of every geom in the physics model: stiff enough
+#: that a heel strike sinks millimetres, not centimetres; 2 timesteps, MuJoCo's recommended floor.
+CONTACT_SOLREF = (0.004, 1.0)
+
+
+def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False,
+                  gains: dict[str, Gains] | None = None) -> mujoco.MjModel:
+    """A fresh model of ``humanoid`` for physical playback (compiled once per humanoid and assist
+    limits, then copied).
+
+    * Each hinge's position actuator becomes the same PD servo on an *integrated* target: a ``general``
+      actuator with ``dyntype="integrator"`` whose activation is the target angle and whose control is
+      the target's rate, so MuJoCo itself ramps the target linearly between control updates. kp and
+      ``forcerange`` are the humanoid's table (:mod:`simglove.sim.gains`) with the groups of ``gains``
+      replaced (default: :data:`~simglove.sim.gains.PLAYBACK_GAINS`, or
+      :data:`~simglove.sim.gains.BALANCE_GAINS` with ``balance``; ``{}``: the table itself); kv keeps
+      the table's damping ratio. The playback loop then steps several physics steps per Python call.
+    * The six root assist actuators are appended (saturating at ``cfg``'s limits).
+    * Contacts are stiffened to :data:`CONTACT_SOLREF` (the default 20 ms time constant lets a heel
+      strike sink a centimetre or more).
+    """
+    mass = humanoid.total_mass
+    limits = (cfg.max_force_frac * mass * GRAVITY, cfg.max_torque_per_kg * mass)
+    if gains is None:
+        from simglove.sim.gains import BALANCE_GAINS, PLAYBACK_GAINS
+
+        gains = BALANCE_GAINS if balance else PLAYBACK_GAINS
+    key = (*limits, *(x for g in sorted(gains) for x in (g, gains[g].kp, gains[g].torque_limit))) \
+        if gains else limits
+    return _cached(humanoid, key, lambda: _build_physics_model(humanoid, *limits, gains=gains))
+
+
+def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: float,
+                         gains: dict[str, Gains] | None = None) -> mujoco.MjModel:
+    import xml.etree.ElementTree as ET
+
+    from simglove.canonical import joint
+    from simglove.sim.gains import GAINS
+
+    base = humanoid.model
+    root = ET.fromstring(humanoid.xml)
+    acts = root.find("actuator")
+    if acts is None:
+        raise SimulationError("the humanoid has no actuators")
+    for el in list(acts):
+        a = base.actuator(el.get("name"))
+        kp, kv = float(a.gainprm[0]), float(-a.biasprm[2])
+        lo, hi = (float(x) for x in a.forcerange)
+        group = joint(el.get("joint")).group
+        if gains and group in gains:  # e.g. the balance layer's stiffer legs and trunk
+            old, new = GAINS[group], gains[group]
+            kv *= np.sqrt(new.kp / old.kp)  # same damping ratio
+            kp *= new.kp / old.kp
+            lo, hi = lo * new.torque_limit / old.torque_limit, hi * new.torque_limit / old.torque_limit
+        acts.remove(el)
+        ET.SubElement(acts, "general", name=el.get("name"), joint=el.get("joint"), dyntype="integrator",
+                      gaintype="fixed", gainprm=f"{kp:.9g}", biastype="affine",
+                      biasprm=f"0 {-kp:.9g} {-kv:.9g}", forcerange=f"{lo:.9g} {hi:.9g}")
+    xml = add_assist_actuators(ET.tostring(root, encoding="unicode"), force_limit, torque_limit)
+    try:
+        m = mujoco.MjModel.from_xml_string(xml)
+    except ValueError as exc:  # pragma: no cover - the humanoid compiled before
+        raise SimulationError(f"physics model did not compile: {exc}") from exc
+    m.geom_solref[:] = CONTACT_SOLREF
+    return m
