@@ -187,7 +187,10 @@ def test_wrench_controller_tick_on_the_start_pose(walk):
     q = np.asarray(ref.qpos)
     d.qpos[:] = q[0]
     mujoco.mj_kinematics(m, d)
-    ctl = BalanceController(h, m, balance_reference(h, q, ref.fps, np.zeros(1)), BalanceConfig(mode="wrench"))
+    # w_swing_reg 0: at the walk's first frame both clip feet are 5 cm up (heel off / before the strike),
+    # which the default's swing-foot regularisation reads as swinging and loads less.
+    ctl = BalanceController(h, m, balance_reference(h, q, ref.fps, np.zeros(1)),
+                            BalanceConfig(mode="wrench", w_swing_reg=0.0))
     d.qpos[2] -= ctl.wd.corners(d)[:, 2].min()
     mujoco.mj_forward(m, d)
     off = ctl.offsets(d, 0, 0.008)
@@ -278,3 +281,23 @@ def test_balance_controller_modes_share_one_class(walk):
     s = BalanceController(h, m, br, BalanceConfig(mode="simbicon"))
     assert isinstance(w, WrenchMode) and w.wrench and hasattr(w, "wd")
     assert not s.wrench and not hasattr(s, "wd")
+
+
+def test_course_start_speed_does_not_depend_on_the_start_frame(walk):
+    # The course's edge velocity is fitted over COM_PAD_FIT_S: started anywhere in the step, the course
+    # starts near the walk's mean speed (the 0.2 s end difference gave 0.8-1.8 m/s).
+    h, ref = walk
+    q = np.asarray(ref.qpos)
+    v0 = [balance_reference(h, q[k:], ref.fps, np.arange(3.0)).com_vel[0, 0] for k in range(0, 31, 5)]
+    assert min(v0) > 1.05 and max(v0) < 1.45
+
+
+def test_walk_started_mid_step_stands_5s_with_the_swing_regularisation():
+    # Started 5 frames in (the left foot about to land), w_swing_reg 100 stands 5 s; without the
+    # swing-foot regularisation (the default, w_swing_reg 0) it falls at ~2.1 s.
+    from simglove.body.retarget import QposTrajectory
+
+    h, ref = retarget_motion(builtin_walk(duration=5.1))
+    late = QposTrajectory(qpos=np.asarray(ref.qpos)[5:], fps=ref.fps, ground_offset=ref.ground_offset)
+    assert _fall_time(play_physical(h, late, assist="off", balance=BalanceConfig(w_swing_reg=100.0))) is None
+    assert _fall_time(play_physical(h, late, assist="off", balance=BalanceConfig())) is not None

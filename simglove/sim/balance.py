@@ -104,6 +104,13 @@ class BalanceConfig:
             ``wrench``, 0 (off) for ``simbicon``, which measured worse with it).
         w_fxy_weight, w_yaw_weight: ``wrench``: weight of the horizontal force rows (1) and of the yaw
             torque row (None: ``torque_weight``) in the distribution (3-10 / 0-3 measured no better).
+        w_swing_reg: ``wrench``: extra regularisation (×(1 + w_swing_reg)) of the contact points of a
+            foot the reference swings (its foot body more than
+            :data:`~simglove.sim.wrench.SWING_LIFT_M` above its flat height, fully at twice that): a
+            swing toe that drags on the floor is then not asked to carry the trunk torque. Off (0) by
+            default: 100 keeps the built-in walk up from any start phase (mean over starts 0/5/10/15:
+            6.4 -> 14 s) but the edited walk falls sooner and a +y 200 N push is no longer survived;
+            1e4 (dropping those points) loses the push-off.
     """
 
     trunk_kp: float = 1000.0
@@ -138,6 +145,7 @@ class BalanceConfig:
     smooth_start: bool = True
     w_fxy_weight: float = 1.0
     w_yaw_weight: float | None = None
+    w_swing_reg: float = 0.0
 
 
 def _quat_mat(q: F) -> F:

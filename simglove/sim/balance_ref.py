@@ -28,6 +28,11 @@ COM_SMOOTH_S = 0.25
 #: swings.
 STANCE_SPEED_MIN = 0.25
 STANCE_SPEED_MAX = 0.6
+#: Window (s) over which the COM course's edge velocity is fitted (least squares) for the padding
+#: before smoothing. The built-in walk's COM speed swings 0.5-2.7 m/s within a step: over 0.2 s (the
+#: first version) the start speed of the course was 0.8-1.8 m/s depending on where in the step the
+#: clip starts; over 1.5 s it is 1.28-1.33 m/s.
+COM_PAD_FIT_S = 1.5
 #: Gaussian smoothing (s, sigma) of the reference the balance layer plays (:func:`balance_reference`):
 #: the glove-edited clips jump between frames (root height by 5 cm, joints at 30-65 rad/s in one
 #: frame); the layer offsets the servo targets to the smoothed angles and velocity leads and takes the
@@ -62,6 +67,13 @@ class BalanceReference:
     qtgt: F | None = None
     fps: float = 0.0
     fi: F | None = None
+
+
+def _slope(x: F) -> F:
+    """Least-squares velocity (per frame) of the rows ``x (n, 3)``."""
+    t = np.arange(x.shape[0], dtype=np.float64)
+    t -= t.mean()
+    return (t @ (x - x.mean(axis=0))) / max(float(t @ t), 1e-12)
 
 
 def smooth_reference(qtgt: F, fps: float, smooth_s: float) -> F:
@@ -125,8 +137,8 @@ def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F,
         # Padded by linear extrapolation (the edge velocity held, not zeroed), smoothed, cropped.
         sig = COM_SMOOTH_S * fps
         n = int(np.ceil(3 * sig))
-        k = min(T - 1, max(1, round(0.2 * fps)))
-        v0, v1 = (com[k] - com[0]) / k, (com[-1] - com[-1 - k]) / k
+        k = min(T - 1, max(1, round(COM_PAD_FIT_S * fps)))
+        v0, v1 = _slope(com[:k + 1]), _slope(com[-1 - k:])
         pad = np.concatenate([com[0] - v0 * np.arange(n, 0, -1)[:, None], com,
                               com[-1] + v1 * np.arange(1, n + 1)[:, None]])
         com = gaussian_filter1d(pad, sig, axis=0, mode="nearest")[n:n + T]

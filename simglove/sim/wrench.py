@@ -35,6 +35,9 @@ from scipy.optimize import nnls
 F = NDArray[np.float64]
 
 GRAVITY = 9.81
+#: A reference foot body this far (m) above its flat height starts to count as swinging for
+#: ``BalanceConfig.w_swing_reg`` (fully at twice this).
+SWING_LIFT_M = 0.02
 _BOTTOM = np.array([[x, y, -1.0] for x in (-1.0, 1.0) for y in (-1.0, 1.0)])
 
 
@@ -186,6 +189,8 @@ class WrenchMode:
         self.tau_ff = None if tau_ff is None else np.asarray(tau_ff)[:, self.wleg_a]
         self.vz = 0.0
         self.prev_z: float | None = None
+        self.foot_z0_arr = np.asarray(self.foot_z0)
+        self.hover_m = 0.005
         self.last_force = np.zeros((0, 3))
         self.last_points = np.zeros((0, 3))
         self.last_wrench = np.zeros(6)
@@ -230,8 +235,14 @@ class WrenchMode:
         pts = self.wd.corners(d)
         h = pts[:, 2]
         sel = np.flatnonzero(h < c.contact_band)
+        hs = h[sel]
+        if c.w_swing_reg > 0 and sel.shape[0]:
+            # A foot the clip swings (its foot body clear of the floor) is not asked to push: a dragging
+            # swing toe would otherwise carry the trunk torque (offsets 4-20 of the built-in walk).
+            u = np.clip((r.foot[s, :, 2] - self.foot_z0_arr - SWING_LIFT_M) / SWING_LIFT_M, 0.0, 1.0)
+            hs = hs + self.hover_m * math.sqrt(c.w_swing_reg) * u[self.wd.side[sel]]
         f, ach = distribute_wrench(pts[sel], com, fdes, tw * c.w_torque_scale, c.mu, reg=c.w_reg,
-                                   torque_weight=c.torque_weight, heights=h[sel],
+                                   torque_weight=c.torque_weight, heights=hs,
                                    force_xy_weight=c.w_fxy_weight, yaw_weight=c.w_yaw_weight)
         self.last_points, self.last_force, self.last_wrench = pts[sel], f, ach
         self.last_wrench_des = np.concatenate([fdes, tw * c.w_torque_scale])
