@@ -301,3 +301,43 @@ def test_walk_started_mid_step_stands_5s_with_the_swing_regularisation():
     late = QposTrajectory(qpos=np.asarray(ref.qpos)[5:], fps=ref.fps, ground_offset=ref.ground_offset)
     assert _fall_time(play_physical(h, late, assist="off", balance=BalanceConfig(w_swing_reg=100.0))) is None
     assert _fall_time(play_physical(h, late, assist="off", balance=BalanceConfig())) is not None
+
+
+def test_contact_clock_warp_is_inert_at_phase_zero_and_bounded(walk, monkeypatch):
+    """``clock_warp_s``: with both feet down at the start the phase offset stays 0 and the tick equals
+    the unwarped one; through a walk the offset stays within its limit (and moves), and the walk
+    stands."""
+    import mujoco
+
+    from simglove.sim import balance as bal
+    from simglove.sim.assist import AssistConfig
+    from simglove.sim.physical import physics_model
+
+    h, ref = walk
+    m = physics_model(h, AssistConfig(mode="off"), balance=True)
+    q = np.asarray(ref.qpos)
+    fi = np.arange(0.0, 10.0, 0.5)
+    offs = []
+    for cfg in (BalanceConfig(), BalanceConfig(clock_warp_s=0.15, clock_rate=0.5)):
+        d = mujoco.MjData(m)
+        d.qpos[:] = q[0]
+        mujoco.mj_kinematics(m, d)
+        ctl = bal.BalanceController(h, m, balance_reference(h, q, ref.fps, fi), cfg)
+        d.qpos[2] -= ctl.wd.corners(d)[:, 2].min()
+        mujoco.mj_forward(m, d)
+        offs.append(ctl.offsets(d, 0, 0.008).copy())
+    assert ctl.warp and ctl.phase == 0.0
+    np.testing.assert_allclose(offs[1], offs[0], atol=1e-12)
+
+    made = []
+    init = bal.BalanceController.__init__
+
+    def keep(self, *a, **k):
+        init(self, *a, **k)
+        made.append(self)
+
+    monkeypatch.setattr(bal.BalanceController, "__init__", keep)
+    rec = play_physical(h, ref, assist="off", balance=BalanceConfig(clock_warp_s=0.1, clock_rate=0.5))
+    ph = np.asarray(made[-1].phase_log)
+    assert np.all(np.abs(ph) <= 0.1 + 1e-12) and np.abs(ph).max() > 0.01
+    assert _fall_time(rec) is None

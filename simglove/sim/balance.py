@@ -53,6 +53,7 @@ from simglove.sim.balance_ref import (  # noqa: F401 (re-exported)
     balance_reference,
     smooth_reference,
 )
+from simglove.sim.clock import ClockWarp
 from simglove.sim.wrench import WrenchMode
 
 F = NDArray[np.float64]
@@ -111,6 +112,15 @@ class BalanceConfig:
             default: 100 keeps the built-in walk up from any start phase (mean over starts 0/5/10/15:
             6.4 -> 14 s) but the edited walk falls sooner and a +y 200 N push is no longer survived;
             1e4 (dropping those points) loses the push-off.
+        clock_warp_s: contact-driven reference clock (s, the phase offset's limit; 0: off). The layer
+            plays the clip at ``t + φ``: ``φ`` falls (at ``clock_rate`` s/s) while a clip foot has
+            landed and the simulated one, airborne since, has not, and rises while a simulated foot has
+            landed first (until the clip's lands); otherwise it relaxes to 0 (time constant
+            ``clock_relax_s``). The hinge offsets get the smoothed clip's angles and velocity leads at
+            ``t + φ`` minus those at ``t``; stance, course, feet and orientation are taken at ``t + φ``.
+            Off by default: 0.15 s with ``clock_rate`` 0.5 measured 3.35 against 3.00 s (mean fall over
+            5 motions × starts 0/5/10/15) but 4.45 against 4.91 s on starts 20/25/30 (noise;
+            ``docs/physics.md``, Balance).
     """
 
     trunk_kp: float = 1000.0
@@ -146,6 +156,9 @@ class BalanceConfig:
     w_fxy_weight: float = 1.0
     w_yaw_weight: float | None = None
     w_swing_reg: float = 0.0
+    clock_warp_s: float = 0.0
+    clock_rate: float = 1.0
+    clock_relax_s: float = 0.5
 
 
 def _quat_mat(q: F) -> F:
@@ -155,7 +168,7 @@ def _quat_mat(q: F) -> F:
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
-class BalanceController(WrenchMode):
+class BalanceController(WrenchMode, ClockWarp):
     """The per-tick balance feedback; :meth:`offsets` returns the hinge target offsets (actuator
     order, rad) for the current state (``mode="wrench"``: :class:`~simglove.sim.wrench.WrenchMode`)."""
 
@@ -214,6 +227,9 @@ class BalanceController(WrenchMode):
         self.wrench = c.mode == "wrench"
         if self.wrench:
             self._init_wrench(humanoid, m, tau_ff)
+        self.warp = c.clock_warp_s > 0 and ref.qtgt is not None and ref.fi is not None
+        if self.warp:
+            self._init_warp(humanoid, m)
 
     def offsets(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
         """Target offsets (actuator order, rad) at segment ``s`` (``mode`` picks the controller)."""
@@ -221,9 +237,10 @@ class BalanceController(WrenchMode):
             self._started = True
             if s == 0:
                 self.start_state(d)
+        sr = self._warp_tick(d, s, tick_s) if self.warp else s
         if self.wrench:
-            return self._offsets_wrench(d, s, tick_s)
-        return self._offsets_simbicon(d, s, tick_s)
+            return self._offsets_wrench(d, s, tick_s, sr)
+        return self._offsets_simbicon(d, sr, tick_s)
 
     def start_state(self, d: mujoco.MjData) -> None:
         """Start velocities from the smoothed reference: hinge and root angular velocities of the smoothed

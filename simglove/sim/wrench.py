@@ -196,9 +196,12 @@ class WrenchMode:
         self.last_wrench = np.zeros(6)
         self.last_wrench_des = np.zeros(6)
 
-    def _offsets_wrench(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
+    def _offsets_wrench(self, d: mujoco.MjData, s_ff: int, tick_s: float, s: int | None = None) -> F:
         """The desired centroidal wrench distributed over the simulated contact points, as leg torques
-        replacing the feed-forward, plus the swing-hip placement of ``simbicon``."""
+        replacing the feed-forward, plus the swing-hip placement of ``simbicon``. ``s_ff``: the
+        segment (feed-forward row); ``s``: the reference row (the warped clock's, else ``s_ff``)."""
+        if s is None:
+            s = s_ff
         r, c, off = self.ref, self.cfg, self.off
         com = d.subtree_com[0]
         cx, cy, cz = float(com[0]), float(com[1]), float(com[2])
@@ -248,7 +251,7 @@ class WrenchMode:
         self.last_wrench_des = np.concatenate([fdes, tw * c.w_torque_scale])
         tau = self.wd.gravity_torques(d) + self.wd.leg_torques(d, pts, sel, f)
         if self.tau_ff is not None:
-            tau -= self.tau_ff[s]
+            tau -= self.tau_ff[s_ff]
         off[self.wleg_a] += tau * self.inv_kp_wleg
         if c.trunk_hips > 0 and tot > 0:
             ax = d.xaxis[self.leg_flat]
