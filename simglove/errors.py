@@ -92,3 +92,16 @@ def unknown_choice(kind: str, value: object, options: Iterable[str]) -> str:
     """Format the standard "unknown X 'v'; valid: a, b, c" message."""
     opts = ", ".join(sorted(options))
     return f"unknown {kind} {value!r}; valid options: {opts}"
+
+
+def check_nonnegative(what: str, obj: object, names: Iterable[str]) -> None:
+    """Raise :class:`ValidationError` unless each attribute ``names`` of ``obj`` is a finite number >= 0
+    (``None`` passes: an optional field left unset); ``what`` names the object in the message."""
+    import math
+
+    for name in names:
+        v = getattr(obj, name)
+        if v is None:
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise ValidationError(f"{what} {name} must be a finite number >= 0, got {v!r}")

@@ -100,8 +100,9 @@ def test_200n_push_mid_walk_is_survived(walk8, force):
 # --- mode="wrench" (contact-consistent balance, simglove.sim.wrench) ---------------------------------
 
 
-def _standing(h):
-    """A data at the walk's first pose, lowered onto the floor, with its foot corners and distributor."""
+def _standing(h, q):
+    """Model, data posed at ``q`` (kinematics done), the wrench distributor, the leg joints and the
+    foot corners there."""
     import mujoco
 
     from simglove.canonical import SIDES
@@ -112,19 +113,16 @@ def _standing(h):
     leg = np.array([[m.joint(f"{sd}_{k}").id for k in ("hip_flex", "hip_add", "hip_rot", "knee", "ankle_flex",
                                                        "ankle_inv", "toe")] for sd in SIDES])
     wd = WrenchDistributor(m, h.foot_geoms, SIDES, leg)
-    return m, d, wd, leg
+    d.qpos[:] = q
+    mujoco.mj_forward(m, d)
+    return m, d, wd, leg, wd.corners(d)
 
 
 def test_wrench_distribution_reproduces_a_feasible_wrench_and_respects_friction(walk):
-    import mujoco
-
     from simglove.sim.wrench import distribute_wrench
 
     h, ref = walk
-    m, d, wd, _ = _standing(h)
-    d.qpos[:] = ref.qpos[0]
-    mujoco.mj_forward(m, d)
-    pts = wd.corners(d)
+    _, d, _, _, pts = _standing(h, ref.qpos[0])
     pts[:, 2] = 0.0  # both feet flat on the floor
     com = d.subtree_com[0].copy()
     com[:2] = pts[:, :2].mean(axis=0)  # COM above the support
@@ -150,10 +148,7 @@ def test_wrench_leg_torques_match_mj_jac_and_gravity(walk):
     from simglove.sim.wrench import contact_jacobian_torques
 
     h, ref = walk
-    m, d, wd, leg = _standing(h)
-    d.qpos[:] = ref.qpos[7]
-    mujoco.mj_forward(m, d)
-    pts = wd.corners(d)
+    m, d, wd, leg, pts = _standing(h, ref.qpos[7])
     f = np.random.default_rng(3).normal(size=pts.shape) * 50.0
     dof = m.jnt_dofadr[leg.reshape(-1)]
     gen = contact_jacobian_torques(m, d, pts, wd.cbody, f)
@@ -249,15 +244,11 @@ def test_wrench_row_weights_trade_torque_for_horizontal_force(walk):
     """A roll torque that one foot cannot produce by its centre of pressure: with the torque rows first
     (default) the contacts make it as sideways force; weighting the horizontal force rows (``w_fxy_weight``)
     keeps the force and gives up torque; ``yaw_weight`` 0 leaves the yaw moment free."""
-    import mujoco
-
     from simglove.sim.wrench import distribute_wrench
 
     h, ref = walk
-    m, d, wd, _ = _standing(h)
-    d.qpos[:] = ref.qpos[0]
-    mujoco.mj_forward(m, d)
-    pts = wd.corners(d)[wd.side == 0]  # the left foot alone
+    _, _, wd, _, pts = _standing(h, ref.qpos[0])
+    pts = pts[wd.side == 0]  # the left foot alone
     pts[:, 2] = 0.0
     com = np.array([*pts[:, :2].mean(axis=0), 0.9])
     force, torque = np.array([0.0, 0.0, 700.0]), np.array([200.0, 0.0, 0.0])
@@ -347,3 +338,13 @@ def test_contact_clock_warp_is_inert_at_phase_zero_and_bounded(walk, monkeypatch
     ph = np.asarray(made[-1].phase_log)
     assert np.all(np.abs(ph) <= 0.1 + 1e-12) and np.abs(ph).max() > 0.01
     assert _fall_time(rec) is None
+
+
+@pytest.mark.parametrize("bad", [{"mode": "qp"}, {"cd": float("nan")}, {"mu": -0.1},
+                                 {"ref_smooth_s": float("inf")}])
+def test_balance_config_rejects_bad_values(bad):
+    from simglove.errors import ValidationError
+
+    with pytest.raises(ValidationError, match="simbicon, wrench" if "mode" in bad else next(iter(bad))):
+        BalanceConfig(**bad)
+    BalanceConfig(ref_smooth_s=None, w_yaw_weight=None)  # optional fields may stay unset

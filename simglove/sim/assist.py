@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from simglove.errors import ValidationError, unknown_choice
+from simglove.errors import ValidationError, check_nonnegative, unknown_choice
 
 F = NDArray[np.float64]
 
@@ -84,12 +84,10 @@ class AssistConfig:
             if p not in ASSIST_PARTS:
                 raise ValidationError(unknown_choice("assist part", p, ASSIST_PARTS))
         object.__setattr__(self, "parts", parts)
-        for name in ("pos_hz_xy", "pos_hz_z", "pos_damping_ratio", "rot_stiffness_per_kg",
-                     "rot_damping_per_kg", "max_force_frac", "max_torque_per_kg", "horizon_s",
-                     "ramp_in_s", "hold_s", "fade_s", "smooth_s", "engage_tilt_deg", "engage_height_frac"):
-            v = getattr(self, name)
-            if not np.isfinite(v) or v < 0:
-                raise ValidationError(f"assist {name} must be finite and >= 0, got {v}")
+        check_nonnegative("assist", self, ("pos_hz_xy", "pos_hz_z", "pos_damping_ratio",
+                                           "rot_stiffness_per_kg", "rot_damping_per_kg", "max_force_frac",
+                                           "max_torque_per_kg", "horizon_s", "ramp_in_s", "hold_s", "fade_s",
+                                           "smooth_s", "engage_tilt_deg", "engage_height_frac"))
 
 
 #: Names of the six assist actuators the physics model adds on the free root (world force x, y, z at the

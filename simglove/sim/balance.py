@@ -35,7 +35,7 @@ the target) and clamped to the servo's ``forcerange``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import mujoco
 import numpy as np
@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 
 from simglove.body.builder import Humanoid
 from simglove.canonical import SIDES
+from simglove.errors import ValidationError, check_nonnegative, unknown_choice
 from simglove.sim.balance_ref import (  # noqa: F401 (re-exported)
     COM_SMOOTH_S,
     REF_SMOOTH_S,
@@ -160,12 +161,11 @@ class BalanceConfig:
     clock_rate: float = 1.0
     clock_relax_s: float = 0.5
 
-
-def _quat_mat(q: F) -> F:
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    def __post_init__(self) -> None:
+        if self.mode not in BALANCE_MODES:
+            raise ValidationError(unknown_choice("balance mode", self.mode, BALANCE_MODES))
+        check_nonnegative("balance", self, [f.name for f in fields(self)
+                                            if f.type in ("float", "float | None")])
 
 
 class BalanceController(WrenchMode, ClockWarp):
@@ -220,10 +220,6 @@ class BalanceController(WrenchMode, ClockWarp):
         self.stance = ref.stance.tolist()
         self.foot_z0 = tuple(float(z) for z in ref.foot_z0)
         self._el, self._tw, self._ew, self._wv = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(12)
-        if c.mode not in BALANCE_MODES:
-            from simglove.errors import ValidationError, unknown_choice
-
-            raise ValidationError(unknown_choice("balance mode", c.mode, BALANCE_MODES))
         self.wrench = c.mode == "wrench"
         if self.wrench:
             self._init_wrench(humanoid, m, tau_ff)

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from simglove.body.builder import Humanoid
 from simglove.body.retarget import foot_lowest_z
 from simglove.canonical import JOINT_NAMES, SIDES
-from simglove.errors import ValidationError
+from simglove.errors import ValidationError, check_nonnegative
 
 F = NDArray[np.float64]
 
@@ -56,10 +56,8 @@ class SwingClearance:
     feedback_end: float = 0.25
 
     def __post_init__(self) -> None:
-        for name in ("knee_deg", "hip_deg", "height_m", "min_swing_s", "feedback_deg", "feedback_band_m"):
-            v = getattr(self, name)
-            if not np.isfinite(v) or v < 0:
-                raise ValidationError(f"swing clearance {name} must be finite and >= 0, got {v}")
+        check_nonnegative("swing clearance", self, ("knee_deg", "hip_deg", "height_m", "min_swing_s",
+                                                     "feedback_deg", "feedback_band_m"))
         if not 0 <= self.feedback_end < 1:
             raise ValidationError(f"swing clearance feedback_end must be in [0, 1), got {self.feedback_end}")
         if self.feedback_deg > 0 and self.feedback_band_m <= 0:
