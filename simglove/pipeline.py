@@ -117,6 +117,10 @@ def poses_to_qpos(h: Humanoid, poses: F) -> F:
 
 
 ROOT_MODES = ("feet", "wrist")
+#: Cut-off (Hz) of the zero-phase low-pass on the edited joint angles: Winter's 6 Hz for gait kinematics
+#: (*Biomechanics and Motor Control of Human Movement*, 4th ed., ch. 3). It removes what the mapping
+#: adds above a gait's harmonics: the glove's 6-bit steps, held curve ends, the corners of switches.
+SMOOTH_HZ = 6.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,7 +142,7 @@ class Edit:
 
 def edit(
     base: Base, mapping: Mapping, take: GloveTake, *, seconds: float | None = None, root: str = "feet",
-    block: int | None = PERFORM_BLOCK,
+    block: int | None = PERFORM_BLOCK, smooth_hz: float | None = SMOOTH_HZ,
 ) -> Edit:
     """The reproduction stage: ``take`` through ``mapping`` onto ``base``'s humanoid.
 
@@ -146,6 +150,9 @@ def edit(
     sliding, the wrist steers and lifts); ``wrist`` is the paper's root, the scaled wrist path.
     ``block``: as :func:`~simglove.mapping.perform.perform_take` (``None`` maps frame by frame, as live
     input would, and times each frame: use it where the per-frame latency is reported).
+    ``smooth_hz``: the joint angles (not the root) are low-passed at this cut-off, zero-phase
+    (:func:`lowpass`, offline: the edit sees the whole take), before the root is solved; ``None`` keeps
+    the mapper's output as it is. ``performance`` always holds the unfiltered mapper output.
     """
     from simglove.body.footlock import foot_lock
     from simglove.errors import ValidationError, unknown_choice
@@ -158,6 +165,8 @@ def edit(
     t_u = np.arange(int(np.floor(perf.t[-1] * fps + 1e-9)) + 1) / fps
     poses = np.stack([np.interp(t_u, perf.t, perf.poses[:, i]) for i in range(perf.poses.shape[1])], 1)
     poses[:, 3:7] /= np.linalg.norm(poses[:, 3:7], axis=1, keepdims=True)
+    if smooth_hz is not None:
+        poses[:, 7:] = lowpass(poses[:, 7:], fps, smooth_hz)
     wrist = QposTrajectory(qpos=poses_to_qpos(base.humanoid, poses), fps=fps)
     traj = wrist
     if root == "feet":
@@ -165,6 +174,24 @@ def edit(
         traj = QposTrajectory(qpos=foot_lock(base.humanoid, wrist.qpos, fps, lift), fps=fps)
     motion = qpos_to_motion(base.humanoid, traj.qpos, fps, name=f"edited({base.motion.name})")
     return Edit(perf, traj, motion, wrist)
+
+
+def lowpass(x: F, fps: float, cutoff_hz: float) -> F:
+    """Zero-phase low-pass of ``x (T, ...)`` sampled at ``fps`` Hz along axis 0: a 2nd-order Butterworth
+    run forwards and backwards (``scipy.signal.sosfiltfilt``; -6 dB at ``cutoff_hz``, no lag). A
+    cut-off at or above Nyquist, or a series too short to pad, comes back unchanged."""
+    from scipy.signal import butter, sosfiltfilt
+
+    from simglove.errors import ValidationError
+
+    if not cutoff_hz > 0:
+        raise ValidationError(f"low-pass cut-off must be > 0 Hz, got {cutoff_hz}")
+    if cutoff_hz >= 0.5 * fps:
+        return np.array(x, dtype=np.float64)
+    sos = butter(2, cutoff_hz, fs=fps, output="sos")
+    if x.shape[0] <= 3 * (2 * sos.shape[0] + 1):  # sosfiltfilt's default pad length
+        return np.array(x, dtype=np.float64)
+    return sosfiltfilt(sos, x, axis=0)
 
 
 def hinge(traj_or_poses: F, name: str, h: Humanoid | None = None) -> F:

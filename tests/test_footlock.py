@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from simglove.body import humanoid_for
-from simglove.body.footlock import foot_lock
+from simglove.body.footlock import foot_lock, lookahead_frames, smooth_envelope
 from simglove.body.retarget import QposTrajectory, retarget
 from simglove.metrics import foot_metrics
 from simglove.motion.gait import builtin_walk
@@ -31,10 +33,11 @@ def test_reconstructs_the_walk_from_the_legs_alone(walk) -> None:
     m = foot_metrics(rec.feet, tr.fps)
     assert m["penetration_max_mm"] < 0.5  # the supporting foot is put on the floor, not into it
     assert m["foot_skate_mm_per_frame"] < 3.0
-    # Causal: a change at frame 120 leaves frames before it untouched.
+    # Bounded look-ahead: a change at frame 120 leaves frames before 120 - lookahead untouched.
     q2 = q.copy()
     q2[120:, 7:] += 0.05
-    assert np.allclose(foot_lock(h, q2, tr.fps)[:120], locked[:120])
+    n = 120 - lookahead_frames(tr.fps)
+    assert np.allclose(foot_lock(h, q2, tr.fps)[:n], locked[:n])
 
 
 def test_lift_raises_the_body_and_it_coasts(walk) -> None:
@@ -73,3 +76,26 @@ def test_a_scuffing_swing_foot_is_lifted_clear(walk) -> None:
 
     assert worst_gap(bare) < 0.005  # without the fix the swing foot skims the floor
     assert worst_gap(fixed) > 0.5 * CLEARANCE_M
+    # ... and the knees bend into the swing: no more than ~10 deg per frame (the per-frame fix flicked
+    # them by 65 deg), against 1.7 deg/frame in the stiff input itself.
+    knees = [h.hinge_qpos[JOINT_NAMES.index(f"{s}_knee")] for s in ("left", "right")]
+    assert np.degrees(np.abs(np.diff(fixed[:, knees], axis=0))).max() < 12.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(0.0, 2.0), min_size=1, max_size=80), st.integers(1, 5))
+def test_smooth_envelope_never_dips_below_and_never_overshoots(vals: list[float], radius: int) -> None:
+    x = np.array(vals)
+    y = smooth_envelope(x, radius)
+    assert np.all(y >= x - 1e-12)
+    assert np.all(y <= x.max() + 1e-12)
+
+
+def test_smooth_envelope_ramps_a_spike() -> None:
+    x = np.zeros(41)
+    x[20] = 1.0
+    y = smooth_envelope(x, 3)
+    assert y[20] == pytest.approx(1.0)
+    assert np.abs(np.diff(y)).max() <= 1.0 / 7.0 + 1e-9  # ramps over 2·radius + 1 frames at least
+    assert y[20 - 12] > 0.0 and y[20 - 13] == 0.0 and y[20 + 13] == 0.0  # reach: 4 radii
+    assert np.allclose(smooth_envelope(np.full(9, 0.7), 2), 0.7)

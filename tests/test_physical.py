@@ -240,7 +240,7 @@ def test_swing_feedback_lifts_a_swing_foot_the_simulation_drags() -> None:
 
 def test_playback_gains_keep_the_edited_hop_up() -> None:
     """The glove-edited hop (issue 6) crouches lower every cycle on the foundation's gains table (knee
-    160 N·m) until it pitches over (~5 s on this 10 s take, 9.5 s on the 20 s one); the playback's
+    160 N·m) until it pitches over (3.9 s into this 20 s take); the playback's
     stronger knees, hip flexors and ankles (sim/gains.py PLAYBACK_GAINS, within an adult's joint
     strength) push it back up every cycle: it stands, using more knee torque than the table allows."""
     from simglove.canonical import JOINT_NAMES
@@ -250,7 +250,7 @@ def test_playback_gains_keep_the_edited_hop_up() -> None:
 
     base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
     cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
-    ref = edit(base, cap.mapping, glove_take("virtual:hop", duration_s=11.0), seconds=10.5).trajectory
+    ref = edit(base, cap.mapping, glove_take("virtual:hop", duration_s=21.0), seconds=20.5).trajectory
     h = base.humanoid
     table = physical_metrics(play_physical(h, ref, assist="auto", gains={}), ref, h)
     assert table["fell"]

@@ -6,7 +6,9 @@ floor — its Sec. 7 names foot contact as the main flaw. Here, frame by frame:
 
 * **Swing clearance.** A foot moving forward relative to the pelvis (faster than :data:`SWING_SPEED_M_S`)
   is swinging; if its lowest point is under the supporting foot's by less than :data:`CLEARANCE_M`, its
-  knee (and, by half as much, its hip) flexes until it clears.
+  knee (and, by half as much, its hip) must flex until it clears. Those per-frame needs are wrapped in a
+  smooth envelope (:func:`smooth_envelope`, :data:`CLEARANCE_SMOOTH_S`) that is never below them, so the
+  knee bends into and out of the swing instead of flicking by tens of degrees in a frame.
 * **Foot lock.** The supporting foot — the lowest of the feet that are not swinging — pivots on its
   lowest corner, and the root moves by minus that corner's displacement, so the legs set the speed.
   Heading and orientation stay the input's (the wrist still steers); the height puts the lowest foot
@@ -14,7 +16,8 @@ floor — its Sec. 7 names foot contact as the main flaw. Here, frame by frame:
   plus any lift the input asks for. While the input lifts the body (a hop's flight), the
   root carries on at its last velocity.
 
-Causal: frame ``t`` uses frames ``t - 1`` and ``t`` only.
+Look-ahead: frame ``t`` uses frames up to ``t +`` :func:`lookahead_frames` (the envelope's reach), so a
+change at frame ``t`` leaves frames before ``t -`` that many untouched.
 """
 
 from __future__ import annotations
@@ -34,6 +37,29 @@ AIRBORNE_LIFT_M = 0.01
 SWING_SPEED_M_S = 0.3
 #: Height (m) the swinging foot's lowest point keeps above the supporting foot's.
 CLEARANCE_M = 0.015
+#: Half-width (s) of the clearance envelope's ramps: the knee reaches a needed flexion over about
+#: twice this.
+CLEARANCE_SMOOTH_S = 0.05
+
+
+def lookahead_frames(fps: float) -> int:
+    """How many frames ahead :func:`foot_lock` looks at ``fps`` Hz (the clearance envelope's reach)."""
+    return 2 * max(1, round(CLEARANCE_SMOOTH_S * fps))
+
+
+def smooth_envelope(x: F, radius: int) -> F:
+    """A smooth curve never below ``x (T, ...)`` (along axis 0): a running maximum over ``±2·radius``
+    frames, then two running means over ``±radius``. Each output is a weighted mean of maxima over
+    windows that contain the input frame, hence ``>= x``; the result is piecewise quadratic, with ramps
+    rising over ``4·radius + 1`` frames, at most ``1 / (2·radius + 1)`` of a spike per frame."""
+    from scipy.ndimage import maximum_filter1d, uniform_filter1d
+
+    if radius < 1 or x.shape[0] == 0:
+        return x.copy()
+    y = maximum_filter1d(x, size=4 * radius + 1, axis=0, mode="nearest")
+    for _ in range(2):
+        y = uniform_filter1d(y, size=2 * radius + 1, axis=0, mode="nearest")
+    return np.maximum(y, x)  # rounding only
 
 
 def _corners(m: mujoco.MjModel, d: mujoco.MjData, h: Humanoid, q: F) -> F:
@@ -41,6 +67,25 @@ def _corners(m: mujoco.MjModel, d: mujoco.MjData, h: Humanoid, q: F) -> F:
     d.qpos[0:3] = 0.0
     mujoco.mj_kinematics(m, d)
     return foot_corners(m, d, h)
+
+
+def _swing_ramp(swing: NDArray[np.bool_], n: int) -> F:
+    """``(T, 2)`` in [0, 1]: 0 outside swing, rising linearly over the first ``n`` frames of each swing
+    run and falling over its last ``n`` (gaps of one frame closed first), so the clearance asked of a
+    swing foot grows from its toe-off and shrinks into its touch-down."""
+    out = np.zeros(swing.shape)
+    for k in range(swing.shape[1]):
+        s = swing[:, k].copy()
+        s[1:-1] |= s[:-2] & s[2:]
+        for a, b in _runs(s):
+            i = np.arange(b - a)
+            out[a:b, k] = np.minimum(1.0, np.minimum(i + 1, b - a - i) / n)
+    return out
+
+
+def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
 
 
 def foot_lock(humanoid: Humanoid, qpos: F, fps: float, lift: F | None = None, *,
@@ -63,33 +108,49 @@ def foot_lock(humanoid: Humanoid, qpos: F, fps: float, lift: F | None = None, *,
     hip = {s: int(humanoid.hinge_qpos[JOINT_NAMES.index(f"{s}_hip_flex")]) for s in SIDES}
     knee_hi = {s: joint(f"{s}_knee").range[1] for s in SIDES}
     rel = np.empty((T, 2, 16, 3))
-    swing = np.zeros((T, 2), dtype=bool)
+    fwd = np.empty((T, 3))  # the pelvis's heading
+    pelvis = m.body("pelvis").id
     for t in range(T):
         rel[t] = _corners(m, d, humanoid, out[t])
-        if t == 0 or clearance <= 0:
-            continue
+        fwd[t] = d.xmat[pelvis].reshape(3, 3)[:, 0]
+    swing = np.zeros((T, 2), dtype=bool)
+    if clearance > 0 and T > 1:
         # Forward speed of each foot relative to the pelvis, along the pelvis's heading.
-        fwd = d.xmat[m.body("pelvis").id].reshape(3, 3)[:, 0]
-        v = (rel[t].mean(axis=1) - rel[t - 1].mean(axis=1)) * fps @ fwd
-        swing[t] = v > SWING_SPEED_M_S
-        for k, s in enumerate(SIDES):
-            other = 1 - k
-            if not swing[t, k] or swing[t, other]:
-                continue
+        v = np.einsum("tkj,tj->tk", np.diff(rel.mean(axis=2), axis=0) * fps, fwd[1:])
+        swing[1:] = v > SWING_SPEED_M_S
+        ramp = _swing_ramp(swing, max(1, round(CLEARANCE_SMOOTH_S * fps)))
+        need = np.zeros((T, 2))  # knee flexion (rad) each frame needs for its swinging foot to clear
+        for t in np.flatnonzero(swing.sum(axis=1) == 1):
+            k = int(np.argmax(swing[t]))
+            s = SIDES[k]
+            want = clearance * ramp[t, k]
+            q = out[t].copy()
+            r = rel[t]
             gain = 0.25  # m of foot rise per knee radian, re-measured after each step (secant)
             for _ in range(6):  # flex the knee (and hip) until the swing foot clears
-                z0 = rel[t, k, :, 2].min()
-                deficit = rel[t, other, :, 2].min() + clearance - z0
-                if deficit <= 0 or out[t, knee[s]] >= knee_hi[s]:
+                z0 = r[k, :, 2].min()
+                deficit = r[1 - k, :, 2].min() + want - z0
+                if deficit <= 0 or q[knee[s]] >= knee_hi[s]:
                     break
                 step = float(np.clip(deficit / gain, 0.01, 0.35))
-                out[t, knee[s]] = min(out[t, knee[s]] + step, knee_hi[s])
-                out[t, hip[s]] += 0.5 * step
-                rel[t] = _corners(m, d, humanoid, out[t])
-                gain = max((rel[t, k, :, 2].min() - z0) / step, 0.03)
+                step = min(step, knee_hi[s] - q[knee[s]])
+                q[knee[s]] += step
+                q[hip[s]] += 0.5 * step
+                need[t, k] += step
+                r = _corners(m, d, humanoid, q)
+                gain = max((r[k, :, 2].min() - z0) / max(step, 1e-6), 0.03)
+        bump = smooth_envelope(need, lookahead_frames(fps) // 2)
+        for k, s in enumerate(SIDES):
+            out[:, knee[s]] = np.minimum(out[:, knee[s]] + bump[:, k], knee_hi[s])
+            out[:, hip[s]] += 0.5 * bump[:, k]
+        for t in np.flatnonzero(bump.max(axis=1) > 0):
+            rel[t] = _corners(m, d, humanoid, out[t])
     low = rel[..., 2].min(axis=2)  # (T, 2) lowest point per foot, relative to the root
     support = np.where(swing, np.inf, low)
     support = np.where(np.isinf(support).all(axis=1, keepdims=True), low, support)
+    # A swinging foot on the floor while the other is clearly off it carries the body all the same.
+    grounded = low <= low[:, ::-1] - clearance
+    support = np.where(grounded, low, support)
     out[:, 2] = -low.min(axis=1) + lift  # no foot below the floor, a swinging one included
     xy = np.empty((T, 2))
     xy[0] = qpos[0, 0:2]
