@@ -3,7 +3,8 @@
 The motion is the built-in walk, 20 s at 60 Hz, played physically (no render) with the assist ``auto``
 (the default) and ``off``. The *bare loop* runs the same model over the same trajectory: for every
 recorded frame it restores that frame's state (positions, velocities, targets, assist controls) and
-then calls ``mujoco.mj_step`` once per physics step in a plain Python loop, timing only those calls. So
+then calls ``mujoco.mj_step`` once per physics step in a plain Python loop, timing only those calls,
+with as many impact sub-steps (:mod:`simglove.sim.impact`) in each frame as the playback took. So
 both sides integrate the same contacts and constraints; the ratio is what playback adds (preparation,
 inverse dynamics, ticks, records). Run ``python bench/bench_physics.py``; ``run()`` returns the rows.
 """
@@ -19,6 +20,7 @@ import simglove  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 from simglove.body import retarget_motion
 from simglove.motion.gait import builtin_walk
 from simglove.sim.assist import ASSIST_ACTUATORS, AssistConfig
+from simglove.sim.impact import IMPACT_SUBSTEPS
 from simglove.sim.physical import physics_model, play_physical
 from simglove.sim.record import Recording
 
@@ -33,20 +35,30 @@ def bare_loop_s(model: mujoco.MjModel, rec: Recording, nh: int) -> tuple[float, 
     model.actuator_biasprm[first:first + 6, 2] = 0.0
     steps = np.rint(np.arange(rec.n_frames) / rec.fps / dt).astype(np.int64)
     tgt = rec.extras["target"]
+    fine = rec.extras.get("fine_steps", np.zeros(rec.n_frames)).astype(np.int64)
+    solref = model.geom_solref.copy()
+    fine_solref = solref.copy()
+    fine_solref[:, 0] = np.maximum(solref[:, 0] / IMPACT_SUBSTEPS, 2.0 * dt / IMPACT_SUBSTEPS)
     total = 0.0
     n_total = 0
     for j in range(rec.n_frames - 1):
         n = int(steps[j + 1] - steps[j])
+        nf = int(fine[j])  # the playback's impact sub-steps in this frame: the same work here
         d.qpos[:] = rec.qpos[j]
         d.qvel[:] = rec.extras["qvel"][j]
         d.act[:nh] = tgt[j]
         d.ctrl[:nh] = (tgt[j + 1] - tgt[j]) / (n * dt)
         d.ctrl[first:first + 3] = rec.extras["assist_force"][j]
         t0 = time.perf_counter()
-        for _ in range(n):
+        for _ in range(n - nf // IMPACT_SUBSTEPS):
             mujoco.mj_step(model, d)
+        if nf:
+            model.opt.timestep, model.geom_solref[:] = dt / IMPACT_SUBSTEPS, fine_solref
+            for _ in range(nf):
+                mujoco.mj_step(model, d)
+            model.opt.timestep, model.geom_solref[:] = dt, solref
         total += time.perf_counter() - t0
-        n_total += n
+        n_total += n - nf // IMPACT_SUBSTEPS + nf
     return total, n_total
 
 

@@ -260,3 +260,17 @@ def test_playback_gains_keep_the_edited_hop_up() -> None:
     knees = rec.extras["actuator_force"][:, [h.actuator_of_hinge[JOINT_NAMES.index(f"{s}_knee")]
                                              for s in ("left", "right")]]
     assert GAINS["knee"].torque_limit < np.abs(knees).max() <= PLAYBACK_GAINS["knee"].torque_limit + 1e-6
+
+
+def test_impact_substeps_keep_a_running_foot_out_of_the_floor() -> None:
+    """The probe run's heel strikes sink ~4 mm at the 2 ms step; the impact sub-steps
+    (:mod:`simglove.sim.impact`) halve that, and the recording logs the fine steps they took."""
+    from simglove.motion.probes import load_any
+
+    h, ref = retarget_motion(load_any("probe:run?duration=6"))
+    plain = play_physical(h, ref, assist="auto", impact_substeps=1)
+    rec = play_physical(h, ref, assist="auto")
+    assert plain.extras["fine_steps"].sum() == 0 < rec.extras["fine_steps"].sum()
+    pen = [physical_metrics(r, ref, h)["penetration_max_mm"] for r in (plain, rec)]
+    assert pen[1] < 0.6 * pen[0]  # measured 3.96 -> 1.72 mm
+    assert (rec.extras["fine_steps"] > 0).mean() < 0.35  # only around strikes (measured ~20 % of frames)

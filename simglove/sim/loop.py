@@ -17,6 +17,7 @@ from simglove.sim.assist import ASSIST_ACTUATORS, GRAVITY, AssistConfig, RootAss
 from simglove.sim.balance import BalanceController
 from simglove.sim.condition import SwingFeedback
 from simglove.sim.falls import MAX_SPEED, FallDetector, check_numerics, tilt_from_xmat
+from simglove.sim.impact import IMPACT_SUBSTEPS, ImpactSteps
 from simglove.sim.record import Recording
 from simglove.sim.reference import CONTACT_TOUCH_M, _feet_from, _foot_geometry
 
@@ -32,6 +33,7 @@ def simulate(
     stop_on_fall: bool, progress: bool, floor: F, t_start: float,
     ctl: BalanceController | SwingFeedback | None = None,
     push: tuple[float, float, tuple[float, float, float]] | None = None,
+    impact_substeps: int = IMPACT_SUBSTEPS,
 ) -> Recording:
     """The stepping loop of :func:`play_physical`.
 
@@ -39,7 +41,8 @@ def simulate(
     apart); ``U``, ``root_q``, ``root_v`` and ``tilt_ref`` hold the hinge targets, the assist's target
     and the reference trunk tilt at each bound. Per segment: the targets are reset to ``U`` at its start
     and ramped to ``U`` at its end (the integrator actuators, :func:`physics_model`); numerics, falls and
-    the assist are updated; at a record the frame is stored; MuJoCo runs the segment's steps in one call.
+    the assist are updated; at a record the frame is stored; MuJoCo runs the segment's steps in one call
+    (``impact_substeps`` times finer while a foot strikes the floor, :mod:`simglove.sim.impact`).
     """
     dt = float(m.opt.timestep)
     T = rec_step.shape[0]
@@ -52,6 +55,8 @@ def simulate(
     auto = cfg.mode == "auto"
     falls = FallDetector()
     geoms, sizes = _foot_geometry(humanoid, m)
+    impacts = ImpactSteps(m, geoms, sizes, impact_substeps)
+    ex_fine = np.zeros(T)
     n_steps = int(bounds[-1])
     seg_len = np.diff(bounds, append=bounds[-1])
     rate = np.zeros((bounds.shape[0], nh))
@@ -96,7 +101,7 @@ def simulate(
     frame_s = 1.0 / fps
     root_z = root_q[:, 2].tolist()
     tilt_ref_l = tilt_ref.tolist()
-    step1, step2, step = mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_step
+    step1 = mujoco.mj_step1
     norm = mujoco.mju_norm
     prev_k = 0
     ex_bal = np.zeros((T, nh)) if ctl is not None else None
@@ -156,11 +161,8 @@ def simulate(
                 bar.update(1)
             if j == T or k >= stop_at:
                 break
-        if split:
-            step2(m, d)
-            n -= 1
-        if n > 0:
-            step(m, d, n)
+        if n > 0:  # this segment is in frame j - 1
+            ex_fine[max(j - 1, 0)] += impacts.advance(d, k * dt, n, split)
     if bar is not None:
         bar.close()
     if warn.tobytes() != no_warning:
@@ -176,7 +178,7 @@ def simulate(
         # A foot touches when a corner reaches the floor (MuJoCo's box-plane contacts start at z = 0).
         "contact": (feet[..., 2].min(axis=2) <= CONTACT_TOUCH_M).astype(np.float64),
         "trunk_tilt": ex_tilt[:n], "fallen": ex_fallen[:n], "floor": floor[:n].copy(),
-        "qvel": out_v[:n], "wall_s": ex_wall[:n],
+        "qvel": out_v[:n], "wall_s": ex_wall[:n], "fine_steps": ex_fine[:n],
     }
     if ex_bal is not None:
         extras["balance_offset" if isinstance(ctl, BalanceController) else "clearance_offset"] = ex_bal[:n]

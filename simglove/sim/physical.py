@@ -38,6 +38,7 @@ from simglove.sim.assist import ASSIST_PARTS, AssistConfig
 from simglove.sim.balance import BALANCE_DT, BalanceConfig, BalanceController, balance_reference
 from simglove.sim.condition import SwingClearance, SwingFeedback, swing_mask, swing_offsets
 from simglove.sim.gains import Gains
+from simglove.sim.impact import IMPACT_SUBSTEPS
 from simglove.sim.loop import AFTER_FALL_S, simulate  # noqa: F401 (re-exported)
 from simglove.sim.model import CONTACT_SOLREF, physics_model  # noqa: F401 (re-exported)
 from simglove.sim.record import Recording
@@ -96,6 +97,7 @@ def play_physical(
     push: tuple[float, float, tuple[float, float, float]] | None = None,
     swing_clearance: bool | SwingClearance = True,
     gains: dict[str, Gains] | None = None,
+    impact_substeps: int = IMPACT_SUBSTEPS,
 ) -> Recording:
     """Play ``reference`` on the simulated humanoid; returns a ``"physical"`` :class:`Recording`.
 
@@ -130,6 +132,8 @@ def play_physical(
         gains: per joint group, kp and torque limit replacing the humanoid's table in the physics model
             (:func:`physics_model`; default :data:`~simglove.sim.gains.PLAYBACK_GAINS`, or
             :data:`~simglove.sim.gains.BALANCE_GAINS` with ``balance``; ``{}`` plays the table).
+        impact_substeps: physics steps this many times finer (and a contact as much stiffer) while a
+            foot strikes the floor (:mod:`simglove.sim.impact`; 1: never).
         reground: follow the reference's floor drift (:func:`floor_drift`): the root height of the
             physics reference (start pose, assist target, fall threshold) is taken above the clip's own
             floor, which the simulation makes level.
@@ -254,4 +258,4 @@ def play_physical(
         ctl = SwingFeedback(humanoid, m, swing_mask(feet_z, fps, sc)[at],
                             swing_mask(feet_z, fps, sc, end=0.0)[at], sc)
     return simulate(humanoid, m, d, cfg, bounds, U, root_q, root_v, tilt_ref, rec_step, fps,
-                     stop_on_fall, progress, floor, t_start, ctl, push)
+                     stop_on_fall, progress, floor, t_start, ctl, push, impact_substeps)

@@ -1,0 +1,125 @@
+"""Impact sub-stepping: finer physics steps, and a stiffer contact, while a foot strikes the floor.
+
+MuJoCo's contacts are soft: a foot arriving at speed ``v`` sinks about ``v·τ/e`` (``τ`` the contact time
+constant, :data:`~simglove.sim.model.CONTACT_SOLREF`) plus up to ``v·dt`` before the contact is even
+detected, and MuJoCo needs ``τ ≥ 2·dt``: at the 2 ms step a 5 m/s heel strike sinks ~1.5 cm. Making both
+smaller everywhere would cut the real-time factor as much. Instead, at each segment start of the
+playback loop (:func:`simglove.sim.loop.simulate`), :meth:`ImpactSteps.due` predicts from every foot box
+corner's height and its speed since the last segment (a heel resting on the floor while the forefoot
+slaps down counts) whether a corner descending faster than :data:`IMPACT_SPEED_M_S` will reach the floor
+within the segment, or is sinking into it; if so the segment runs normal steps up to one step before
+the predicted strike and :data:`IMPACT_SUBSTEPS` times finer steps from there to its end, with the
+contact time constant shortened as much (still two steps), and the model is restored after. A gentler
+touch-down sinks about 2 mm at the normal step and is left alone. The same time passes either way; the
+recording logs how many fine steps each frame took (``extras["fine_steps"]``; about 15 % more steps
+on the built-in walk). Measured in ``docs/physics.md`` ("Impacts").
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+F = NDArray[np.float64]
+
+#: How many times finer the physics steps during a predicted foot strike.
+IMPACT_SUBSTEPS = 3
+#: A foot corner descending faster than this (m/s) toward the floor triggers the fine steps.
+IMPACT_SPEED_M_S = 1.0
+#: ... when its predicted height at the segment's end is under this (m).
+IMPACT_GATE_M = 0.003
+#: The predicted travel is the corner's speed times this times the time to the segment's end: margin
+#: for a foot that is still accelerating down.
+IMPACT_LEAD = 1.5
+
+
+class ImpactSteps:
+    """Predicts foot strikes and runs their segments with fine steps (see the module docstring).
+
+    Args:
+        m: the physics model (its ``opt.timestep`` and ``geom_solref`` are changed during a fine segment
+            and restored after).
+        geoms: ``(G,)`` ids of the foot box geoms.
+        sizes: ``(G, 3)`` their half sizes, m.
+        substeps: how much finer (1 turns it off).
+    """
+
+    def __init__(self, m: mujoco.MjModel, geoms: NDArray[np.int64], sizes: F,
+                 substeps: int = IMPACT_SUBSTEPS) -> None:
+        self.m = m
+        self.geoms = geoms
+        self._signs_t = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)],
+                                 dtype=np.float64).T  # (3, 8) corner signs
+        # The geoms from the first foot box to the last, read as one slice (a view, no copy), then the
+        # foot boxes' rows picked out.
+        lo, hi = int(geoms.min()), int(geoms.max()) + 1
+        self._span = slice(lo, hi)
+        self._sizes = np.zeros((hi - lo, 3))
+        self._sizes[geoms - lo] = sizes
+        self._rows = geoms - lo
+        self.substeps = max(1, int(substeps))
+        self.dt = float(m.opt.timestep)
+        self.solref = m.geom_solref.copy()
+        self.fine_solref = self.solref.copy()
+        fine_dt = self.dt / self.substeps
+        self.fine_solref[:, 0] = np.maximum(self.solref[:, 0] / self.substeps, 2.0 * fine_dt)
+        self._z: tuple[F, float] | None = None
+        self._last_dt = self.dt  # the length of the last step taken: d's kinematics are that old
+
+    def corner_heights(self, d: mujoco.MjData) -> F:
+        """``(G, 8)`` height (m) of each foot box corner at ``d``'s current kinematics."""
+        sp = self._span
+        z = d.geom_xpos[sp, 2:3] + (d.geom_xmat[sp, 6:9] * self._sizes) @ self._signs_t
+        return z[self._rows]
+
+    def due(self, d: mujoco.MjData, t_kin: float, t_end: float) -> float | None:
+        """When fine steps should start in the segment ending at ``t_end`` (s): the earliest predicted
+        strike, or None for none. ``t_kin``: the time of the state whose kinematics ``d`` holds (after
+        ``mj_step`` they are one step old). The corners' speeds come from the previous call; the
+        predicted travel is padded by :data:`IMPACT_LEAD` for a foot still accelerating down."""
+        if self.substeps == 1:
+            return None
+        z = self.corner_heights(d)
+        prev, self._z = self._z, (z, t_kin)
+        if prev is None or t_kin <= prev[1]:
+            return None
+        vz = (z - prev[0]) / (t_kin - prev[1])
+        fast = vz < -IMPACT_SPEED_M_S
+        landing = fast & (z + IMPACT_LEAD * vz * (t_end - t_kin) < IMPACT_GATE_M)
+        if not landing.any():
+            return None
+        lead = np.maximum(z[landing] - IMPACT_GATE_M, 0.0) / (-IMPACT_LEAD * vz[landing])
+        return t_kin + float(lead.min())
+
+    def advance(self, d: mujoco.MjData, t0: float, n: int, split: bool) -> int:
+        """Run the segment of ``n`` normal steps starting at ``t0`` (s), finishing the ``mj_step2`` of a
+        recorded frame first when ``split`` (its ``mj_step1`` ran): in normal steps up to one step before
+        a strike :meth:`due` predicts, in fine steps from there to the segment's end. Returns the number
+        of fine steps taken."""
+        m = self.m
+        t_kin = t0 if split else t0 - self._last_dt
+        strike = self.due(d, t_kin, t0 + n * self.dt)
+        coarse = n if strike is None else min(n, max(0, int((strike - t0) / self.dt) - 1))
+        if coarse:
+            self._last_dt = self.dt
+            rest = coarse
+            if split:
+                mujoco.mj_step2(m, d)
+                split, rest = False, rest - 1
+            if rest:
+                mujoco.mj_step(m, d, rest)
+        fine = (n - coarse) * self.substeps
+        if not fine:
+            return 0
+        m.opt.timestep = self._last_dt = self.dt / self.substeps
+        m.geom_solref[:] = self.fine_solref
+        try:
+            if split:
+                mujoco.mj_step2(m, d)
+            if fine > int(split):
+                mujoco.mj_step(m, d, fine - int(split))
+        finally:
+            m.opt.timestep = self.dt
+            m.geom_solref[:] = self.solref
+        return fine
