@@ -84,7 +84,9 @@ def cmd_perform(args: argparse.Namespace) -> int:
 
     mapping, base = _mapping_and_base(args)
     take = _take(args.glove, base, args.seconds, args.seed)
-    ed = edit(base, mapping, take, seconds=args.seconds, block=None)  # per-frame latency, as live
+    smooth = None if args.smooth_hz == 0 else args.smooth_hz
+    ed = edit(base, mapping, take, seconds=args.seconds, block=None,  # per-frame latency, as live
+              smooth_hz=smooth)
     write_bvh(ed.motion, args.out)
     lat = ed.performance.latency_s * 1e6
     print(f"edited motion ({ed.motion.n_frames} frames, {ed.motion.duration:.1f} s) -> {args.out}; "
@@ -106,6 +108,8 @@ def cmd_perform(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add ``capture`` and ``perform`` to the ``simglove`` command."""
+    from simglove.pipeline import SMOOTH_HZ
+
     c = sub.add_parser("capture", help="capture stage: learn the finger → joint mapping from a mimic take",
                        description="The animator (or the virtual hand) mimics a base motion; fit the "
                        "per-phase B-spline mappings and save them as JSON.")
@@ -128,6 +132,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--take-out", metavar="take.npz", help="also save the performed take")
     p.add_argument("--plots", metavar="DIR", help="write the Fig. 9-style trajectories here")
     p.add_argument("--seed", type=int, help="seed of the virtual hand")
+    p.add_argument("--smooth-hz", type=float, default=SMOOTH_HZ, metavar="HZ",
+                   help=f"zero-phase low-pass of the edited joint angles (default {SMOOTH_HZ:g} Hz, "
+                   "Winter's gait cut-off; 0 keeps the mapper's raw output)")
     p.set_defaults(func=cmd_perform)
     register_regress(sub)
     register_live(sub)

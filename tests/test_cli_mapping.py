@@ -1,0 +1,46 @@
+"""The capture and perform commands end to end: a mapping file, an edited BVH, the low-pass switch."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from simglove.cli import main
+from simglove.motion.bvh import read_bvh
+
+
+@pytest.fixture(scope="module")
+def mapping_file(tmp_path_factory) -> str:
+    out = tmp_path_factory.mktemp("cap") / "mapping.json"
+    assert main(["capture", "--motion", "builtin:walk", "--glove", "virtual:mimic-walk",
+                 "--out", str(out)]) == 0
+    assert "curves" in json.loads(out.read_text())
+    return str(out)
+
+
+def _knee_steps(path) -> float:
+    """Largest frame-to-frame rotation (deg) of either knee joint in a BVH file."""
+    m = read_bvh(path).motion
+    knees = [m.skeleton.names.index(n) for n in ("LeftLeg", "RightLeg")]
+    q = m.rotations[:, knees]  # (T, 2, 4) unit quaternions
+    dots = np.abs(np.sum(q[1:] * q[:-1], axis=-1)).clip(0.0, 1.0)
+    return float(np.degrees(2 * np.arccos(dots)).max())
+
+
+def test_perform_writes_an_edited_bvh_and_smooths_it_by_default(mapping_file, tmp_path, capsys) -> None:
+    smooth, raw = tmp_path / "hop.bvh", tmp_path / "hop_raw.bvh"
+    args = ["perform", "--mapping", mapping_file, "--glove", "virtual:hop", "--seconds", "4"]
+    assert main([*args, "--out", str(smooth)]) == 0
+    assert "us per frame (p50/p99)" in capsys.readouterr().out
+    assert main([*args, "--out", str(raw), "--smooth-hz", "0"]) == 0
+    m = read_bvh(smooth).motion
+    assert m.fps == pytest.approx(60.0) and m.n_frames == pytest.approx(4 * 60, abs=30)
+    assert _knee_steps(smooth) < _knee_steps(raw)
+
+
+def test_perform_help_names_the_low_pass(capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["perform", "--help"])
+    assert "--smooth-hz" in capsys.readouterr().out
