@@ -58,13 +58,19 @@ class ImpactSteps:
         self._sizes = np.zeros((hi - lo, 3))
         self._sizes[geoms - lo] = sizes
         self._rows = geoms - lo
+        # Per box, for the per-segment scan in plain floats (faster than numpy on 32 corners): the flat
+        # index of its centre's z and of its rotation's world-z row, and its half sizes.
+        self._boxes = [(3 * int(g) + 2, 9 * int(g) + 6, *(float(x) for x in sz))
+                       for g, sz in zip(geoms.tolist(), np.asarray(sizes), strict=True)]
+        self._flat: tuple[mujoco.MjData, F, F] | None = None
+        self._prev_z = [0.0] * (4 * len(self._boxes))
+        self._prev_t: float | None = None
         self.substeps = max(1, int(substeps))
         self.dt = float(m.opt.timestep)
         self.solref = m.geom_solref.copy()
         self.fine_solref = self.solref.copy()
         fine_dt = self.dt / self.substeps
         self.fine_solref[:, 0] = np.maximum(self.solref[:, 0] / self.substeps, 2.0 * fine_dt)
-        self._z: tuple[F, float] | None = None
         self._last_dt = self.dt  # the length of the last step taken: d's kinematics are that old
 
     def corner_heights(self, d: mujoco.MjData) -> F:
@@ -80,17 +86,32 @@ class ImpactSteps:
         predicted travel is padded by :data:`IMPACT_LEAD` for a foot still accelerating down."""
         if self.substeps == 1:
             return None
-        z = self.corner_heights(d)
-        prev, self._z = self._z, (z, t_kin)
-        if prev is None or t_kin <= prev[1]:
-            return None
-        vz = (z - prev[0]) / (t_kin - prev[1])
-        fast = vz < -IMPACT_SPEED_M_S
-        landing = fast & (z + IMPACT_LEAD * vz * (t_end - t_kin) < IMPACT_GATE_M)
-        if not landing.any():
-            return None
-        lead = np.maximum(z[landing] - IMPACT_GATE_M, 0.0) / (-IMPACT_LEAD * vz[landing])
-        return t_kin + float(lead.min())
+        if self._flat is None or self._flat[0] is not d:  # flat views of the data's arrays, taken once
+            self._flat = (d, d.geom_xpos.reshape(-1), d.geom_xmat.reshape(-1))
+        _, xp, xm = self._flat
+        prev_t, self._prev_t = self._prev_t, t_kin
+        scan = prev_t is not None and t_kin > prev_t
+        inv = 1.0 / (t_kin - prev_t) if scan else 0.0
+        reach = IMPACT_LEAD * (t_end - t_kin)
+        fast, gate = -IMPACT_SPEED_M_S, IMPACT_GATE_M
+        zs = self._prev_z
+        strike: float | None = None
+        i = 0
+        for iz, ir, sx, sy, sz in self._boxes:
+            # The four corners of the box's lower z face: each corner of the other z face lies
+            # 2·|R_zz·s_z| above one of them, so it cannot strike first.
+            a, b = xm[ir] * sx, xm[ir + 1] * sy
+            zc = xp[iz] - abs(xm[ir + 2] * sz)
+            for z in (zc - a - b, zc - a + b, zc + a - b, zc + a + b):
+                if scan:
+                    v = (z - zs[i]) * inv
+                    if v < fast and z + v * reach < gate:
+                        lead = max(z - gate, 0.0) / (-IMPACT_LEAD * v)
+                        if strike is None or lead < strike:
+                            strike = lead
+                zs[i] = z
+                i += 1
+        return None if strike is None else t_kin + strike
 
     def advance(self, d: mujoco.MjData, t0: float, n: int, split: bool) -> int:
         """Run the segment of ``n`` normal steps starting at ``t0`` (s), finishing the ``mj_step2`` of a
