@@ -11,8 +11,9 @@ import numpy as np
 
 #: Metrics shown in the comparison table, with their labels; others stay in the JSON.
 TABLE_ROWS: tuple[tuple[str, str], ...] = (
-    ("foot_skate_mm_per_frame", "foot skate (mm/frame, in contact)"),
-    ("skate_ratio", "skate ratio"),
+    ("foot_skate_touch_mm_per_frame", "foot skate, touching (mm/frame, 5 mm band)"),
+    ("foot_skate_mm_per_frame", "foot skate, near the floor (mm/frame, 2 cm band)"),
+    ("skate_ratio_touch", "skate ratio, touching"),
     ("penetration_max_mm", "penetration max (mm)"),
     ("float_mean_mm", "float mean (mm)"),
     ("flight_phases", "flight phases"),
