@@ -74,3 +74,23 @@ def test_live_udp_stream(mapped) -> None:
     assert s["frames"] >= 0.9 * take.n_frames
     assert stats.sim_s == pytest.approx(take.duration, abs=0.2)
     assert s["latency_ms_p99"] < 50.0
+
+
+def test_live_physics_sub_steps_foot_strikes() -> None:
+    """The live loop steps one glove frame at a time and sub-steps strikes as playback does: a probe
+    run fed frame by frame takes fine steps, and the same time passes."""
+    import numpy as np
+
+    from simglove.body import retarget_motion
+    from simglove.motion.probes import load_any
+    from simglove.sim.live import LiveSim
+
+    h, ref = retarget_motion(load_any("probe:run?duration=3"))
+    sim = LiveSim(h, assist="full")
+    sim.reset(ref.qpos[0])
+    for q in ref.qpos[1:]:
+        sim.advance(q, 1.0 / ref.fps)
+    assert sim.fine_steps > 0
+    n = (ref.n_frames - 1) * round(1.0 / ref.fps / sim.m.opt.timestep)
+    assert float(sim.d.time) == pytest.approx(n * sim.m.opt.timestep, abs=1e-9)
+    assert np.isfinite(sim.d.qpos).all() and sim.d.qpos[2] > 0.6  # still up (the assist is full)

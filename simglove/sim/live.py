@@ -23,6 +23,7 @@ from simglove.mapping.model import Mapping
 from simglove.mapping.perform import StreamingMapper
 from simglove.sim.assist import ASSIST_ACTUATORS, AssistConfig, RootAssist
 from simglove.sim.falls import FallDetector, check_numerics, tilt_from_xmat
+from simglove.sim.impact import ImpactSteps
 
 #: Longest frame gap (s) the physics bridges in one go (a stalled glove does not fast-forward time).
 MAX_GAP_S = 0.1
@@ -80,6 +81,11 @@ class LiveSim:
         self._torso = self.m.body("torso").id
         self._prev_tilt = 0.0
         self._zero_v = np.zeros(6)
+        from simglove.sim.reference import _foot_geometry
+
+        #: Foot strikes are sub-stepped as in playback (:mod:`simglove.sim.impact`); fine steps so far.
+        self.impacts = ImpactSteps(self.m, *_foot_geometry(humanoid, self.m))
+        self.fine_steps = 0
 
     def reset(self, pose_qpos: np.ndarray) -> None:
         """Put the humanoid at ``pose_qpos (nq,)`` at rest, its lowest foot point on the floor."""
@@ -107,7 +113,7 @@ class LiveSim:
             self.assist.apply(m, d, pose_qpos[:7], self._zero_v)
         self._prev_tilt = tilt
         n = max(1, round(dt / m.opt.timestep))
-        mujoco.mj_step(m, d, nstep=n)
+        self.fine_steps += self.impacts.advance(d, float(d.time), n, split=False)
         check_numerics(d, float(d.time))
         return self.falls.update(float(d.time), float(d.qpos[2]), float(pose_qpos[2]), tilt)
 
