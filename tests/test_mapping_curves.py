@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable
+from dataclasses import replace
 from itertools import pairwise
 
 import numpy as np
@@ -20,7 +21,14 @@ from simglove.mapping.curves import (
     fit_mapping_curve,
     rescale_curve,
 )
-from simglove.mapping.online import PhaseTracker
+from simglove.mapping.online import ELAPSED_MAX, PhaseTracker
+from simglove.mapping.perform import (
+    SWITCH_BLEND_S,
+    SWITCH_SHED_RAD_S,
+    _residual_table,
+    _switch_inv,
+    residual_at,
+)
 
 COUNT = 1.0 / 63.0
 LIMITS = (-0.1, 2.6)
@@ -111,10 +119,46 @@ def test_curve_json_round_trip_and_validation() -> None:
     with pytest.raises(MappingError, match="'colour'"):
         MappingCurve.from_dict({**d, "colour": 1})
     bad = {"knots": [0, 1], "coefficients": "abc", "degree": 9, "domain": [1, 0],
-           "range": [5, 6], "direction": "up"}
+           "range": [5, 6], "direction": "up", "phase_residual": [0.1]}
     for key, value in bad.items():
         with pytest.raises(MappingError, match=key):
             MappingCurve.from_dict({**d, key: value})
+
+
+def test_phase_residual_round_trips_and_is_optional() -> None:
+    x, y = quantised_pairs(lambda u: 0.5 + u)
+    c = fit_mapping_curve(x, y, direction="rising", y_limits=LIMITS)
+    assert c.phase_residual.size == 0 and _residual_table(c) is None  # nothing to add
+    r = np.linspace(-0.2, 0.3, 36)
+    cr = MappingCurve.from_dict(json.loads(json.dumps({**c.to_dict(), "phase_residual": r.tolist()})))
+    np.testing.assert_array_equal(cr.phase_residual, r)
+    d = cr.to_dict()
+    del d["phase_residual"]  # a file written before the residual: loads, with none
+    assert MappingCurve.from_dict(d).phase_residual.size == 0
+
+
+def test_residual_lookup_is_linear_between_bin_centres_and_held_outside() -> None:
+    x, y = quantised_pairs(lambda u: 0.5 + u)
+    r = np.array([0.0, 0.3, -0.3, 0.1])
+    tab = _residual_table(replace(fit_mapping_curve(x, y, direction="rising", y_limits=LIMITS),
+                                  phase_residual=r))
+    assert tab is not None
+    w = ELAPSED_MAX / r.size  # bin width in elapsed
+    for i, v in enumerate(r):
+        assert residual_at(tab, (i + 0.5) * w) == pytest.approx(v, abs=1e-15)
+    assert residual_at(tab, 1.0 * w) == pytest.approx(0.15)  # halfway between centres 0 and 1
+    assert residual_at(tab, 0.0) == r[0] and residual_at(tab, 9.0) == r[-1]
+
+
+def test_a_large_switch_offset_is_shed_no_faster_than_the_limit() -> None:
+    assert _switch_inv(0.0) == _switch_inv(0.1) == pytest.approx(1.0 / SWITCH_BLEND_S)
+    big = 0.8  # rad: decays over |offset| / SWITCH_SHED_RAD_S
+    assert 1.0 / _switch_inv(big) == pytest.approx(big / SWITCH_SHED_RAD_S)
+    assert 1.0 / _switch_inv(-big) == pytest.approx(big / SWITCH_SHED_RAD_S)
+    # The quadratic decay's first frame at 60 Hz sheds at most 2 * SHED / 60 rad of any offset.
+    for d in (0.05, 0.3, 0.8, 1.5):
+        om = 1.0 - _switch_inv(d) / 60.0
+        assert d * (1.0 - om * om) <= 2.0 * SWITCH_SHED_RAD_S / 60.0 + 1e-12
 
 
 def test_fit_errors() -> None:

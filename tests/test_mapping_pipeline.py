@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -12,10 +13,10 @@ from simglove.body.retarget import foot_lowest_z
 from simglove.canonical import JOINT_NAMES
 from simglove.errors import MappingError
 from simglove.glove.take import GloveTake
-from simglove.mapping.capture import wrist_rise
+from simglove.mapping.capture import RESIDUAL_BINS, wrist_rise
 from simglove.mapping.curves import RescaledCurve
 from simglove.mapping.model import load_mapping, save_mapping
-from simglove.mapping.perform import DELAY_FRAMES, StreamingMapper
+from simglove.mapping.perform import DELAY_FRAMES, StreamingMapper, perform_take
 from simglove.metrics import foot_metrics
 from simglove.motion.bvh import read_bvh
 from simglove.motion.gait import builtin_walk
@@ -59,12 +60,25 @@ def test_identity_reproduces_the_base(walk) -> None:
     base, take, cap = walk
     ed = edit(base, cap.mapping, take)
     rms = identity_rms(base, cap, ed.performance, take)
-    # Measured 5.5 / 4.8 deg (hips) and 8.6 / 9.0 deg (knees; 8.5 / 7.4 before curve switches were
-    # blended instead of popping), 3.3 / 2.9 deg (shoulders); the issue's target is 5 deg for hips and
-    # knees: the gap is analysed in docs/mapping.md and stated in the closing note, not hidden here.
-    assert max(rms["left_hip_flex"], rms["right_hip_flex"]) < 6.0
-    assert max(rms["left_knee"], rms["right_knee"]) < 9.5
-    assert max(rms["left_shoulder_flex"], rms["right_shoulder_flex"]) < 5.0
+    # Measured 5.0 / 4.4 deg (hips), 7.6 / 8.0 deg (knees), 2.6 / 3.0 deg (shoulders); before the
+    # curves' phase residuals 5.5 / 4.8, 8.6 / 9.0, 3.3 / 2.9. The issue's target is 5 deg for hips and
+    # knees: the knees' gap is analysed in docs/mapping.md, not hidden here.
+    assert max(rms["left_hip_flex"], rms["right_hip_flex"]) < 5.5
+    assert max(rms["left_knee"], rms["right_knee"]) < 8.5
+    assert max(rms["left_shoulder_flex"], rms["right_shoulder_flex"]) < 4.0
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_identity_on_other_takes_of_the_mimic(walk, seed: int) -> None:
+    """Other seeds of the mimic scenario (not what the figures were tuned on). Measured, legs
+    (hips, knees): seed 1 4.9 / 4.6, 7.6 / 8.6; seed 2 3.6 / 5.2, 4.9 / 10.2 deg (before the phase
+    residuals: 5.6 / 5.1, 9.2 / 9.1 and 5.6 / 5.5, 8.9 / 10.8)."""
+    base = walk[0]
+    take = glove_take("virtual:mimic-walk", base=base, seed=seed)
+    cap = capture_stage(base, take)
+    rms = identity_rms(base, cap, perform_take(cap.mapping, take), take)
+    legs = [rms[j] for j in LEGS]
+    assert max(legs) < 10.5 and np.mean(legs) < 6.8, rms
 
 
 def test_identity_on_a_cmu_walk(cmu_clip) -> None:
@@ -72,7 +86,9 @@ def test_identity_on_a_cmu_walk(cmu_clip) -> None:
     take = glove_take("virtual:mimic-walk", base=base)
     cap = capture_stage(base, take)
     rms = identity_rms(base, cap, edit(base, cap.mapping, take).performance, take)
-    assert max(rms[j] for j in LEGS) < 12.0, rms
+    # Measured (hips, knees): 07_01 4.6 / 7.0, 6.6 / 9.1; 08_10 4.7 / 5.0, 6.7 / 8.7 deg (before the
+    # phase residuals 4.9 / 7.7, 7.0 / 10.4 and 4.9 / 5.5, 7.8 / 10.0).
+    assert max(rms[j] for j in LEGS) < 10.0, rms
 
 
 def test_mapping_json_round_trip(walk, tmp_path) -> None:
@@ -83,6 +99,8 @@ def test_mapping_json_round_trip(walk, tmp_path) -> None:
     for key, c in cap.mapping.curves.items():
         for d in ("rising", "falling"):
             assert np.allclose(back.curves[key][d](x), c[d](x), atol=1e-12)
+            assert c[d].phase_residual.shape == (RESIDUAL_BINS,)
+            np.testing.assert_array_equal(back.curves[key][d].phase_residual, c[d].phase_residual)
     assert np.allclose(back.base.hinges, cap.mapping.base.hinges, atol=1e-6)
     assert back.root == cap.mapping.root and back.topology.to_dict() == cap.mapping.topology.to_dict()
     d = json.loads(p.read_text())
@@ -217,8 +235,8 @@ def test_robustness_errors_say_what_is_missing(walk) -> None:
 
 def test_curve_switches_do_not_pop(walk, monkeypatch) -> None:
     """The rising and falling curves disagree where they meet (the finger is flat at a tip while the
-    knee still moves); the jump decays over SWITCH_BLEND_S instead of popping, in walks and rescaled
-    (Eq. 1) strides alike."""
+    knee still moves); the jump decays over SWITCH_BLEND_S (a large one no faster than
+    SWITCH_SHED_RAD_S) instead of popping, in walks and rescaled (Eq. 1) strides alike."""
     import simglove.mapping.perform as perform
 
     base, _take, cap = walk
@@ -232,10 +250,12 @@ def test_curve_switches_do_not_pop(walk, monkeypatch) -> None:
 
     smooth = {n: legs(n) for n in ("walk", "big-strides")}
     monkeypatch.setattr(perform, "_INV_BLEND", 1e12)  # offsets gone the frame after a switch
+    monkeypatch.setattr(perform, "SWITCH_SHED_RAD_S", math.inf)  # however large
     raw = {n: legs(n) for n in ("walk", "big-strides")}
-    assert pops(smooth["walk"]) <= 2 < 20 <= pops(raw["walk"])
-    assert pops(smooth["big-strides"]) < 0.8 * pops(raw["big-strides"])
-    # Only the frames just after switches change.
-    for n in smooth:
+    assert pops(smooth["walk"]) <= 1 < 10 <= pops(raw["walk"])
+    assert pops(smooth["big-strides"]) < min(30, 0.8 * pops(raw["big-strides"]))  # 20 of 84 (36 before)
+    # Only the frames after switches change: measured 30 % in the walk, 55 % in big strides, whose
+    # rescaled curves disagree by 40-90 deg at a switch (shed over up to ~0.5 s).
+    for n, most in (("walk", 0.4), ("big-strides", 0.65)):
         changed = np.any(np.abs(smooth[n] - raw[n]) > 1e-9, axis=1)
-        assert 0.05 < changed.mean() < 0.5
+        assert 0.05 < changed.mean() < most, n

@@ -8,11 +8,12 @@ finger's smoothing, hysteresis and dating of the delayed moment
 The rest is vectorised over the block: the base-cycle interpolation, the quaternions, and the curves:
 the curve of each run of frames over which a finger's direction and typical range hold is asked for
 once (which updates the Eq. 1 rescaled-curve cache as the per-frame calls would), then every pair and
-frame is looked up at once in a bank of the curves' tables, with the scalar lookup's own arithmetic.
+frame is looked up at once in a bank of the curves' tables, with the scalar lookup's own arithmetic, and
+likewise the curves' phase residuals; the switch offsets run per pair from each switch to the next.
 
 Agreement: the state afterwards is identical; the poses are too, but for the root's yaw, whose
 cos/sin come from numpy rather than ``math`` (they may differ in the last bit). Cost on a 30 s take
-(``bench/bench_mapping.py``): about 10 µs a frame in blocks of 60, 6.5 in blocks of 240, against 47 µs
+(``bench/bench_mapping.py``): about 12 µs a frame in blocks of 60, 7 in blocks of 240, against ~55 µs
 for ``step``; below about 5 frames a block costs more than as many steps.
 """
 
@@ -29,13 +30,13 @@ from simglove.errors import MappingError
 from simglove.mapping.curves import TABLE_SIZE, MappingCurve, RescaledCurve
 from simglove.mapping.online import PhaseBlock
 from simglove.mapping.perform import (
-    _INV_BLEND,
     DESK_TAU_S,
     DROPOUT_COAST_S,
     HEADING_TAU_S,
     POSE_SIZE,
     StreamingMapper,
     _Pair,
+    _switch_inv,
 )
 
 F = NDArray[np.float64]
@@ -134,6 +135,8 @@ class _Tables:
         self.pair_finger = np.array([pr.finger for pr in sm._pairs], dtype=np.intp)
         self.pair_col = np.array([7 + pr.hinge for pr in sm._pairs], dtype=np.intp)
         self.bank = _CurveBank(sm._pairs) if sm._pairs else None
+        has_res = any(t is not None for pr in sm._pairs for t in pr.res.values())
+        self.res = _ResidualBank(sm._pairs) if has_res else None
         self.two_finger = self.pair_finger[self.bank.two] if self.bank is not None else self.pair_finger
         # Each finger's pairs (rows of the curve values): a slice when they are contiguous, as in the
         # default topology, else an index array; and their hard limits as columns.
@@ -223,6 +226,45 @@ class _CurveBank:
         return y
 
 
+class _ResidualBank:
+    """The pairs' phase residual tables (``perform._residual_table``) side by side: row ``2 p + rising``
+    is pair ``p``'s, ``off`` its first entry, ``last`` its last bin and ``k`` its bins per unit of
+    ``elapsed`` (a pair without one gets a table of zeros); evaluated with the arithmetic of
+    ``perform.residual_at``, then added as ``step`` adds it."""
+
+    def __init__(self, pairs: list[_Pair]) -> None:
+        vals: list[float] = []
+        steps: list[float] = []
+        off, last, k = [], [], []
+        for pr in pairs:
+            for d in ("falling", "rising"):
+                tab = pr.res[d] or ([0.0, 0.0], [0.0, 0.0], 1.0)
+                off.append(len(vals))
+                last.append(len(tab[0]) - 2.0)
+                k.append(tab[2])
+                vals += tab[0]
+                steps += tab[1]
+        self.val, self.step = np.array(vals), np.array(steps)
+        self.off = np.array(off, dtype=np.intp).reshape(-1, 2)
+        self.last, self.k = np.array(last).reshape(-1, 2), np.array(k).reshape(-1, 2)
+        self.lo = np.array([[pr.hard[0]] for pr in pairs])
+        self.hi = np.array([[pr.hard[1]] for pr in pairs])
+
+    def add(self, y: F, up: NDArray[np.bool_], elapsed: F, scale: F | None) -> None:
+        """Add each pair's residual at ``elapsed (pairs, N)`` in direction ``up`` to ``y (pairs, N)``,
+        times ``scale (pairs, N)`` (Eq. 1's ``s``; None: the captured curves), clamped, in place."""
+        col = up.astype(np.intp)
+        rows = np.arange(y.shape[0])[:, None]
+        u = np.minimum(np.maximum(elapsed * self.k[rows, col] - 0.5, 0.0), self.last[rows, col])
+        i = u.astype(np.intp)
+        g = self.off[rows, col] + i
+        r = self.val[g] + (u - i) * self.step[g]
+        if scale is not None:
+            r *= scale
+        y += r
+        np.minimum(np.maximum(y, self.lo, out=y), self.hi, out=y)
+
+
 def _curves(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], poses: F) -> None:
     """Overwrite the driven hinges of ``poses`` with their curves. The curve of each run of frames is
     asked for in order (which keeps the rescaled-curve cache as ``step`` would), then all pairs and
@@ -240,6 +282,7 @@ def _curves(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], poses: F) -
         both = bank(bank.cap_off, bank.cap_x, xf[tb.two_finger])  # each pair's falling and rising curve
         up = np.array([pb.rising for pb in pbs], dtype=bool)[tb.pair_finger]
         y = np.where(up, both[1::2], both[::2])
+        scale = None
     else:
         offs: list[int] = []  # one per (pair, run)
         prm: list[tuple[float, ...]] = []
@@ -258,7 +301,14 @@ def _curves(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], poses: F) -
         # Row of each (pair, frame): the pair's first row plus the frame's run within its finger.
         rix = np.array([np.repeat(np.arange(len(pb.runs)), [b - a for a, b, *_ in pb.runs]) for pb in pbs])
         rows = np.array(first)[:, None] + rix[tb.pair_finger]
-        y = bank(np.array(offs, dtype=np.intp)[rows], np.array(prm).T[:, rows], xf[tb.pair_finger])
+        pa = np.array(prm).T[:, rows]
+        y = bank(np.array(offs, dtype=np.intp)[rows], pa, xf[tb.pair_finger])
+        scale = np.minimum(pa[5], 1.0)
+        up = None
+    if tb.res is not None:
+        if up is None:
+            up = np.array([pb.rising for pb in pbs], dtype=bool)[tb.pair_finger]
+        tb.res.add(y, up, np.array([pb.elapsed for pb in pbs], dtype=np.float64)[tb.pair_finger], scale)
     _switch_offsets(sm, tb, pbs, y)
     poses[:, tb.pair_col] = y.T
 
@@ -267,10 +317,10 @@ def _switch_offsets(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], y: 
     """``step``'s switch offsets (:data:`~simglove.mapping.perform.SWITCH_BLEND_S`) on the curve values
     ``y (pairs, N)``, in place and with ``step``'s arithmetic; writes the switch state back.
 
-    A switch can only come at the start of a run, and its window (the frames until ``1 - u`` reaches
-    0 or the next switch, with their ``1 - u``) is the finger's: found once per finger, then each of
-    its pairs takes its own offset through the windows in order (an offset starts from the pair's
-    output just before the switch, earlier windows applied)."""
+    A switch can only come at the start of a run where the finger's direction changes: those frames
+    are found once per finger. Each of its pairs then takes its own offset (from its output just
+    before the switch, earlier offsets applied) and its own decay time through the frames from each
+    switch to the next, stopping where the offset has decayed."""
     pairs = sm._pairs
     n = y.shape[1]
     for _, rows, _, _ in tb.finger_rows:
@@ -278,43 +328,48 @@ def _switch_offsets(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], y: 
         pb = pbs[pr0.finger]
         tl = pb.t
         prev, t_sw = pr0.dir, pr0.t_sw  # the same for every pair of a finger
-        # Windows: (first frame, switch or carried in, frames' 1 - u); the last may stay open.
-        wins: list[tuple[int, bool, list[float]]] = []
-        cur: list[float] | None = [] if prev is not None else None  # None: no offset can be running
-        if cur is not None:
-            wins.append((0, False, cur))
-        for a, b, up, _ in pb.runs:
+        switches: list[int] = []  # frames where the direction changes from a known one
+        t_first = t_sw
+        for a, _, up, _ in pb.runs:
             d = "rising" if up else "falling"
             if d != prev:
                 if prev is not None:
-                    cur = []
-                    wins.append((a, True, cur))
+                    switches.append(a)
+                elif not switches:
+                    t_first = tl[a]  # the first direction ever: its time, no offset
                 prev, t_sw = d, tl[a]
-            if cur is not None and len(cur) == a - wins[-1][0]:  # the window is still open
-                for k in range(a, b):
-                    om = 1.0 - (tl[k] - t_sw) * _INV_BLEND
-                    if om <= 0.0:
-                        cur = None
-                        break
-                    cur.append(om)
-        still_open = cur is not None and wins and len(wins[-1][2]) == n - wins[-1][0]
+        bounds = [*switches, n]
         for p in rows:
             pr = pairs[p]
+            delta, inv, ts = pr.delta, pr.inv, (pr.t_sw if pr.dir is not None else t_first)
+            if not delta and not switches:
+                pr.dir, pr.t_sw = prev, t_sw
+                pr.y = float(y[p, -1])
+                continue
             yp = y[p]
-            delta = pr.delta
-            yl = yp.tolist() if wins else None
+            yl = yp.tolist()
             lo, hi = pr.hard
-            for a, is_switch, oms in wins:
-                if is_switch:
+            starts = [0, *switches]
+            for s_i, a in enumerate(starts):
+                b = bounds[s_i]
+                if s_i:  # a switch at frame a
                     delta = (yl[a - 1] if a else pr.y) - yl[a]
-                if delta and oms:
-                    for k, om in enumerate(oms, a):
-                        v = yl[k] + delta * om * om
-                        yl[k] = lo if v < lo else hi if v > hi else v
-                    yp[a:a + len(oms)] = yl[a:a + len(oms)]
-            pr.dir, pr.t_sw = prev, t_sw
-            pr.delta = delta if (still_open and wins) else 0.0
-            pr.y = yl[-1] if yl is not None else float(yp[-1])
+                    inv = _switch_inv(delta)
+                    ts = tl[a]
+                if not delta:
+                    continue
+                k = a
+                while k < b:
+                    om = 1.0 - (tl[k] - ts) * inv
+                    if om <= 0.0:
+                        delta = 0.0
+                        break
+                    v = yl[k] + delta * om * om
+                    yl[k] = lo if v < lo else hi if v > hi else v
+                    k += 1
+                yp[a:k] = yl[a:k]
+            pr.dir, pr.t_sw, pr.delta, pr.inv = prev, t_sw, delta, inv
+            pr.y = yl[-1]
 
 
 _TAUS = np.array([[0.15], [HEADING_TAU_S], [DESK_TAU_S]])

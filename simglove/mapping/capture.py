@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -31,6 +31,9 @@ from simglove.motion.rotations import axis_angle_quat, quat_mul
 
 F = NDArray[np.float64]
 BASE_CYCLE_SAMPLES = 64
+#: Bins of a curve's :func:`phase_residuals` (per direction) over the tracker's ``elapsed``, [0, 1.5]:
+#: 1/24 of a half-cycle each.
+RESIDUAL_BINS = 36
 _HINGE = {n: i for i, n in enumerate(JOINT_NAMES)}
 
 
@@ -198,6 +201,54 @@ def typical_range(t: F, x: F, sync: SyncResult) -> tuple[float, float]:
     return float(np.median(pits)), float(np.median(tips))
 
 
+def phase_residuals(t: F, x: F, sync: SyncResult, joints: dict[str, tuple[dict[str, MappingCurve], F]],
+                    rate_hz: float, bins: int = RESIDUAL_BINS) -> dict[str, dict[str, F]]:
+    """What each curve misses, as the streaming mapper will use it: the finger's flex ``x (T,)`` at
+    times ``t (T,)`` s goes through the mapper's own phase tracker
+    (:class:`~simglove.mapping.online.DelayedPhase`, same smoothing and delay), and for every frame in
+    the synchronised span the joint's target (``joints[name] = (curves, target (T,))`` rad: the smoothed
+    joint after the time warp) minus the curve of the tracked direction at the tracked flex is averaged
+    per direction over ``bins`` equal bins of the tracked half-cycle's ``elapsed`` (its progress, not
+    clipped at 1 but at :data:`~simglove.mapping.online.ELAPSED_MAX`: a half-cycle that outlasts the last
+    one has most likely passed its extremum, not yet confirmed, and what the joint does then is learnt
+    too). A bin no frame fell in takes its populated neighbours' values (linearly; held past the ends),
+    then the table is smoothed by a (1, 2, 1) / 4 kernel (ends held): bin-to-bin noise would otherwise
+    become frame-to-frame steps at a fast cadence. Returns ``{joint: {direction: (bins,) rad}}``.
+
+    Where the finger is flat (near a tip or pit) the joint still moves (a knee extends ~50 deg in
+    terminal swing), and a real knee's swing is not monotone in the hip's (it flexes and extends within
+    one hip half-cycle): the curve's x alone cannot say where the joint is there, the time into the
+    half-cycle can. The mean is taken with the online tracker's dating and progress, the very values
+    the mapper will see, so its errors in both are part of what is learnt.
+    """
+    from simglove.mapping.online import ELAPSED_MAX, DelayedPhase
+    from simglove.mapping.perform import DELAY_FRAMES, SMOOTH_FRAMES
+
+    dp = DelayedPhase(window=SMOOTH_FRAMES, delay=DELAY_FRAMES, fs=rate_hz)
+    pb = dp.push_block(x, t)
+    tt, xs = np.array(pb.t), np.array(pb.x)
+    up = np.array(pb.rising, dtype=bool)
+    b = np.minimum((np.array(pb.elapsed) * (bins / ELAPSED_MAX)).astype(np.intp), bins - 1)
+    ok = (np.arange(t.size) >= DELAY_FRAMES) & (tt > sync.t_finger[0]) & (tt < sync.t_finger[-1])
+    out: dict[str, dict[str, F]] = {}
+    for name, (curves, target) in joints.items():
+        ys = np.interp(tt, t, target)
+        res = {}
+        for d, sel in (("rising", ok & up), ("falling", ok & ~up)):
+            e = ys[sel] - curves[d](xs[sel])
+            cnt = np.bincount(b[sel], minlength=bins)
+            r = np.bincount(b[sel], e, minlength=bins) / np.maximum(cnt, 1)
+            full = cnt > 0
+            if not full.any():
+                res[d] = np.zeros(bins)
+                continue
+            r = np.interp(np.arange(bins), np.flatnonzero(full), r[full])
+            rp = np.concatenate([r[:1], r, r[-1:]])
+            res[d] = 0.25 * rp[:-2] + 0.5 * rp[1:-1] + 0.25 * rp[2:]
+        out[name] = res
+    return out
+
+
 def _timing_joint(joints: tuple[str, ...]) -> str:
     """The joint whose extrema synchronise a finger: its hip flexion, else its first joint."""
     return next((j for j in joints if j.endswith("hip_flex")), joints[0])
@@ -241,19 +292,25 @@ def capture(
         finger_smooth[finger], syncs[finger] = fs, sync
         masks = {d: sync.mask(t, d) for d in ("rising", "falling")}
         domains[finger] = typical_range(t, x, sync)
+        targets: dict[str, tuple[dict[str, MappingCurve], F]] = {}
         for jn in topo.joints_of(finger):
             jsm = js if jn == ref else smooth_signal(base.t, base.angle(jn), s)
             fitted: dict[str, MappingCurve] = {}
             samples: dict[str, tuple[F, F]] = {}
+            target = jsm(sync.warp(t))  # the joint at every finger frame, after the time warp
             for d, m in masks.items():
                 xs = fs.x_smooth[m]
-                ys = jsm(sync.warp(t[m]))
+                ys = target[m]
                 if xs.size < 8:
                     raise MappingError(f"{finger} → {jn}: no complete {d} half-cycle was matched")
                 fitted[d] = fit_mapping_curve(xs, ys, direction=d, y_limits=joint(jn).range)  # type: ignore[arg-type]
                 samples[d] = (xs, ys)
-            curves[(finger, jn)] = fitted
+            targets[jn] = (fitted, target)
             pairs[(finger, jn)] = PairFit(finger, jn, fitted, samples, jsm)
+        for jn, res in phase_residuals(t, x, sync, targets, take.rate_hz).items():
+            fitted = {d: c.with_phase_residual(res[d]) for d, c in targets[jn][0].items()}
+            curves[(finger, jn)] = fitted
+            pairs[(finger, jn)] = replace(pairs[(finger, jn)], curves=fitted)
     root = root_scale(base, take, cycle.speed)
     prov = {"base_motion": base.name, "take_source": take.source, "take_device": take.device,
             "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),

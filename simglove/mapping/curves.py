@@ -34,6 +34,7 @@ the end values.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -51,6 +52,8 @@ DIRECTIONS = ("rising", "falling")
 #: under 1e-4 rad for ``|f''| < 3000 rad`` per unit flex squared over a unit domain.
 TABLE_SIZE = 4097
 _KEYS = ("direction", "degree", "knots", "coefficients", "domain", "range", "limits", "mean_path")
+#: Keys a curve's JSON may hold besides :data:`_KEYS` (absent in files written before them).
+_OPTIONAL_KEYS = ("phase_residual",)
 
 
 def _pair(v: Any, name: str) -> tuple[float, float]:
@@ -63,6 +66,16 @@ def _pair(v: Any, name: str) -> tuple[float, float]:
     return lo, hi
 
 
+def _residual(v: Any) -> FloatArray:
+    try:
+        r = np.array(v, dtype=np.float64)
+    except (TypeError, ValueError):
+        r = np.zeros((0, 0))
+    if r.ndim != 1 or r.size == 1 or not np.all(np.isfinite(r)):
+        raise MappingError("mapping curve: 'phase_residual' must be empty or >= 2 finite numbers")
+    return r
+
+
 @dataclass(frozen=True, eq=False)
 class MappingCurve:
     """A cubic (by default) B-spline ``y = f(x)``, clipped to ``limits``, held outside ``domain``.
@@ -73,6 +86,9 @@ class MappingCurve:
             min/max over the domain; limits: ``(lo, hi)`` rad it is clipped to.
         direction: ``"rising"`` or ``"falling"`` half-cycles.
         mean_x, mean_y: ``(m,)`` the binned mean path the spline was fitted to (may be empty).
+        phase_residual: ``(B,)`` rad, the capture's mean of joint minus curve over ``B`` equal bins of
+            the streaming mapper's half-cycle progress (:func:`~simglove.mapping.capture.phase_residuals`),
+            which the mapper adds back; empty (the default, and in older files): nothing is added.
 
     ``curve(x)`` uses a :data:`TABLE_SIZE` lookup table with linear interpolation (scalar ~0.5 µs,
     arrays via ``np.interp``); :meth:`spline` evaluates the B-spline itself.
@@ -87,6 +103,7 @@ class MappingCurve:
     direction: Direction = "rising"
     mean_x: FloatArray = field(default_factory=lambda: np.zeros(0))
     mean_y: FloatArray = field(default_factory=lambda: np.zeros(0))
+    phase_residual: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
         if self.direction not in DIRECTIONS:
@@ -111,11 +128,13 @@ class MappingCurve:
         mx, my = np.array(self.mean_x, dtype=np.float64), np.array(self.mean_y, dtype=np.float64)
         if mx.ndim != 1 or mx.shape != my.shape:
             raise MappingError("mapping curve: 'mean_path' x and y must be 1-D of equal length")
+        pr = _residual(self.phase_residual)
         spl = BSpline(t, c, int(k), extrapolate=False)
         xs = np.linspace(x0, x1, TABLE_SIZE)
         ys = np.clip(spl(xs), *lim)
         for name, v in (("knots", t), ("coefficients", c), ("mean_x", mx), ("mean_y", my),
-                        ("degree", int(k)), ("domain", (x0, x1)), ("limits", lim), ("range", rng),
+                        ("phase_residual", pr), ("degree", int(k)), ("domain", (x0, x1)), ("limits", lim),
+                        ("range", rng),
                         ("_spl", spl), ("_xs", xs), ("_ys", ys), ("_tab", ys.tolist()),
                         ("_x0", x0), ("_scale", (TABLE_SIZE - 1) / (x1 - x0))):
             object.__setattr__(self, name, v)
@@ -131,6 +150,13 @@ class MappingCurve:
             return y0 + (u - i) * (self._tab[i + 1] - y0)
         return np.interp(np.asarray(x, dtype=np.float64), self._xs, self._ys)
 
+    def with_phase_residual(self, residual: ArrayLike) -> MappingCurve:
+        """This curve with ``phase_residual`` set (validated as the constructor does; the lookup table
+        is shared, not rebuilt)."""
+        c = copy.copy(self)
+        object.__setattr__(c, "phase_residual", _residual(residual))
+        return c
+
     def spline(self, x: ArrayLike) -> FloatArray:
         """The exact B-spline at ``x`` (clamped to the domain), clipped to the limits, rad."""
         xa = np.clip(np.asarray(x, dtype=np.float64), *self.domain)
@@ -141,7 +167,8 @@ class MappingCurve:
         return {"direction": self.direction, "degree": self.degree, "knots": self.knots.tolist(),
                 "coefficients": self.coefficients.tolist(), "domain": list(self.domain),
                 "range": list(self.range), "limits": list(self.limits),
-                "mean_path": {"x": self.mean_x.tolist(), "y": self.mean_y.tolist()}}
+                "mean_path": {"x": self.mean_x.tolist(), "y": self.mean_y.tolist()},
+                "phase_residual": self.phase_residual.tolist()}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> MappingCurve:
@@ -151,20 +178,21 @@ class MappingCurve:
         for key in _KEYS:
             if key not in d:
                 raise MappingError(f"mapping curve: missing key {key!r}")
-        if extra := sorted(set(d) - set(_KEYS)):
-            raise MappingError(unknown_choice("mapping curve key", extra[0], _KEYS))
+        if extra := sorted(set(d) - set(_KEYS) - set(_OPTIONAL_KEYS)):
+            raise MappingError(unknown_choice("mapping curve key", extra[0], _KEYS + _OPTIONAL_KEYS))
         mp = d["mean_path"]
         if not isinstance(mp, dict) or set(mp) != {"x", "y"}:
             raise MappingError("mapping curve: 'mean_path' must be a dict with keys 'x' and 'y'")
         arrays = {}
         for key, v in (("knots", d["knots"]), ("coefficients", d["coefficients"]),
-                       ("mean_path", mp["x"]), ("mean_path", mp["y"])):
+                       ("mean_path", mp["x"]), ("mean_path", mp["y"]),
+                       ("phase_residual", d.get("phase_residual", []))):
             try:
                 arrays.setdefault(key, []).append(np.array(v, dtype=np.float64))
             except (TypeError, ValueError):
                 raise MappingError(f"mapping curve: {key!r} must be a list of numbers") from None
         return cls(arrays["knots"][0], arrays["coefficients"][0], d["degree"], d["domain"],
-                   d["range"], d["limits"], d["direction"], *arrays["mean_path"])
+                   d["range"], d["limits"], d["direction"], *arrays["mean_path"], arrays["phase_residual"][0])
 
 
 def fit_mapping_curve(x: ArrayLike, y: ArrayLike, *, direction: Direction,

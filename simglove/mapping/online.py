@@ -40,6 +40,8 @@ def _duration(ft: list[float], half_period: float) -> float:
 
 #: How many recent flips :class:`DelayedPhase` keeps to date the delayed moment.
 _N_FLIPS = 6
+#: Where :attr:`DelayedPhase.elapsed` stops: 1.5 half-cycles of the last duration.
+ELAPSED_MAX = 1.5
 
 
 class PhaseTracker:
@@ -160,6 +162,7 @@ class PhaseBlock(NamedTuple):
         t: ``N`` times of those moments, s.
         rising: ``N`` directions (True: "rising").
         progress: ``N`` values in [0, 1], time into the half-cycle over the last same-direction duration.
+        elapsed: ``N`` values in [0, :data:`ELAPSED_MAX`], the same ratio before it is clipped at 1.
         runs: ``(start, stop, rising, typical range)`` of the maximal runs of frames ``[start, stop)``
             over which the direction and :meth:`DelayedPhase.typical_range` both hold, in order.
     """
@@ -168,6 +171,7 @@ class PhaseBlock(NamedTuple):
     t: list[float]
     rising: list[bool]
     progress: list[float]
+    elapsed: list[float]
     runs: list[tuple[int, int, bool, tuple[float, float] | None]]
 
 
@@ -209,6 +213,7 @@ class DelayedPhase:
         self.t = 0.0
         self.direction: Direction = "rising"
         self.progress = 0.0
+        self.elapsed = 0.0
         self.ready = False
 
     @property
@@ -216,12 +221,14 @@ class DelayedPhase:
         return self.tracker.cycle_range
 
     def typical_range(self) -> tuple[float, float] | None:
-        """Median pit and median tip value over the last four of each, ignoring twitches (extrema
+        """Median pit and median tip value over the last six of each, ignoring twitches (extrema
         pairs closer than a third of the median spacing); None until two of each are known. Cached:
-        recomputed only when a new extremum arrives."""
+        recomputed only when a new extremum arrives. Six, not four: a twitch on top of a tip inflates
+        that tip, and two such among four tips moved the median by 4 counts, enough to rescale the
+        capture's own take by Eq. (1) for seconds."""
         return self._typical
 
-    def _typical_range(self, n: int = 4) -> tuple[float, float] | None:
+    def _typical_range(self, n: int = 6) -> tuple[float, float] | None:
         ex = self.extrema
         if len(ex) < 4:
             return None
@@ -280,13 +287,15 @@ class DelayedPhase:
                 break
         self.direction = direction
         if start is None:
-            self.progress = 0.0
+            self.progress = self.elapsed = 0.0
             return
         dur = last_same
         if dur is None or dur <= 0:
             p = self.tracker.period
             dur = 0.5 * p if p else 0.5
-        self.progress = min(1.0, max(0.0, (ti - start) / dur))
+        q = (ti - start) / dur
+        self.progress = min(1.0, max(0.0, q))
+        self.elapsed = min(ELAPSED_MAX, max(0.0, q))
 
     def push_block(self, x: F | list[float], t: F | list[float]) -> PhaseBlock:
         """Feed ``N`` frames at once (flex ``x (N,)``, times ``t (N,)`` s; arrays, or lists of floats
@@ -305,7 +314,7 @@ class DelayedPhase:
             raise MappingError(f"delayed phase: {n} flex values but {len(tl)} times")
         ranges: list[tuple[float, float] | None] = [self._typical]  # the one after each flip
         if n == 0:
-            return PhaseBlock([], [], [], [], [])
+            return PhaseBlock([], [], [], [], [], [])
         tr = self.tracker
         w, delay = self.window, self.delay
         half = (w - 1) // 2
@@ -344,9 +353,10 @@ class DelayedPhase:
         hp = 0.5 * period if period else 0.5
         # The newest flip's time, direction and half-cycle duration: what most frames need.
         t_new, r_new, dd_new = (ft[-1], fr[-1], _duration(ft, hp)) if ft else (math.inf, False, 0.0)
-        d_rise, prog = self.direction == "rising", self.progress
+        d_rise, prog, el = self.direction == "rising", self.progress, self.elapsed
+        emax = ELAPSED_MAX
         ssum = self._sum
-        xo, ro, po = [0.0] * n, [False] * n, [0.0] * n
+        xo, ro, po, eo = [0.0] * n, [False] * n, [0.0] * n, [0.0] * n
         flip_frames: list[int] = []
         for f in range(n):
             ssum += xl[f] - xb[f]
@@ -398,6 +408,7 @@ class DelayedPhase:
                 d_rise = r_new
                 p = (ti - t_new) / dd_new
                 prog = (p if p < 1.0 else 1.0) if p > 0.0 else 0.0
+                el = (p if p < emax else emax) if p > 0.0 else 0.0
             else:
                 i = newest - 1
                 while i >= 0 and ft[i] > ti:
@@ -406,10 +417,12 @@ class DelayedPhase:
                     d_rise = fr[i]
                     p = (ti - ft[i]) / _duration(ft[:i + 1], hp)
                     prog = (p if p < 1.0 else 1.0) if p > 0.0 else 0.0
+                    el = (p if p < emax else emax) if p > 0.0 else 0.0
                 else:
-                    prog = 0.0
+                    prog = el = 0.0
             ro[f] = d_rise
             po[f] = prog
+            eo[f] = el
         out_x = (out_x + xo)[:n]
         out_x[:n_wait] = xo[:n_wait]
         # Write the state back: the rings (their last w / nr entries), the tracker, the flips.
@@ -429,7 +442,7 @@ class DelayedPhase:
         self._flips = [(a, "rising" if b else "falling") for a, b in zip(ft, fr, strict=True)]
         self.ready = k > delay
         self.x, self.t = out_x[-1], out_t[-1]
-        self.direction, self.progress = ("rising" if d_rise else "falling"), prog
+        self.direction, self.progress, self.elapsed = ("rising" if d_rise else "falling"), prog, el
         # Runs: cut where the direction changes or a flip brought a new typical range.
         cuts, a = [], 0
         try:
@@ -447,4 +460,4 @@ class DelayedPhase:
                 j += 1
             runs.append((a, b, ro[a], ranges[j]))
             a = b
-        return PhaseBlock(out_x, out_t, ro, po, runs)
+        return PhaseBlock(out_x, out_t, ro, po, eo, runs)

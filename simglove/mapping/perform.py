@@ -6,8 +6,10 @@ Per frame, O(1) work and no look-ahead:
    average) and says whether it was rising or falling ``DELAY_FRAMES`` frames ago, dating tips and pits
    exactly; the pose is the pose of that moment. This fixed delay (133 ms at 60 Hz) is the only latency
    the mapper adds, and it is what lets it switch curves at the right frame;
-2. each driven joint takes the curve of that direction, rescaled by Eq. (1) when the finger's last cycle
-   left the captured domain (the rescaled curve is rebuilt only when that range grows by a count);
+2. each driven joint takes the curve of that direction, rescaled by Eq. (1) when the finger's last cycles
+   left the captured domain (the rescaled curve is rebuilt only when that range grows by a count), plus
+   the curve's phase residual at the tracker's time into the half-cycle (what the curve missed there in
+   the capture, as the same tracker saw it; ``MappingCurve.phase_residual``);
 3. the undriven joints and the pelvis tilt come from the base cycle at the performance's own phase (the
    index finger's progress through its half-cycles), so a faster hand advances the whole body faster;
 4. the root moves with the wrist, scaled and turned as the capture measured; it heads where the wrist
@@ -38,7 +40,7 @@ from simglove.glove.source import FINGERS
 from simglove.glove.take import GloveTake
 from simglove.mapping.curves import MappingCurve, RescaledCurve, rescale_curve
 from simglove.mapping.model import Mapping
-from simglove.mapping.online import DelayedPhase
+from simglove.mapping.online import ELAPSED_MAX, DelayedPhase
 
 if TYPE_CHECKING:
     from simglove.mapping.block import Block
@@ -66,8 +68,41 @@ DESK_TAU_S = 3.0
 #: that decays to zero over this long (s), quadratically (docs/mapping.md: the price in identity RMS).
 SWITCH_BLEND_S = 0.1
 _INV_BLEND = 1.0 / SWITCH_BLEND_S
+#: The fastest a switch offset is shed at its start (rad/s, twice this for the quadratic's slope): a
+#: larger offset decays over ``|offset| / SWITCH_SHED_RAD_S`` instead of SWITCH_BLEND_S (a 40 deg
+#: disagreement at a spurious early flip over 0.23 s, 5.7 deg a frame at 60 Hz, not 13).
+SWITCH_SHED_RAD_S = 3.0
 #: How long (s) a lost wrist keeps its last velocity before the root stops.
 DROPOUT_COAST_S = 0.5
+
+
+def _switch_inv(delta: float) -> float:
+    """1 / the decay time (s) of switch offset ``delta`` (rad): SWITCH_BLEND_S, or ``|delta| /
+    SWITCH_SHED_RAD_S`` where that is longer."""
+    a = abs(delta)
+    return _INV_BLEND if a * _INV_BLEND <= SWITCH_SHED_RAD_S else SWITCH_SHED_RAD_S / a
+
+
+def _residual_table(c: MappingCurve) -> tuple[list[float], list[float], float] | None:
+    """``c.phase_residual`` as the mapper reads it: ``B`` bins over the tracker's ``elapsed`` in
+    ``[0, ELAPSED_MAX]``, bin ``i``'s value at its centre, linear in between and held beyond the first
+    and last centres; ``(values + [last], steps + [0], B / ELAPSED_MAX)`` (the repeated last entry makes
+    the last centre exact), or None when the curve has none (or only zeros)."""
+    r = np.asarray(c.phase_residual, dtype=np.float64)
+    if r.size < 2 or not np.any(r):
+        return None
+    v = np.append(r, r[-1])
+    return v.tolist(), np.append(np.diff(v), 0.0).tolist(), r.size / ELAPSED_MAX
+
+
+def residual_at(tab: tuple[list[float], list[float], float], elapsed: float) -> float:
+    """A :func:`_residual_table` at ``elapsed`` (rad); the block path (:mod:`~simglove.mapping.block`)
+    does the same arithmetic on arrays."""
+    v, d, k = tab
+    u = elapsed * k - 0.5
+    u = 0.0 if u < 0.0 else len(v) - 2.0 if u > len(v) - 2.0 else u
+    i = int(u)
+    return v[i] + (u - i) * d[i]
 
 
 @dataclass
@@ -77,10 +112,12 @@ class _Pair:
     curves: dict[str, MappingCurve]
     hard: tuple[float, float]
     live: dict[str, MappingCurve | RescaledCurve]
+    res: dict[str, tuple[list[float], list[float], float] | None]  # each direction's _residual_table
     dir: str | None = None  # direction of the last frame
     y: float = 0.0  # output of the last frame, rad
     delta: float = 0.0  # switch offset still decaying, rad
     t_sw: float = 0.0  # delayed-moment time of the last switch, s
+    inv: float = _INV_BLEND  # 1 / the decay time of that offset, 1/s
 
 
 class StreamingMapper:
@@ -106,7 +143,8 @@ class StreamingMapper:
         self.delay_s = DELAY_FRAMES / rate_hz
         self._pairs: list[_Pair] = []
         for (f, j), c in mapping.curves.items():
-            self._pairs.append(_Pair(self.fingers.index(f), JOINT_NAMES.index(j), c, joint(j).range, dict(c)))
+            self._pairs.append(_Pair(self.fingers.index(f), JOINT_NAMES.index(j), c, joint(j).range, dict(c),
+                                     {d: _residual_table(cd) for d, cd in c.items()}))
         self._range = {i: mapping.finger_domains[f] for i, f in enumerate(self.fingers)}
         lead = mapping.topology.finger_of("left_hip_flex") if "left_hip_flex" in [
             j for _, j in mapping.topology] else self.fingers[0]
@@ -248,12 +286,22 @@ class StreamingMapper:
             trk = self._trk[pr.finger]
             c = self._curve(pr, trk.direction, trk.typical_range())
             y = c(trk.x)
+            rt = pr.res[trk.direction]
+            if rt is not None:  # the curve's mean miss this far into the half-cycle (shrunk with it
+                # when Eq. 1 narrows the range; not enlarged when it widens it)
+                r = residual_at(rt, trk.elapsed)
+                if isinstance(c, RescaledCurve) and c.scale < 1.0:
+                    r *= c.scale
+                y += r
+                lo, hi = pr.hard
+                y = lo if y < lo else hi if y > hi else y
             if trk.direction != pr.dir:
                 if pr.dir is not None:
-                    pr.delta = pr.y - y
+                    d = pr.delta = pr.y - y
+                    pr.inv = _switch_inv(d)
                 pr.dir, pr.t_sw = trk.direction, trk.t
             if pr.delta:
-                om = 1.0 - (trk.t - pr.t_sw) * _INV_BLEND
+                om = 1.0 - (trk.t - pr.t_sw) * pr.inv
                 if om > 0.0:
                     y += pr.delta * om * om
                     lo, hi = pr.hard
@@ -313,7 +361,7 @@ class Performance:
 
 
 #: Frames per :meth:`StreamingMapper.step_block` call in :func:`perform_take` (4 s at 60 Hz; larger
-#: blocks share the per-call cost over more frames: ~10 µs a frame in blocks of 60, 6.5 in 240).
+#: blocks share the per-call cost over more frames: ~12 µs a frame in blocks of 60, 7 in 240).
 PERFORM_BLOCK = 240
 
 
