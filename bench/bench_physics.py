@@ -36,6 +36,7 @@ def bare_loop_s(model: mujoco.MjModel, rec: Recording, nh: int) -> tuple[float, 
     steps = np.rint(np.arange(rec.n_frames) / rec.fps / dt).astype(np.int64)
     tgt = rec.extras["target"]
     fine = rec.extras.get("fine_steps", np.zeros(rec.n_frames)).astype(np.int64)
+    covered = rec.extras.get("fine_covered", np.zeros(rec.n_frames)).astype(np.int64)
     solref = model.geom_solref.copy()
     fine_solref = solref.copy()
     fine_solref[:, 0] = np.maximum(solref[:, 0] / IMPACT_SUBSTEPS, 2.0 * dt / IMPACT_SUBSTEPS)
@@ -43,14 +44,14 @@ def bare_loop_s(model: mujoco.MjModel, rec: Recording, nh: int) -> tuple[float, 
     n_total = 0
     for j in range(rec.n_frames - 1):
         n = int(steps[j + 1] - steps[j])
-        nf = int(fine[j])  # the playback's impact sub-steps in this frame: the same work here
+        nf, nc = int(fine[j]), int(covered[j])  # the playback's impact sub-steps in this frame
         d.qpos[:] = rec.qpos[j]
         d.qvel[:] = rec.extras["qvel"][j]
         d.act[:nh] = tgt[j]
         d.ctrl[:nh] = (tgt[j + 1] - tgt[j]) / (n * dt)
         d.ctrl[first:first + 3] = rec.extras["assist_force"][j]
         t0 = time.perf_counter()
-        for _ in range(n - nf // IMPACT_SUBSTEPS):
+        for _ in range(n - nc):
             mujoco.mj_step(model, d)
         if nf:
             model.opt.timestep, model.geom_solref[:] = dt / IMPACT_SUBSTEPS, fine_solref
@@ -58,7 +59,7 @@ def bare_loop_s(model: mujoco.MjModel, rec: Recording, nh: int) -> tuple[float, 
                 mujoco.mj_step(model, d)
             model.opt.timestep, model.geom_solref[:] = dt, solref
         total += time.perf_counter() - t0
-        n_total += n - nf // IMPACT_SUBSTEPS + nf
+        n_total += n - nc + nf
     return total, n_total
 
 

@@ -8,14 +8,18 @@ playback loop (:func:`simglove.sim.loop.simulate`), :meth:`ImpactSteps.due` pred
 corner's height and its speed since the last segment (a heel resting on the floor while the forefoot
 slaps down counts) whether a corner descending faster than :data:`IMPACT_SPEED_M_S` will reach the floor
 within the segment, or is sinking into it; if so the segment runs normal steps up to one step before
-the predicted strike and :data:`IMPACT_SUBSTEPS` times finer steps from there to its end, with the
-contact time constant shortened as much (still two steps), and the model is restored after. A gentler
-touch-down sinks about 2 mm at the normal step and is left alone. The same time passes either way; the
-recording logs how many fine steps each frame took (``extras["fine_steps"]``; about 15 % more steps
-on the built-in walk). Measured in ``docs/physics.md`` ("Impacts").
+the predicted strike and :data:`IMPACT_SUBSTEPS` times finer steps from there to its end (more for a
+strike faster than :data:`IMPACT_FAST_M_S`), with the contact time constant shortened as much (still
+two steps), and the model is restored after. A gentler touch-down sinks about 2 mm at the normal step
+and is left alone. The same time passes either way; the recording logs how many fine steps each frame
+took (``extras["fine_steps"]``) and how many normal steps they replaced (``extras["fine_covered"]``):
+about 15 % more steps on the built-in walk. Measured in ``docs/physics.md`` (*Smoother edited
+references and impact sub-steps*).
 """
 
 from __future__ import annotations
+
+import math
 
 import mujoco
 import numpy as np
@@ -23,8 +27,12 @@ from numpy.typing import NDArray
 
 F = NDArray[np.float64]
 
-#: How many times finer the physics steps during a predicted foot strike.
+#: How many times finer the physics steps during a predicted foot strike ...
 IMPACT_SUBSTEPS = 3
+#: ... up to this strike speed (m/s); a faster strike gets proportionally more (a leg slammed down at
+#: 12 m/s sinks 6 mm even at 3x), up to :data:`IMPACT_MAX_SUBSTEPS`.
+IMPACT_FAST_M_S = 4.0
+IMPACT_MAX_SUBSTEPS = 8
 #: A foot corner descending faster than this (m/s) toward the floor triggers the fine steps.
 IMPACT_SPEED_M_S = 1.0
 #: ... when its predicted height at the segment's end is under this (m).
@@ -65,6 +73,9 @@ class ImpactSteps:
         self._flat: tuple[mujoco.MjData, F, F] | None = None
         self._prev_z = [0.0] * (4 * len(self._boxes))
         self._prev_t: float | None = None
+        self._speed = 0.0  # the fastest predicted strike of the last due() (m/s)
+        #: Normal steps' worth of time the fine steps covered, over the whole run.
+        self.covered = 0
         self.substeps = max(1, int(substeps))
         self.dt = float(m.opt.timestep)
         self.solref = m.geom_solref.copy()
@@ -96,6 +107,7 @@ class ImpactSteps:
         fast, gate = -IMPACT_SPEED_M_S, IMPACT_GATE_M
         zs = self._prev_z
         strike: float | None = None
+        speed = 0.0
         i = 0
         for iz, ir, sx, sy, sz in self._boxes:
             # The four corners of the box's lower z face: each corner of the other z face lies
@@ -109,8 +121,11 @@ class ImpactSteps:
                         lead = max(z - gate, 0.0) / (-IMPACT_LEAD * v)
                         if strike is None or lead < strike:
                             strike = lead
+                        if -v > speed:
+                            speed = -v
                 zs[i] = z
                 i += 1
+        self._speed = speed
         return None if strike is None else t_kin + strike
 
     def advance(self, d: mujoco.MjData, t0: float, n: int, split: bool) -> int:
@@ -130,11 +145,18 @@ class ImpactSteps:
                 split, rest = False, rest - 1
             if rest:
                 mujoco.mj_step(m, d, rest)
-        fine = (n - coarse) * self.substeps
+        k = self.substeps
+        if self._speed > IMPACT_FAST_M_S:
+            k = min(IMPACT_MAX_SUBSTEPS, max(k, math.ceil(k * self._speed / IMPACT_FAST_M_S)))
+        fine = (n - coarse) * k
         if not fine:
             return 0
-        m.opt.timestep = self._last_dt = self.dt / self.substeps
-        m.geom_solref[:] = self.fine_solref
+        self.covered += n - coarse
+        m.opt.timestep = self._last_dt = self.dt / k
+        if k == self.substeps:
+            m.geom_solref[:] = self.fine_solref
+        else:
+            m.geom_solref[:, 0] = np.maximum(self.solref[:, 0] / k, 2.0 * self.dt / k)
         try:
             if split:
                 mujoco.mj_step2(m, d)

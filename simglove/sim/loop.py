@@ -57,6 +57,7 @@ def simulate(
     geoms, sizes = _foot_geometry(humanoid, m)
     impacts = ImpactSteps(m, geoms, sizes, impact_substeps)
     ex_fine = np.zeros(T)
+    ex_cov = np.zeros(T)
     n_steps = int(bounds[-1])
     seg_len = np.diff(bounds, append=bounds[-1])
     rate = np.zeros((bounds.shape[0], nh))
@@ -162,7 +163,11 @@ def simulate(
             if j == T or k >= stop_at:
                 break
         if n > 0:  # this segment is in frame j - 1
-            ex_fine[max(j - 1, 0)] += impacts.advance(d, k * dt, n, split)
+            c0 = impacts.covered
+            nf = impacts.advance(d, k * dt, n, split)
+            if nf:
+                ex_fine[max(j - 1, 0)] += nf
+                ex_cov[max(j - 1, 0)] += impacts.covered - c0
     if bar is not None:
         bar.close()
     if warn.tobytes() != no_warning:
@@ -179,6 +184,7 @@ def simulate(
         "contact": (feet[..., 2].min(axis=2) <= CONTACT_TOUCH_M).astype(np.float64),
         "trunk_tilt": ex_tilt[:n], "fallen": ex_fallen[:n], "floor": floor[:n].copy(),
         "qvel": out_v[:n], "wall_s": ex_wall[:n], "fine_steps": ex_fine[:n],
+        "fine_covered": ex_cov[:n],
     }
     if ex_bal is not None:
         extras["balance_offset" if isinstance(ctl, BalanceController) else "clearance_offset"] = ex_bal[:n]
