@@ -79,3 +79,21 @@ def test_a_gentle_touch_down_and_a_resting_box_take_normal_steps() -> None:
     assert n == 0 and gentle > -0.002
     resting, _, n_rest = _drop(IMPACT_SUBSTEPS, 0.0, height=-0.0005, seconds=0.5)
     assert n_rest == 0 and resting > -0.002
+
+
+def test_a_faster_strike_gets_finer_steps() -> None:
+    from simglove.sim.impact import IMPACT_FAST_M_S, IMPACT_MAX_SUBSTEPS
+
+    for v0, k_min in ((3.0, IMPACT_SUBSTEPS), (3.0 * IMPACT_FAST_M_S, IMPACT_SUBSTEPS + 1)):
+        m = mujoco.MjModel.from_xml_string(XML)
+        d = mujoco.MjData(m)
+        d.qpos[2] = SIZE[2] + 0.10
+        d.qvel[2] = -v0
+        box = np.array([m.geom("box").id])
+        imp = ImpactSteps(m, box, m.geom_size[box].copy())
+        fine = sum(imp.advance(d, s * DT, 1, split=False) for s in range(150))
+        assert imp.covered > 0
+        ratio = fine / imp.covered
+        assert k_min <= ratio <= IMPACT_MAX_SUBSTEPS
+        if v0 <= IMPACT_FAST_M_S:
+            assert ratio == IMPACT_SUBSTEPS
