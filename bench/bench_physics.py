@@ -4,7 +4,8 @@ The motion is the built-in walk, 20 s at 60 Hz, played physically (no render) wi
 (the default) and ``off``. The *bare loop* runs the same model over the same trajectory: for every
 recorded frame it restores that frame's state (positions, velocities, targets, assist controls) and
 then calls ``mujoco.mj_step`` once per physics step in a plain Python loop, timing only those calls,
-with as many impact sub-steps (:mod:`simglove.sim.impact`) in each frame as the playback took. So
+with as many impact sub-steps (:mod:`simglove.sim.impact`) in each frame as the playback took, over
+the same time. So
 both sides integrate the same contacts and constraints; the ratio is what playback adds (preparation,
 inverse dynamics, ticks, records). Run ``python bench/bench_physics.py``; ``run()`` returns the rows.
 """
@@ -20,7 +21,7 @@ import simglove  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 from simglove.body import retarget_motion
 from simglove.motion.gait import builtin_walk
 from simglove.sim.assist import ASSIST_ACTUATORS, AssistConfig
-from simglove.sim.impact import IMPACT_SUBSTEPS
+from simglove.sim.impact import fine_solref
 from simglove.sim.physical import physics_model, play_physical
 from simglove.sim.record import Recording
 
@@ -38,8 +39,6 @@ def bare_loop_s(model: mujoco.MjModel, rec: Recording, nh: int) -> tuple[float, 
     fine = rec.extras.get("fine_steps", np.zeros(rec.n_frames)).astype(np.int64)
     covered = rec.extras.get("fine_covered", np.zeros(rec.n_frames)).astype(np.int64)
     solref = model.geom_solref.copy()
-    fine_solref = solref.copy()
-    fine_solref[:, 0] = np.maximum(solref[:, 0] / IMPACT_SUBSTEPS, 2.0 * dt / IMPACT_SUBSTEPS)
     total = 0.0
     n_total = 0
     for j in range(rec.n_frames - 1):
@@ -50,14 +49,17 @@ def bare_loop_s(model: mujoco.MjModel, rec: Recording, nh: int) -> tuple[float, 
         d.act[:nh] = tgt[j]
         d.ctrl[:nh] = (tgt[j + 1] - tgt[j]) / (n * dt)
         d.ctrl[first:first + 3] = rec.extras["assist_force"][j]
+        k = max(1, round(nf / nc)) if nc else 1  # the frame's sub-step factor (its fine steps' mean)
         t0 = time.perf_counter()
         for _ in range(n - nc):
             mujoco.mj_step(model, d)
         if nf:
-            model.opt.timestep, model.geom_solref[:] = dt / IMPACT_SUBSTEPS, fine_solref
-            for _ in range(nf):
-                mujoco.mj_step(model, d)
-            model.opt.timestep, model.geom_solref[:] = dt, solref
+            model.opt.timestep, model.geom_solref[:] = nc * dt / nf, fine_solref(solref, dt, k)
+            try:
+                for _ in range(nf):
+                    mujoco.mj_step(model, d)
+            finally:
+                model.opt.timestep, model.geom_solref[:] = dt, solref
         total += time.perf_counter() - t0
         n_total += n - nc + nf
     return total, n_total

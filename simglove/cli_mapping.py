@@ -61,7 +61,9 @@ def cmd_capture(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     base = _base(args.motion, args.loop)
-    take = _take(args.glove, base, None, args.seed)
+    live = not (args.glove.startswith(("virtual:", "file:")) or args.glove.endswith(".npz"))
+    take = _take(args.glove, base, args.seconds if args.seconds is not None or not live else args.loop,
+                 args.seed)
     topo = Topology.from_file(args.topology) if args.topology else None
     cap = capture_stage(base, take, topology=topo, provenance={"base_motion_spec": args.motion,
                                                                "glove_spec": args.glove})
@@ -121,6 +123,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     c.add_argument("--seed", type=int, help="seed of the virtual hand")
     c.add_argument("--loop", type=float, default=20.0, metavar="S",
                    help="play a shorter base clip in a loop to S seconds while mimicking (default 20)")
+    c.add_argument("--seconds", type=float, metavar="S",
+                   help="how long the mimic take runs (a live glove: default the --loop length; the "
+                   "virtual hand: its scenario's length)")
     c.set_defaults(func=cmd_capture)
     p = sub.add_parser("perform", help="reproduction stage: a new hand performance → edited motion (BVH)",
                        description="Map a glove performance through a mapping onto the base motion.")

@@ -59,8 +59,8 @@ def resample(x: F, fps: float, rate: float = METRIC_RATE_HZ) -> F:
     return out.reshape((t_dst.shape[0], *x.shape[1:]))
 
 
-def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
-    """Half-open index runs ``[start, stop)`` where ``mask`` is true."""
+def runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """Half-open index runs ``[start, stop)`` where the 1-D ``mask`` is true."""
     m = np.concatenate([[False], mask, [False]])
     d = np.diff(m.astype(np.int8))
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
@@ -121,7 +121,7 @@ def foot_metrics(feet: F, fps: float) -> dict[str, Any]:
         float(np.mean(np.maximum(lowest[band] - TOUCH_HEIGHT_M, 0.0)) * 1000.0) if band.any() else 0.0
     )
     flight = lowest > FLIGHT_HEIGHT_M
-    phases = [(a, b) for a, b in _runs(flight)]
+    phases = [(a, b) for a, b in runs(flight)]
     durs = np.array([(b - a) / METRIC_RATE_HZ for a, b in phases])
     out["flight_phases"] = len(phases)
     out["flight_time_mean_ms"] = float(durs.mean() * 1000.0) if len(durs) else 0.0

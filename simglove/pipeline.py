@@ -161,6 +161,13 @@ def edit(
         raise ValidationError(unknown_choice("root mode", root, ROOT_MODES))
     perf = perform_take(mapping, take, seconds=seconds, block=block)
     fps = take.rate_hz
+    if perf.t.shape[0] < 2 or perf.t[-1] < 1.0 / fps:
+        from simglove.errors import MappingError
+        from simglove.mapping.perform import DELAY_FRAMES
+
+        raise MappingError(f"the performance is too short to edit: the mapper answers {DELAY_FRAMES} frames "
+                           f"late ({DELAY_FRAMES / fps:.3f} s), so a take needs more than {DELAY_FRAMES + 1} "
+                           f"frames (got {take.n_frames}{'' if seconds is None else f', seconds={seconds}'})")
     # Resample onto a uniform clock: glove frames carry measured times, BVH needs a fixed frame time.
     t_u = np.arange(int(np.floor(perf.t[-1] * fps + 1e-9)) + 1) / fps
     poses = np.stack([np.interp(t_u, perf.t, perf.poses[:, i]) for i in range(perf.poses.shape[1])], 1)
@@ -176,19 +183,26 @@ def edit(
     return Edit(perf, traj, motion, wrist)
 
 
+#: Winter's correction of a 2nd-order Butterworth's cut-off for a forward-and-backward pass: designed at
+#: ``f / 0.802``, the two passes together are 3 dB down at ``f`` (``(√2 − 1)^(1/4) = 0.802``).
+DUAL_PASS_CORRECTION = 0.802
+
+
 def lowpass(x: F, fps: float, cutoff_hz: float) -> F:
     """Zero-phase low-pass of ``x (T, ...)`` sampled at ``fps`` Hz along axis 0: a 2nd-order Butterworth
-    run forwards and backwards (``scipy.signal.sosfiltfilt``; -6 dB at ``cutoff_hz``, no lag). A
-    cut-off at or above Nyquist, or a series too short to pad, comes back unchanged."""
+    run forwards and backwards (``scipy.signal.sosfiltfilt``; no lag), designed at ``cutoff_hz /``
+    :data:`DUAL_PASS_CORRECTION` so that the whole is 3 dB down at ``cutoff_hz``, as Winter prescribes.
+    A cut-off that would reach Nyquist, or a series too short to pad, comes back unchanged."""
     from scipy.signal import butter, sosfiltfilt
 
     from simglove.errors import ValidationError
 
     if not cutoff_hz > 0:
         raise ValidationError(f"low-pass cut-off must be > 0 Hz, got {cutoff_hz}")
-    if cutoff_hz >= 0.5 * fps:
+    design = cutoff_hz / DUAL_PASS_CORRECTION
+    if design >= 0.5 * fps:
         return np.array(x, dtype=np.float64)
-    sos = butter(2, cutoff_hz, fs=fps, output="sos")
+    sos = butter(2, design, fs=fps, output="sos")
     if x.shape[0] <= 3 * (2 * sos.shape[0] + 1):  # sosfiltfilt's default pad length
         return np.array(x, dtype=np.float64)
     return sosfiltfilt(sos, x, axis=0)

@@ -40,7 +40,23 @@ def test_perform_writes_an_edited_bvh_and_smooths_it_by_default(mapping_file, tm
     assert _knee_steps(smooth) < _knee_steps(raw)
 
 
+def test_perform_rejects_a_bad_cut_off_and_a_too_short_take(mapping_file, tmp_path, capsys) -> None:
+    args = ["perform", "--mapping", mapping_file, "--glove", "virtual:hop", "--out", str(tmp_path / "x.bvh")]
+    assert main([*args, "--seconds", "2", "--smooth-hz", "-1"]) == 2
+    assert "cut-off" in capsys.readouterr().err
+    assert main([*args, "--seconds", "0.1"]) == 2
+    assert "0.1" in capsys.readouterr().err  # the virtual hand needs 1 s; a shorter file take: "too short"
+
+
 def test_perform_help_names_the_low_pass(capsys) -> None:
     with pytest.raises(SystemExit):
         main(["perform", "--help"])
     assert "--smooth-hz" in capsys.readouterr().out
+
+
+def test_capture_records_a_live_glove_for_its_seconds(tmp_path, capsys) -> None:
+    """A live glove mimics for ``--seconds`` (nothing sends here, so it says how few frames came)."""
+    rc = main(["capture", "--motion", "builtin:walk", "--glove", "udp:0", "--seconds", "0.3",
+               "--out", str(tmp_path / "m.json")])
+    assert rc == 2
+    assert "frames arrived in 0.3 s" in capsys.readouterr().err

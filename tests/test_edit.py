@@ -28,14 +28,15 @@ def _gain_and_lag(f_hz: float, fps: float = 60.0) -> tuple[float, float]:
 def test_lowpass_keeps_gait_harmonics_removes_steps_and_adds_no_lag() -> None:
     g1, ph1 = _gain_and_lag(1.0)
     g2, _ = _gain_and_lag(2.0)
+    g6, _ = _gain_and_lag(6.0)
     g20, _ = _gain_and_lag(20.0)
-    # Run forwards and backwards, the gain is |H(f)|^2 of the 2nd-order digital Butterworth (scipy's
-    # own frequency response as the oracle); close to the analog 1 / (1 + (f/fc)^4).
+    # Run forwards and backwards, the gain is |H(f)|^2 of the 2nd-order digital Butterworth designed at
+    # 6 / 0.802 Hz (scipy's own frequency response as the oracle) ...
     from scipy.signal import butter, sosfreqz
 
-    _, h = sosfreqz(butter(2, 6.0, fs=60.0, output="sos"), worN=[1.0, 2.0], fs=60.0)
-    assert [g1, g2] == pytest.approx(np.abs(h) ** 2, rel=1e-3)
-    assert g2 == pytest.approx(1 / (1 + (2 / 6) ** 4), rel=0.01)
+    _, h = sosfreqz(butter(2, 6.0 / 0.802, fs=60.0, output="sos"), worN=[1.0, 2.0, 6.0], fs=60.0)
+    assert [g1, g2, g6] == pytest.approx(np.abs(h) ** 2, rel=1e-3)
+    assert g6 == pytest.approx(1 / np.sqrt(2), rel=0.03)  # ... about 3 dB down at 6 Hz (Winter; -2.8 dB)
     assert g20 < 0.01
     assert abs(ph1) < 1e-3
 
@@ -70,7 +71,7 @@ def test_the_edited_walk_is_smooth_and_keeps_its_feet(capture) -> None:
     take = glove_take("virtual:walk", duration_s=8.0)
     raw = _figures(base, edit(base, cap.mapping, take, smooth_hz=None))
     smooth = _figures(base, edit(base, cap.mapping, take))
-    # Measured: knee steps 17 -> 8 deg/frame, root acceleration 110 -> 54 m/s^2 RMS, skate 2.5 -> 2.1.
+    # Measured: knee steps 17 -> 9 deg/frame, root acceleration halved, touching skate ~2 mm/frame.
     assert smooth["knee_step_deg"] < 10.0 < raw["knee_step_deg"]
     assert smooth["root_acc"] < 0.6 * raw["root_acc"]
     assert smooth["skate"] < 2.3 and smooth["pen"] < 0.5
@@ -85,6 +86,17 @@ def test_smoothing_keeps_the_edit(capture, scenario: str) -> None:
     def rom(y: np.ndarray) -> float:
         return float(np.percentile(y, 98) - np.percentile(y, 2))
 
+    raw = edit(base, cap.mapping, glove_take(f"virtual:{scenario}", duration_s=8.0), smooth_hz=None)
     for j in ("left_hip_flex", "left_knee", "right_shoulder_flex"):
-        exported = ed.trajectory.qpos[:, h.hinge_qpos[JOINT_NAMES.index(j)]]
+        col = h.hinge_qpos[JOINT_NAMES.index(j)]
+        exported = ed.trajectory.qpos[:, col]
         assert rom(exported) > 1.2 * rom(base.signals.angle(j)), j  # measured 1.4-2.1x
+        assert rom(exported) > 0.9 * rom(raw.trajectory.qpos[:, col]), j  # the low-pass keeps the range
+
+
+def test_a_take_shorter_than_the_mapper_delay_is_refused(capture) -> None:
+    from simglove.errors import MappingError
+
+    base, cap = capture
+    with pytest.raises(MappingError, match="too short to edit"):
+        edit(base, cap.mapping, glove_take("virtual:walk", duration_s=2.0), seconds=0.1)

@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from simglove.body import humanoid_for
 from simglove.body.footlock import foot_lock, lookahead_frames, smooth_envelope
 from simglove.body.retarget import QposTrajectory, retarget
+from simglove.errors import ValidationError
 from simglove.metrics import foot_metrics
 from simglove.motion.gait import builtin_walk
 from simglove.sim.kinematic import play_kinematic
@@ -33,11 +34,29 @@ def test_reconstructs_the_walk_from_the_legs_alone(walk) -> None:
     m = foot_metrics(rec.feet, tr.fps)
     assert m["penetration_max_mm"] < 0.5  # the supporting foot is put on the floor, not into it
     assert m["foot_skate_mm_per_frame"] < 3.0
-    # Bounded look-ahead: a change at frame 120 leaves frames before 120 - lookahead untouched.
+    with pytest.raises(ValidationError, match="lift"):
+        foot_lock(h, q, tr.fps, np.zeros(5))
+    with pytest.raises(ValidationError, match="clearance"):
+        foot_lock(h, q, tr.fps, clearance=-0.01)
+
+
+
+@pytest.mark.parametrize("start", [128, 135, 163, 170, 198])
+def test_foot_lock_looks_ahead_only_as_far_as_it_says(walk, start: int) -> None:
+    """With stiff knees the clearance fix acts, and its envelope and ramps reach ahead: a change from
+    frame ``start`` on leaves every frame before ``start - lookahead_frames`` untouched (and does
+    reach back into the window: the look-ahead is real)."""
+    from simglove.canonical import JOINT_NAMES
+
+    h, tr = walk
+    q = tr.qpos.copy()
+    for s in ("left", "right"):
+        q[:, h.hinge_qpos[JOINT_NAMES.index(f"{s}_knee")]] *= 0.3
+    base = foot_lock(h, q, tr.fps)
     q2 = q.copy()
-    q2[120:, 7:] += 0.05
-    n = 120 - lookahead_frames(tr.fps)
-    assert np.allclose(foot_lock(h, q2, tr.fps)[:n], locked[:n])
+    q2[start:, 7:] += 0.05
+    changed = np.flatnonzero(np.any(np.abs(foot_lock(h, q2, tr.fps) - base) > 1e-12, axis=1))
+    assert start - lookahead_frames(tr.fps) <= changed.min() < start  # measured 3-12 frames back, of 16
 
 
 def test_lift_raises_the_body_and_it_coasts(walk) -> None:

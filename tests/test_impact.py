@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from simglove.errors import ValidationError
 from simglove.sim.impact import IMPACT_SUBSTEPS, ImpactSteps
 from simglove.sim.model import CONTACT_SOLREF
 
@@ -39,23 +40,49 @@ def _drop(substeps: int, v0: float, height: float = 0.10, seconds: float = 0.3) 
     for s in range(round(seconds / DT)):
         fine += imp.advance(d, s * DT, 1, split=False)
         assert m.opt.timestep == DT and np.allclose(m.geom_solref[:, 0], CONTACT_SOLREF[0])  # restored
-        mujoco.mj_kinematics(m, d)
-        deepest = min(deepest, float(imp.corner_heights(d).min()))
+        deepest = min(deepest, _lowest(m, d))
     return deepest, float(d.time), fine
 
 
-def test_corner_heights_are_the_box_corners() -> None:
-    m = mujoco.MjModel.from_xml_string(XML)
-    d = mujoco.MjData(m)
-    d.qpos[3:7] = [0.9, 0.2, 0.3, 0.1]
-    d.qpos[3:7] /= np.linalg.norm(d.qpos[3:7])
-    mujoco.mj_kinematics(m, d)
+def _corners(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+    """``(8, 3)`` world corners of the box, from its pose (the independent oracle)."""
     g = m.geom("box").id
     R = d.geom_xmat[g].reshape(3, 3)
-    corners = [d.geom_xpos[g] + R @ (np.array([sx, sy, sz]) * SIZE)
-               for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
-    got = ImpactSteps(m, np.array([g]), m.geom_size[[g]].copy()).corner_heights(d)
-    assert np.allclose(np.sort(got.ravel()), np.sort([c[2] for c in corners]))
+    return np.array([d.geom_xpos[g] + R @ (np.array([sx, sy, sz]) * SIZE)
+                     for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+
+
+def _lowest(m: mujoco.MjModel, d: mujoco.MjData) -> float:
+    """Lowest box corner (m) at ``d``'s current positions, measured on a copy: ``d``'s own kinematics
+    stay one step old, as the playback loop leaves them."""
+    probe = mujoco.MjData(m)
+    probe.qpos[:] = d.qpos
+    mujoco.mj_kinematics(m, probe)
+    return float(_corners(m, probe)[:, 2].min())
+
+
+def test_the_scanned_corners_hold_the_lowest_point_in_any_orientation() -> None:
+    m = mujoco.MjModel.from_xml_string(XML)
+    d = mujoco.MjData(m)
+    box = np.array([m.geom("box").id])
+    imp = ImpactSteps(m, box, m.geom_size[box].copy())
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        q = rng.normal(size=4)
+        d.qpos[3:7] = q / np.linalg.norm(q)  # upside down included
+        mujoco.mj_kinematics(m, d)
+        z = np.sort(_corners(m, d)[:, 2])
+        got = np.sort(imp.lower_corners(d))
+        assert got[0] == pytest.approx(z[0], abs=1e-12)
+        assert all(np.isclose(z, v, atol=1e-12).any() for v in got)  # four real corners
+
+
+def test_substeps_are_validated() -> None:
+    m = mujoco.MjModel.from_xml_string(XML)
+    box = np.array([m.geom("box").id])
+    for bad in (0, -3, 2.7, True):
+        with pytest.raises(ValidationError, match="impact_substeps"):
+            ImpactSteps(m, box, m.geom_size[box].copy(), bad)
 
 
 def test_a_hard_strike_sinks_less_in_the_same_time() -> None:
@@ -81,19 +108,35 @@ def test_a_gentle_touch_down_and_a_resting_box_take_normal_steps() -> None:
     assert n_rest == 0 and resting > -0.002
 
 
-def test_a_faster_strike_gets_finer_steps() -> None:
+def test_a_faster_strike_gets_finer_steps_and_sinks_less() -> None:
+    from simglove.sim import impact
     from simglove.sim.impact import IMPACT_FAST_M_S, IMPACT_MAX_SUBSTEPS
 
-    for v0, k_min in ((3.0, IMPACT_SUBSTEPS), (3.0 * IMPACT_FAST_M_S, IMPACT_SUBSTEPS + 1)):
+    def strike(v0: float, substeps: int) -> tuple[float, float]:
         m = mujoco.MjModel.from_xml_string(XML)
         d = mujoco.MjData(m)
         d.qpos[2] = SIZE[2] + 0.10
         d.qvel[2] = -v0
         box = np.array([m.geom("box").id])
-        imp = ImpactSteps(m, box, m.geom_size[box].copy())
-        fine = sum(imp.advance(d, s * DT, 1, split=False) for s in range(150))
+        imp = ImpactSteps(m, box, m.geom_size[box].copy(), substeps)
+        fine, deepest = 0, 0.0
+        for s in range(150):
+            fine += imp.advance(d, s * DT, 1, split=False)
+            deepest = min(deepest, _lowest(m, d))
         assert imp.covered > 0
-        ratio = fine / imp.covered
-        assert k_min <= ratio <= IMPACT_MAX_SUBSTEPS
-        if v0 <= IMPACT_FAST_M_S:
-            assert ratio == IMPACT_SUBSTEPS
+        return fine / imp.covered, -deepest
+
+    k_slow, _ = strike(3.0, IMPACT_SUBSTEPS)
+    assert k_slow == IMPACT_SUBSTEPS
+    fast = 3.0 * IMPACT_FAST_M_S
+    k_fast, deep = strike(fast, IMPACT_SUBSTEPS)
+    assert IMPACT_SUBSTEPS < k_fast <= IMPACT_MAX_SUBSTEPS
+    saved = impact.IMPACT_FAST_M_S
+    try:
+        impact.IMPACT_FAST_M_S = 1e9  # no speed scaling: always 3x
+        k_fixed, deep_fixed = strike(fast, IMPACT_SUBSTEPS)
+    finally:
+        impact.IMPACT_FAST_M_S = saved
+    assert k_fixed == IMPACT_SUBSTEPS and deep < deep_fixed
+    k_many, _ = strike(fast, 2 * IMPACT_MAX_SUBSTEPS)  # a finer setting is never coarsened
+    assert k_many >= 2 * IMPACT_MAX_SUBSTEPS

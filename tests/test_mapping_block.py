@@ -245,3 +245,23 @@ def test_perform_take_in_blocks_or_frame_by_frame(walk, takes) -> None:
     for bad in (0, -3, 2.5, True):
         with pytest.raises(MappingError, match="block must be"):
             perform_take(mapping, take, block=bad)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("strip", ["all", "half"])
+def test_blocks_match_steps_with_and_without_phase_residuals(walk, takes, strip: str) -> None:
+    """Mappings from before the residuals (none), and some pairs with and some without (the block path
+    must add and clamp exactly where ``step`` does) -- with curve limits wider than the joint's range, so
+    a clamp applied where it should not be would show."""
+    _, mapping = walk
+    curves = {}
+    for i, (key, cs) in enumerate(sorted(mapping.curves.items())):
+        keep = strip == "half" and i % 2 == 0
+        # shifted up 3 rad, limits opened: the curves now leave the joint's range (a hand-made file)
+        curves[key] = {d: replace(c if keep else c.with_phase_residual([]), coefficients=c.coefficients + 3.0,
+                                  limits=(c.limits[0] - 4.0, c.limits[1] + 4.0)) for d, c in cs.items()}
+    m2 = replace(mapping, curves=curves)
+    assert any(c.phase_residual.size for cs in curves.values() for c in cs.values()) == (strip == "half")
+    take = takes["big-strides"]
+    ref = _per_frame(StreamingMapper(m2), *_arrays(take))
+    r = StreamingMapper(m2).step_block(*_arrays(take))
+    _assert_same((r.poses, r.phase, r.lift), ref)

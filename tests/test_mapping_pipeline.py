@@ -104,7 +104,7 @@ def test_mapping_json_round_trip(walk, tmp_path) -> None:
     assert np.allclose(back.base.hinges, cap.mapping.base.hinges, atol=1e-6)
     assert back.root == cap.mapping.root and back.topology.to_dict() == cap.mapping.topology.to_dict()
     d = json.loads(p.read_text())
-    assert d["version"] == 1 and d["kind"] == "simglove.mapping"
+    assert d["version"] == 2 and d["kind"] == "simglove.mapping"
     d["curves"][0]["rising"].pop("knots")
     (tmp_path / "bad.json").write_text(json.dumps(d))
     with pytest.raises(MappingError, match="knots"):
@@ -114,6 +114,19 @@ def test_mapping_json_round_trip(walk, tmp_path) -> None:
     d["root"].pop("lift_deadband_m")
     (tmp_path / "old.json").write_text(json.dumps(d))
     assert load_mapping(tmp_path / "old.json").root.lift_deadband == pytest.approx(0.006)
+    # A version 1 file (no phase residuals) loads, its curves without them; an unknown version does not.
+    d = json.loads(p.read_text())
+    d["version"] = 1
+    for c in d["curves"]:
+        for k in ("rising", "falling"):
+            c[k].pop("phase_residual")
+    (tmp_path / "v1.json").write_text(json.dumps(d))
+    v1 = load_mapping(tmp_path / "v1.json")
+    assert all(c[k].phase_residual.size == 0 for c in v1.curves.values() for k in ("rising", "falling"))
+    d["version"] = 3
+    (tmp_path / "v3.json").write_text(json.dumps(d))
+    with pytest.raises(MappingError, match="versions 1, 2"):
+        load_mapping(tmp_path / "v3.json")
     (tmp_path / "nojson.json").write_text("{")
     with pytest.raises(MappingError, match="not JSON"):
         load_mapping(tmp_path / "nojson.json")

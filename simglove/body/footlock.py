@@ -28,6 +28,8 @@ from numpy.typing import NDArray
 
 from simglove.body.builder import Humanoid
 from simglove.canonical import JOINT_NAMES, SIDES, joint
+from simglove.errors import ValidationError
+from simglove.metrics import runs
 from simglove.sim.record import foot_corners
 
 F = NDArray[np.float64]
@@ -37,14 +39,20 @@ AIRBORNE_LIFT_M = 0.01
 SWING_SPEED_M_S = 0.3
 #: Height (m) the swinging foot's lowest point keeps above the supporting foot's.
 CLEARANCE_M = 0.015
-#: Half-width (s) of the clearance envelope's ramps: the knee reaches a needed flexion over about
-#: twice this.
+#: Radius (s) of the clearance envelope's running means (:func:`smooth_envelope`): the knee reaches a
+#: needed flexion over about four times this (~0.2 s).
 CLEARANCE_SMOOTH_S = 0.05
 
 
+def _radius(fps: float) -> int:
+    return max(1, round(CLEARANCE_SMOOTH_S * fps))
+
+
 def lookahead_frames(fps: float) -> int:
-    """How many frames ahead :func:`foot_lock` looks at ``fps`` Hz (the clearance envelope's reach)."""
-    return 2 * max(1, round(CLEARANCE_SMOOTH_S * fps))
+    """How many frames ahead :func:`foot_lock` looks at ``fps`` Hz: the envelope's reach (4 radii) on
+    top of the swing ramp's (a swing's end within one radius, and the one-frame gap closing)."""
+    r = _radius(fps)
+    return 4 * r + r + 1
 
 
 def smooth_envelope(x: F, radius: int) -> F:
@@ -77,15 +85,10 @@ def _swing_ramp(swing: NDArray[np.bool_], n: int) -> F:
     for k in range(swing.shape[1]):
         s = swing[:, k].copy()
         s[1:-1] |= s[:-2] & s[2:]
-        for a, b in _runs(s):
+        for a, b in runs(s):
             i = np.arange(b - a)
             out[a:b, k] = np.minimum(1.0, np.minimum(i + 1, b - a - i) / n)
     return out
-
-
-def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
-    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
 
 
 def foot_lock(humanoid: Humanoid, qpos: F, fps: float, lift: F | None = None, *,
@@ -104,9 +107,14 @@ def foot_lock(humanoid: Humanoid, qpos: F, fps: float, lift: F | None = None, *,
     d = mujoco.MjData(m)
     out = qpos.copy()
     lift = np.zeros(T) if lift is None else np.asarray(lift, dtype=np.float64)
+    if lift.shape != (T,):
+        raise ValidationError(f"foot lock: lift must be ({T},) like the frames, got {lift.shape}")
+    if not (np.isfinite(clearance) and clearance >= 0):
+        raise ValidationError(f"foot lock: clearance must be >= 0 m (0: off), got {clearance}")
     knee = {s: int(humanoid.hinge_qpos[JOINT_NAMES.index(f"{s}_knee")]) for s in SIDES}
     hip = {s: int(humanoid.hinge_qpos[JOINT_NAMES.index(f"{s}_hip_flex")]) for s in SIDES}
     knee_hi = {s: joint(f"{s}_knee").range[1] for s in SIDES}
+    hip_range = {s: joint(f"{s}_hip_flex").range for s in SIDES}
     rel = np.empty((T, 2, 16, 3))
     fwd = np.empty((T, 3))  # the pelvis's heading
     pelvis = m.body("pelvis").id
@@ -118,7 +126,7 @@ def foot_lock(humanoid: Humanoid, qpos: F, fps: float, lift: F | None = None, *,
         # Forward speed of each foot relative to the pelvis, along the pelvis's heading.
         v = np.einsum("tkj,tj->tk", np.diff(rel.mean(axis=2), axis=0) * fps, fwd[1:])
         swing[1:] = v > SWING_SPEED_M_S
-        ramp = _swing_ramp(swing, max(1, round(CLEARANCE_SMOOTH_S * fps)))
+        ramp = _swing_ramp(swing, _radius(fps))
         need = np.zeros((T, 2))  # knee flexion (rad) each frame needs for its swinging foot to clear
         for t in np.flatnonzero(swing.sum(axis=1) == 1):
             k = int(np.argmax(swing[t]))
@@ -139,10 +147,11 @@ def foot_lock(humanoid: Humanoid, qpos: F, fps: float, lift: F | None = None, *,
                 need[t, k] += step
                 r = _corners(m, d, humanoid, q)
                 gain = max((r[k, :, 2].min() - z0) / max(step, 1e-6), 0.03)
-        bump = smooth_envelope(need, lookahead_frames(fps) // 2)
+        bump = smooth_envelope(need, _radius(fps))
         for k, s in enumerate(SIDES):
-            out[:, knee[s]] = np.minimum(out[:, knee[s]] + bump[:, k], knee_hi[s])
-            out[:, hip[s]] += 0.5 * bump[:, k]
+            new_knee = np.minimum(out[:, knee[s]] + bump[:, k], knee_hi[s])
+            out[:, hip[s]] = np.clip(out[:, hip[s]] + 0.5 * (new_knee - out[:, knee[s]]), *hip_range[s])
+            out[:, knee[s]] = new_knee
         for t in np.flatnonzero(bump.max(axis=1) > 0):
             rel[t] = _corners(m, d, humanoid, out[t])
     low = rel[..., 2].min(axis=2)  # (T, 2) lowest point per foot, relative to the root

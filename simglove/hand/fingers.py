@@ -94,14 +94,14 @@ def _min_jerk(s: FloatArray) -> FloatArray:
 def finger_targets(hm: HandModel, sc: Scenario, drive: GaitDrive, t: FloatArray, phase: FloatArray,
                    heading: FloatArray, wrist_pos: FloatArray, wrist_quat: FloatArray,
                    reach: dict[str, FloatArray], center: FloatArray, ctrl: FloatArray,
-                   ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+                   ) -> tuple[FloatArray, FloatArray]:
     """Fingertip targets and joint targets of the walking fingers on the planning grid ``t (n,)``.
 
     During stance a tip stays where it was planted (the path at mid-stance plus the finger's reach,
     ``press_m`` into the desk); in swing it lifts and moves on a minimum-jerk profile to the next
     foothold. Joint targets by batched IK, twice: the second pass moves each stance target with the
-    distal phalanx's pitch, as a tip that sticks rolls. Writes the joints into ``ctrl (n, nu)``;
-    returns ``tip_target (n, 2, 3)``, ``ik_error (n, 2)`` and ``stance (n, 2)``.
+    distal phalanx's pitch, as a tip that sticks rolls. Writes the joints into ``ctrl (n, nu)`` (in
+    place); returns ``tip_target (n, 2, 3)`` and ``ik_error (n, 2)``.
     """
     g = sc.gait
     D = g.duty
@@ -113,7 +113,6 @@ def finger_targets(hm: HandModel, sc: Scenario, drive: GaitDrive, t: FloatArray,
     aid = hm.actuator_ids
     tip_target = np.zeros((n, 2, 3))
     ik_err = np.zeros((n, 2))
-    stance_all = np.zeros((n, 2), dtype=bool)
 
     def at(x: FloatArray, when: FloatArray) -> FloatArray:
         if x.ndim == 1:
@@ -168,17 +167,17 @@ def finger_targets(hm: HandModel, sc: Scenario, drive: GaitDrive, t: FloatArray,
         q, err = finger_ik(geom, local, abd_pref, w, q, iterations=6)
         tip_target[:, j] = target
         ik_err[:, j] = err
-        stance_all[:, j] = stance
         ctrl[:, aid[f"{f}_abd"]] = q[:, 0]
         ctrl[:, aid[f"{f}_mcp"]] = q[:, 1]
         ctrl[:, aid[f"{f}_pip"]] = q[:, 2]
-    return tip_target, ik_err, stance_all
+    return tip_target, ik_err
 
 
 def perturb(sc: Scenario, hm: HandModel, rng: np.random.Generator, t: FloatArray, phase: FloatArray,
             ctrl: FloatArray, twitch_window: tuple[float, float] | None) -> tuple[FloatArray, list[Twitch]]:
     """``ctrl (N, nu)`` at the physics times ``t`` with tremor (8-12 Hz), twitches and the held
-    fingers' curl and enslaved motion added, clipped to the actuator ranges; and the twitches."""
+    fingers' curl and enslaved motion added (``ctrl`` is changed in place), clipped to the actuator
+    ranges (a new array); and the twitches. Draws from ``rng`` in a fixed order: tremor, then twitches."""
     g = sc.gait
     aid = hm.actuator_ids
     n = t.shape[0]

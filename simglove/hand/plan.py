@@ -210,8 +210,8 @@ def plan_motion(
     )
     # -- fingertip targets --------------------------------------------------------------------
     ctrl = np.zeros((n, len(ACTUATORS)))
-    tip_target, ik_err, stance_all = finger_targets(hm, sc, drive, t, phase, heading, wrist_pos,
-                                                    wrist_quat, reach, center, ctrl)
+    tip_target, ik_err = finger_targets(hm, sc, drive, t, phase, heading, wrist_pos,
+                                    wrist_quat, reach, center, ctrl)
     # -- to the physics rate --------------------------------------------------------------------
     def up(x: FloatArray) -> FloatArray:
         flat = x.reshape(n, -1)

@@ -249,6 +249,9 @@ class _ResidualBank:
         self.last, self.k = np.array(last).reshape(-1, 2), np.array(k).reshape(-1, 2)
         self.lo = np.array([[pr.hard[0]] for pr in pairs])
         self.hi = np.array([[pr.hard[1]] for pr in pairs])
+        # step clamps only where it added a residual: (pairs, 2) falling / rising has one
+        self.has = np.array([[pr.res[d] is not None for d in ("falling", "rising")] for pr in pairs],
+                            dtype=bool).reshape(-1, 2)
 
     def add(self, y: F, up: NDArray[np.bool_], elapsed: F, scale: F | None) -> None:
         """Add each pair's residual at ``elapsed (pairs, N)`` in direction ``up`` to ``y (pairs, N)``,
@@ -262,7 +265,7 @@ class _ResidualBank:
         if scale is not None:
             r *= scale
         y += r
-        np.minimum(np.maximum(y, self.lo, out=y), self.hi, out=y)
+        np.copyto(y, np.minimum(np.maximum(y, self.lo), self.hi), where=self.has[rows, col])
 
 
 def _curves(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], poses: F) -> None:

@@ -23,7 +23,10 @@ from simglove.mapping.curves import MappingCurve
 from simglove.mapping.signal import SmoothingSettings
 from simglove.mapping.topology import Topology
 
-MAPPING_VERSION = 1
+#: Written by this simglove. Version 2 added the curves' optional ``phase_residual``; version 1 files
+#: (none) still load, without residuals.
+MAPPING_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 MAPPING_KIND = "simglove.mapping"
 F = NDArray[np.float64]
 
@@ -176,9 +179,9 @@ class Mapping:
     def from_dict(cls, d: dict[str, Any]) -> Mapping:
         if d.get("kind") != MAPPING_KIND:
             raise MappingError(f"not a simglove mapping (kind {d.get('kind')!r})")
-        if d.get("version") != MAPPING_VERSION:
-            raise MappingError(f"mapping version {d.get('version')!r} not supported "
-                               f"(this simglove reads version {MAPPING_VERSION})")
+        if d.get("version") not in READABLE_VERSIONS:
+            raise MappingError(f"mapping version {d.get('version')!r} not supported (this simglove reads "
+                               f"versions {', '.join(map(str, READABLE_VERSIONS))})")
         try:
             curves = {
                 (c["finger"], c["joint"]): {k: MappingCurve.from_dict(c[k]) for k in ("rising", "falling")}

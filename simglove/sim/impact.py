@@ -25,6 +25,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from simglove.errors import ValidationError
+
 F = NDArray[np.float64]
 
 #: How many times finer the physics steps during a predicted foot strike ...
@@ -42,53 +44,67 @@ IMPACT_GATE_M = 0.003
 IMPACT_LEAD = 1.5
 
 
+def fine_solref(solref: F, dt: float, k: int) -> F:
+    """``solref`` with its time constants shortened ``k`` times, but not under two steps of ``dt / k``
+    (MuJoCo's stable minimum)."""
+    out = np.array(solref, dtype=np.float64)
+    out[:, 0] = np.maximum(out[:, 0] / k, 2.0 * dt / k)
+    return out
+
+
 class ImpactSteps:
     """Predicts foot strikes and runs their segments with fine steps (see the module docstring).
 
     Args:
         m: the physics model (its ``opt.timestep`` and ``geom_solref`` are changed during a fine segment
-            and restored after).
+            and restored after, also on an exception).
         geoms: ``(G,)`` ids of the foot box geoms.
         sizes: ``(G, 3)`` their half sizes, m.
-        substeps: how much finer (1 turns it off).
+        substeps: how much finer, an int >= 1 (1 turns it off); strikes faster than
+            :data:`IMPACT_FAST_M_S` get proportionally more, up to ``max(substeps,``
+            :data:`IMPACT_MAX_SUBSTEPS` ``)``.
     """
 
     def __init__(self, m: mujoco.MjModel, geoms: NDArray[np.int64], sizes: F,
                  substeps: int = IMPACT_SUBSTEPS) -> None:
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise ValidationError(f"impact_substeps must be an integer >= 1 (1: off), got {substeps!r}")
         self.m = m
-        self.geoms = geoms
-        self._signs_t = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)],
-                                 dtype=np.float64).T  # (3, 8) corner signs
-        # The geoms from the first foot box to the last, read as one slice (a view, no copy), then the
-        # foot boxes' rows picked out.
-        lo, hi = int(geoms.min()), int(geoms.max()) + 1
-        self._span = slice(lo, hi)
-        self._sizes = np.zeros((hi - lo, 3))
-        self._sizes[geoms - lo] = sizes
-        self._rows = geoms - lo
-        # Per box, for the per-segment scan in plain floats (faster than numpy on 32 corners): the flat
+        self.geoms = np.asarray(geoms, dtype=np.int64)
+        # Per box, for the per-segment scan in plain floats (faster than numpy on 16 corners): the flat
         # index of its centre's z and of its rotation's world-z row, and its half sizes.
         self._boxes = [(3 * int(g) + 2, 9 * int(g) + 6, *(float(x) for x in sz))
-                       for g, sz in zip(geoms.tolist(), np.asarray(sizes), strict=True)]
+                       for g, sz in zip(self.geoms.tolist(), np.asarray(sizes), strict=True)]
+        self.substeps = int(substeps)
+        self.max_substeps = max(self.substeps, IMPACT_MAX_SUBSTEPS)
+        self.dt = float(m.opt.timestep)
+        self.solref = m.geom_solref.copy()
+        self._fine = {self.substeps: fine_solref(self.solref, self.dt, self.substeps)}
+        #: Normal steps' worth of time the fine steps covered, over the whole run.
+        self.covered = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the last scan (a new start: the next :meth:`due` only records the corners)."""
         self._flat: tuple[mujoco.MjData, F, F] | None = None
         self._prev_z = [0.0] * (4 * len(self._boxes))
         self._prev_t: float | None = None
         self._speed = 0.0  # the fastest predicted strike of the last due() (m/s)
-        #: Normal steps' worth of time the fine steps covered, over the whole run.
-        self.covered = 0
-        self.substeps = max(1, int(substeps))
-        self.dt = float(m.opt.timestep)
-        self.solref = m.geom_solref.copy()
-        self.fine_solref = self.solref.copy()
-        fine_dt = self.dt / self.substeps
-        self.fine_solref[:, 0] = np.maximum(self.solref[:, 0] / self.substeps, 2.0 * fine_dt)
         self._last_dt = self.dt  # the length of the last step taken: d's kinematics are that old
 
-    def corner_heights(self, d: mujoco.MjData) -> F:
-        """``(G, 8)`` height (m) of each foot box corner at ``d``'s current kinematics."""
-        sp = self._span
-        z = d.geom_xpos[sp, 2:3] + (d.geom_xmat[sp, 6:9] * self._sizes) @ self._signs_t
-        return z[self._rows]
+    def lower_corners(self, d: mujoco.MjData) -> list[float]:
+        """Heights (m) of the four corners of each foot box's lower z face, box by box, at ``d``'s
+        current kinematics: each corner of the other z face lies ``2·|R_zz·s_z|`` above one of them, so
+        these hold every box's lowest point and whatever strikes first."""
+        if self._flat is None or self._flat[0] is not d:  # flat views of the data's arrays, taken once
+            self._flat = (d, d.geom_xpos.reshape(-1), d.geom_xmat.reshape(-1))
+        _, xp, xm = self._flat
+        out = []
+        for iz, ir, sx, sy, sz in self._boxes:
+            a, b = xm[ir] * sx, xm[ir + 1] * sy
+            zc = xp[iz] - abs(xm[ir + 2] * sz)
+            out += (zc - a - b, zc - a + b, zc + a - b, zc + a + b)
+        return out
 
     def due(self, d: mujoco.MjData, t_kin: float, t_end: float) -> float | None:
         """When fine steps should start in the segment ending at ``t_end`` (s): the earliest predicted
@@ -97,34 +113,24 @@ class ImpactSteps:
         predicted travel is padded by :data:`IMPACT_LEAD` for a foot still accelerating down."""
         if self.substeps == 1:
             return None
-        if self._flat is None or self._flat[0] is not d:  # flat views of the data's arrays, taken once
-            self._flat = (d, d.geom_xpos.reshape(-1), d.geom_xmat.reshape(-1))
-        _, xp, xm = self._flat
-        prev_t, self._prev_t = self._prev_t, t_kin
-        scan = prev_t is not None and t_kin > prev_t
-        inv = 1.0 / (t_kin - prev_t) if scan else 0.0
+        zs = self.lower_corners(d)
+        prev_t, prev_z, self._prev_t, self._prev_z = self._prev_t, self._prev_z, t_kin, zs
+        self._speed = 0.0
+        if prev_t is None or t_kin <= prev_t:
+            return None
+        inv = 1.0 / (t_kin - prev_t)
         reach = IMPACT_LEAD * (t_end - t_kin)
         fast, gate = -IMPACT_SPEED_M_S, IMPACT_GATE_M
-        zs = self._prev_z
         strike: float | None = None
         speed = 0.0
-        i = 0
-        for iz, ir, sx, sy, sz in self._boxes:
-            # The four corners of the box's lower z face: each corner of the other z face lies
-            # 2·|R_zz·s_z| above one of them, so it cannot strike first.
-            a, b = xm[ir] * sx, xm[ir + 1] * sy
-            zc = xp[iz] - abs(xm[ir + 2] * sz)
-            for z in (zc - a - b, zc - a + b, zc + a - b, zc + a + b):
-                if scan:
-                    v = (z - zs[i]) * inv
-                    if v < fast and z + v * reach < gate:
-                        lead = max(z - gate, 0.0) / (-IMPACT_LEAD * v)
-                        if strike is None or lead < strike:
-                            strike = lead
-                        if -v > speed:
-                            speed = -v
-                zs[i] = z
-                i += 1
+        for z, z0 in zip(zs, prev_z, strict=True):
+            v = (z - z0) * inv
+            if v < fast and z + v * reach < gate:
+                lead = max(z - gate, 0.0) / (-IMPACT_LEAD * v)
+                if strike is None or lead < strike:
+                    strike = lead
+                if -v > speed:
+                    speed = -v
         self._speed = speed
         return None if strike is None else t_kin + strike
 
@@ -147,18 +153,18 @@ class ImpactSteps:
                 mujoco.mj_step(m, d, rest)
         k = self.substeps
         if self._speed > IMPACT_FAST_M_S:
-            k = min(IMPACT_MAX_SUBSTEPS, max(k, math.ceil(k * self._speed / IMPACT_FAST_M_S)))
+            k = min(self.max_substeps, max(k, math.ceil(k * self._speed / IMPACT_FAST_M_S)))
         fine = (n - coarse) * k
         if not fine:
             return 0
         self.covered += n - coarse
+        if k not in self._fine:
+            self._fine[k] = fine_solref(self.solref, self.dt, k)
         m.opt.timestep = self._last_dt = self.dt / k
-        if k == self.substeps:
-            m.geom_solref[:] = self.fine_solref
-        else:
-            m.geom_solref[:, 0] = np.maximum(self.solref[:, 0] / k, 2.0 * self.dt / k)
+        m.geom_solref[:] = self._fine[k]
         try:
-            if split:
+            if split:  # the recorded frame's mj_step1 built the contacts with the normal settings
+                mujoco.mj_step1(m, d)
                 mujoco.mj_step2(m, d)
             if fine > int(split):
                 mujoco.mj_step(m, d, fine - int(split))

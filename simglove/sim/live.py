@@ -98,6 +98,7 @@ class LiveSim:
         self.d.act[: self.nh] = q[self.h.hinge_qpos]
         mujoco.mj_forward(self.m, self.d)
         self.falls = FallDetector()
+        self.impacts.reset()
 
     def advance(self, pose_qpos: np.ndarray, dt: float) -> bool:
         """Targets from ``pose_qpos``; step ``dt`` seconds. Returns whether the humanoid fell."""

@@ -133,7 +133,8 @@ def play_physical(
             (:func:`physics_model`; default :data:`~simglove.sim.gains.PLAYBACK_GAINS`, or
             :data:`~simglove.sim.gains.BALANCE_GAINS` with ``balance``; ``{}`` plays the table).
         impact_substeps: physics steps this many times finer (and a contact as much stiffer) while a
-            foot strikes the floor (:mod:`simglove.sim.impact`; 1: never).
+            foot strikes the floor, more for a strike faster than 4 m/s (up to 8×;
+            :mod:`simglove.sim.impact`); an int >= 1 (1: never).
         reground: follow the reference's floor drift (:func:`floor_drift`): the root height of the
             physics reference (start pose, assist target, fall threshold) is taken above the clip's own
             floor, which the simulation makes level.
@@ -141,12 +142,15 @@ def play_physical(
     Returns:
         The recording, frame ``i`` at ``t = i / fps``, with ``extras``: ``assist_force (T, 3)`` N and
         ``assist_torque (T, 3)`` N·m (world frame, as applied at the pelvis origin), ``assist_weight
-        (T,)``, ``assist_active (T,)`` 0/1, ``ctrl (T, 28)`` rad, ``actuator_force (T, 28)`` N·m (both
-        in actuator order), ``contact (T, 2)`` left/right foot touching the floor 0/1, ``trunk_tilt
-        (T,)`` rad, ``fallen (T,)`` 0 standing, else the cause (:data:`simglove.sim.falls.FALL_CODES`:
-        1 pelvis height, 2 trunk tilt, 3 held up by the assist), ``floor (T,)`` m (the floor drift
-        removed), ``qvel (T, nv)``, ``wall_s (T,)`` cumulative wall-clock seconds since the call
-        (preparation included).
+        (T,)``, ``assist_active (T,)`` 0/1, ``target (T, 28)`` rad (the servo targets before any
+        balance or clearance offset), ``actuator_force (T, 28)`` N·m (both in actuator order),
+        ``contact (T, 2)`` left/right foot touching the floor 0/1, ``trunk_tilt (T,)`` rad, ``fallen
+        (T,)`` 0 standing, else the cause (:data:`simglove.sim.falls.FALL_CODES`: 1 pelvis height, 2
+        trunk tilt, 3 held up by the assist), ``floor (T,)`` m (the floor drift removed), ``qvel (T,
+        nv)``, ``wall_s (T,)`` cumulative wall-clock seconds since the call (preparation included),
+        ``fine_steps (T,)`` and ``fine_covered (T,)`` the impact sub-steps each frame took and the
+        normal steps they replaced; with the balance layer ``balance_offset (T, 28)`` rad, with the
+        swing feedback ``clearance_offset (T, 28)`` rad (actuator order).
 
     Raises:
         ValidationError: a malformed reference or argument.
