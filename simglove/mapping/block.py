@@ -227,10 +227,10 @@ class _CurveBank:
 
 
 class _ResidualBank:
-    """The pairs' phase residual tables (``perform._residual_table``) side by side: row ``2 p + rising``
-    is pair ``p``'s, ``off`` its first entry, ``last`` its last bin and ``k`` its bins per unit of
-    ``elapsed`` (a pair without one gets a table of zeros); evaluated with the arithmetic of
-    ``perform.residual_at``, then added as ``step`` adds it."""
+    """The pairs' phase residual tables (:func:`~simglove.mapping.residual.residual_table`) side by
+    side: row ``2 p + rising`` is pair ``p``'s, ``off`` its first entry, ``last`` its last bin and ``k``
+    its bins per unit of ``elapsed`` (a pair without one gets a table of zeros); evaluated with the
+    arithmetic of :func:`~simglove.mapping.residual.residual_at`, then added as ``step`` adds it."""
 
     def __init__(self, pairs: list[_Pair]) -> None:
         vals: list[float] = []

@@ -24,6 +24,9 @@ from simglove.glove.take import GloveTake
 from simglove.mapping.curves import MappingCurve, fit_mapping_curve
 from simglove.mapping.extrema import find_extrema
 from simglove.mapping.model import BaseCycle, Mapping, RootScale
+from simglove.mapping.online import SMOOTH_FRAMES
+from simglove.mapping.perform import DESK_TAU_S, LIFT_DEADBAND_M
+from simglove.mapping.residual import RESIDUAL_BINS, phase_residuals  # noqa: F401 (RESIDUAL_BINS re-exported)
 from simglove.mapping.signal import SmoothingSettings, SmoothResult, smooth_signal
 from simglove.mapping.sync import SyncResult, sync_extrema
 from simglove.mapping.topology import Topology
@@ -31,9 +34,6 @@ from simglove.motion.rotations import axis_angle_quat, quat_mul
 
 F = NDArray[np.float64]
 BASE_CYCLE_SAMPLES = 64
-#: Bins of a curve's :func:`phase_residuals` (per direction) over the tracker's ``elapsed``, [0, 1.5]:
-#: 1/24 of a half-cycle each.
-RESIDUAL_BINS = 36
 _HINGE = {n: i for i, n in enumerate(JOINT_NAMES)}
 
 
@@ -138,7 +138,6 @@ def wrist_rise(t: F, z: F, desk_tau_s: float | None = None) -> F:
     """``(T,)`` the wrist's rise (m) above the desk level, by the streaming mapper's rule: the level
     follows the wrist down at once and up with time constant ``desk_tau_s`` (default the mapper's
     :data:`~simglove.mapping.perform.DESK_TAU_S`). ``t (T,)`` s, ``z (T,)`` m."""
-    from simglove.mapping.perform import DESK_TAU_S
 
     tau = DESK_TAU_S if desk_tau_s is None else desk_tau_s
     out = np.empty(len(z))
@@ -174,7 +173,6 @@ def root_scale(base: BaseSignals, take: GloveTake, base_speed: float) -> RootSca
     wz = w[:, 2] - np.polyval(np.polyfit(take.t, w[:, 2], 1), take.t)
     lift = float(np.clip(np.std(bz) / max(float(np.std(wz)), 1e-4), 2.0, 30.0))
     # The hand's own bob while mimicking a walk is not a lift (the legs bob the body already).
-    from simglove.mapping.perform import LIFT_DEADBAND_M
 
     bob = float(np.percentile(wrist_rise(np.asarray(take.t), w[:, 2]), 99.0))
     return RootScale(scale=base_speed / wrist_speed, heading_offset=_yaw_of(bd) - _yaw_of(d),
@@ -186,8 +184,6 @@ def typical_range(t: F, x: F, sync: SyncResult) -> tuple[float, float]:
     """The finger's typical (pit, tip) flex: medians over the matched extrema of the signal as the
     streaming mapper sees it (centred moving average of ``SMOOTH_FRAMES``), so the reproduction stage
     compares like with like when it decides whether Eq. (1) applies."""
-    from simglove.mapping.perform import SMOOTH_FRAMES
-
     k = SMOOTH_FRAMES
     xs = np.convolve(np.pad(x, (k // 2, k // 2), mode="edge"), np.ones(k) / k, mode="valid")
     r = max(1, k // 2)
@@ -199,54 +195,6 @@ def typical_range(t: F, x: F, sync: SyncResult) -> tuple[float, float]:
     tips = [v for v, k_ in vals if k_ > 0]
     pits = [v for v, k_ in vals if k_ < 0]
     return float(np.median(pits)), float(np.median(tips))
-
-
-def phase_residuals(t: F, x: F, sync: SyncResult, joints: dict[str, tuple[dict[str, MappingCurve], F]],
-                    rate_hz: float, bins: int = RESIDUAL_BINS) -> dict[str, dict[str, F]]:
-    """What each curve misses, as the streaming mapper will use it: the finger's flex ``x (T,)`` at
-    times ``t (T,)`` s goes through the mapper's own phase tracker
-    (:class:`~simglove.mapping.online.DelayedPhase`, same smoothing and delay), and for every frame in
-    the synchronised span the joint's target (``joints[name] = (curves, target (T,))`` rad: the smoothed
-    joint after the time warp) minus the curve of the tracked direction at the tracked flex is averaged
-    per direction over ``bins`` equal bins of the tracked half-cycle's ``elapsed`` (its progress, not
-    clipped at 1 but at :data:`~simglove.mapping.online.ELAPSED_MAX`: a half-cycle that outlasts the last
-    one has most likely passed its extremum, not yet confirmed, and what the joint does then is learnt
-    too). A bin no frame fell in takes its populated neighbours' values (linearly; held past the ends),
-    then the table is smoothed by a (1, 2, 1) / 4 kernel (ends held): bin-to-bin noise would otherwise
-    become frame-to-frame steps at a fast cadence. Returns ``{joint: {direction: (bins,) rad}}``.
-
-    Where the finger is flat (near a tip or pit) the joint still moves (a knee extends ~50 deg in
-    terminal swing), and a real knee's swing is not monotone in the hip's (it flexes and extends within
-    one hip half-cycle): the curve's x alone cannot say where the joint is there, the time into the
-    half-cycle can. The mean is taken with the online tracker's dating and progress, the very values
-    the mapper will see, so its errors in both are part of what is learnt.
-    """
-    from simglove.mapping.online import ELAPSED_MAX, DelayedPhase
-    from simglove.mapping.perform import DELAY_FRAMES, SMOOTH_FRAMES
-
-    dp = DelayedPhase(window=SMOOTH_FRAMES, delay=DELAY_FRAMES, fs=rate_hz)
-    pb = dp.push_block(x, t)
-    tt, xs = np.array(pb.t), np.array(pb.x)
-    up = np.array(pb.rising, dtype=bool)
-    b = np.minimum((np.array(pb.elapsed) * (bins / ELAPSED_MAX)).astype(np.intp), bins - 1)
-    ok = (np.arange(t.size) >= DELAY_FRAMES) & (tt > sync.t_finger[0]) & (tt < sync.t_finger[-1])
-    out: dict[str, dict[str, F]] = {}
-    for name, (curves, target) in joints.items():
-        ys = np.interp(tt, t, target)
-        res = {}
-        for d, sel in (("rising", ok & up), ("falling", ok & ~up)):
-            e = ys[sel] - curves[d](xs[sel])
-            cnt = np.bincount(b[sel], minlength=bins)
-            r = np.bincount(b[sel], e, minlength=bins) / np.maximum(cnt, 1)
-            full = cnt > 0
-            if not full.any():
-                res[d] = np.zeros(bins)
-                continue
-            r = np.interp(np.arange(bins), np.flatnonzero(full), r[full])
-            rp = np.concatenate([r[:1], r, r[-1:]])
-            res[d] = 0.25 * rp[:-2] + 0.5 * rp[1:-1] + 0.25 * rp[2:]
-        out[name] = res
-    return out
 
 
 def _timing_joint(joints: tuple[str, ...]) -> str:

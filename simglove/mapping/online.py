@@ -38,6 +38,11 @@ def _duration(ft: list[float], half_period: float) -> float:
     return half_period if dd <= 0.0 else dd
 
 
+#: The streaming mapper's tracker settings: frames between a glove frame and the pose it yields, and the
+#: centred moving average's window (:class:`DelayedPhase`; ``docs/mapping.md``).
+DELAY_FRAMES = 8
+SMOOTH_FRAMES = 7
+
 #: How many recent flips :class:`DelayedPhase` keeps to date the delayed moment.
 _N_FLIPS = 6
 #: Where :attr:`DelayedPhase.elapsed` stops: 1.5 half-cycles of the last duration.

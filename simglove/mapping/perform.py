@@ -40,7 +40,8 @@ from simglove.glove.source import FINGERS
 from simglove.glove.take import GloveTake
 from simglove.mapping.curves import MappingCurve, RescaledCurve, rescale_curve
 from simglove.mapping.model import Mapping
-from simglove.mapping.online import ELAPSED_MAX, DelayedPhase
+from simglove.mapping.online import DELAY_FRAMES, SMOOTH_FRAMES, DelayedPhase
+from simglove.mapping.residual import residual_at, residual_table
 
 if TYPE_CHECKING:
     from simglove.mapping.block import Block
@@ -51,9 +52,6 @@ _COUNT = 1.0 / 63.0
 #: How far (flex) the finger's typical range may leave the captured one before Eq. (1) rescales: 2.5
 #: counts, above the cycle-to-cycle wobble of a careful mimic (1.5 counts rescaled the identity take).
 _TOL = 2.5 / 63.0
-#: Frames between a glove frame and the pose it yields (see DelayedPhase).
-DELAY_FRAMES = 8
-SMOOTH_FRAMES = 7
 #: Smallest wrist rise (m, take frame) above the desk level ignored before it lifts the body; a capture
 #: raises it to the hand's own bob (``RootScale.lift_deadband``), which the mapper uses.
 LIFT_DEADBAND_M = 0.006
@@ -83,28 +81,6 @@ def _switch_inv(delta: float) -> float:
     return _INV_BLEND if a * _INV_BLEND <= SWITCH_SHED_RAD_S else SWITCH_SHED_RAD_S / a
 
 
-def _residual_table(c: MappingCurve) -> tuple[list[float], list[float], float] | None:
-    """``c.phase_residual`` as the mapper reads it: ``B`` bins over the tracker's ``elapsed`` in
-    ``[0, ELAPSED_MAX]``, bin ``i``'s value at its centre, linear in between and held beyond the first
-    and last centres; ``(values + [last], steps + [0], B / ELAPSED_MAX)`` (the repeated last entry makes
-    the last centre exact), or None when the curve has none (or only zeros)."""
-    r = np.asarray(c.phase_residual, dtype=np.float64)
-    if r.size < 2 or not np.any(r):
-        return None
-    v = np.append(r, r[-1])
-    return v.tolist(), np.append(np.diff(v), 0.0).tolist(), r.size / ELAPSED_MAX
-
-
-def residual_at(tab: tuple[list[float], list[float], float], elapsed: float) -> float:
-    """A :func:`_residual_table` at ``elapsed`` (rad); the block path (:mod:`~simglove.mapping.block`)
-    does the same arithmetic on arrays."""
-    v, d, k = tab
-    u = elapsed * k - 0.5
-    u = 0.0 if u < 0.0 else len(v) - 2.0 if u > len(v) - 2.0 else u
-    i = int(u)
-    return v[i] + (u - i) * d[i]
-
-
 @dataclass
 class _Pair:
     finger: int  # index into the mapper's finger list
@@ -112,7 +88,7 @@ class _Pair:
     curves: dict[str, MappingCurve]
     hard: tuple[float, float]
     live: dict[str, MappingCurve | RescaledCurve]
-    res: dict[str, tuple[list[float], list[float], float] | None]  # each direction's _residual_table
+    res: dict[str, tuple[list[float], list[float], float] | None]  # each direction's residual_table
     dir: str | None = None  # direction of the last frame
     y: float = 0.0  # output of the last frame, rad
     delta: float = 0.0  # switch offset still decaying, rad
@@ -144,7 +120,7 @@ class StreamingMapper:
         self._pairs: list[_Pair] = []
         for (f, j), c in mapping.curves.items():
             self._pairs.append(_Pair(self.fingers.index(f), JOINT_NAMES.index(j), c, joint(j).range, dict(c),
-                                     {d: _residual_table(cd) for d, cd in c.items()}))
+                                     {d: residual_table(cd) for d, cd in c.items()}))
         self._range = {i: mapping.finger_domains[f] for i, f in enumerate(self.fingers)}
         lead = mapping.topology.finger_of("left_hip_flex") if "left_hip_flex" in [
             j for _, j in mapping.topology] else self.fingers[0]
