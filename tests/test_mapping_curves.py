@@ -22,13 +22,8 @@ from simglove.mapping.curves import (
     rescale_curve,
 )
 from simglove.mapping.online import ELAPSED_MAX, PhaseTracker
-from simglove.mapping.perform import (
-    SWITCH_BLEND_S,
-    SWITCH_SHED_RAD_S,
-    _residual_table,
-    _switch_inv,
-    residual_at,
-)
+from simglove.mapping.perform import SWITCH_BLEND_S, SWITCH_SHED_RAD_S, _switch_inv
+from simglove.mapping.residual import residual_at, residual_table
 
 COUNT = 1.0 / 63.0
 LIMITS = (-0.1, 2.6)
@@ -128,7 +123,7 @@ def test_curve_json_round_trip_and_validation() -> None:
 def test_phase_residual_round_trips_and_is_optional() -> None:
     x, y = quantised_pairs(lambda u: 0.5 + u)
     c = fit_mapping_curve(x, y, direction="rising", y_limits=LIMITS)
-    assert c.phase_residual.size == 0 and _residual_table(c) is None  # nothing to add
+    assert c.phase_residual.size == 0 and residual_table(c) is None  # nothing to add
     r = np.linspace(-0.2, 0.3, 36)
     cr = MappingCurve.from_dict(json.loads(json.dumps({**c.to_dict(), "phase_residual": r.tolist()})))
     np.testing.assert_array_equal(cr.phase_residual, r)
@@ -140,7 +135,7 @@ def test_phase_residual_round_trips_and_is_optional() -> None:
 def test_residual_lookup_is_linear_between_bin_centres_and_held_outside() -> None:
     x, y = quantised_pairs(lambda u: 0.5 + u)
     r = np.array([0.0, 0.3, -0.3, 0.1])
-    tab = _residual_table(replace(fit_mapping_curve(x, y, direction="rising", y_limits=LIMITS),
+    tab = residual_table(replace(fit_mapping_curve(x, y, direction="rising", y_limits=LIMITS),
                                   phase_residual=r))
     assert tab is not None
     w = ELAPSED_MAX / r.size  # bin width in elapsed
