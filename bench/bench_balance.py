@@ -6,7 +6,9 @@ as ``bench/bench_physics.py`` measures it); ``--figures`` the motion table (fell
 hip and knee tracking RMS against the mapped targets, lean ratio, assist RMS, RTF); ``--seeds N`` the
 seed-robustness fall rate (walk, zigzag, turn, cadence and stride varied ±30 %); ``--push`` the 200 N,
 0.2 s pelvis push mid-walk. ``--grid``: the figures of the five-motion grid only (:data:`GRID`);
-``--mode wrench`` / ``--set k=v,...`` pick the controller and its :class:`BalanceConfig` fields.
+``--starts 0,5,10,15``: each motion also started that many frames in (the fall time depends on the
+start phase; the grid's mean is over all starts); ``--mode wrench`` / ``--set k=v,...`` pick the
+controller and its :class:`BalanceConfig` fields.
 """
 
 from __future__ import annotations
@@ -76,23 +78,32 @@ GRID = ("built-in walk", "edited walk (virtual hand)", "edited zigzag (virtual h
 
 
 def figures(duration: float = DURATION_S, balance: bool | BalanceConfig = True, assist: str = "off",
-            only: tuple[str, ...] | None = None) -> list[dict]:
-    """The motion table; ``only``: these labels (e.g. :data:`GRID`, ``--grid``)."""
+            only: tuple[str, ...] | None = None, starts: tuple[int, ...] = (0,)) -> list[dict]:
+    """The motion table; ``only``: these labels (e.g. :data:`GRID`, ``--grid``); ``starts``: each
+    motion played from these frames on (a row per start)."""
+    from simglove.body.retarget import QposTrajectory
     from simglove.metrics import physical_metrics
 
     rows = []
-    for label, h, ref in motions(duration):
+    for label, h, full in motions(duration):
         if only is not None and label not in only:
             continue
-        rec = play_physical(h, ref, assist=assist, balance=balance)
-        m = physical_metrics(rec, ref, h)
-        rows.append({"motion": label, "length_s": (ref.n_frames - 1) / ref.fps, "fell": m["fell"],
-                     "fall_s": m["fall_time_s"], "skate_touch": m["foot_skate_touch_mm_per_frame"],
-                     "hip_rms": m["tracking_hip_rms_deg"], "knee_rms": m["tracking_knee_rms_deg"],
-                     "lean_ratio": m["lean_ratio"], "assist_rms": m["assist_force_rms_mg"],
-                     "assist_share": m["assist_active_share"],
-                     "rtf": m["real_time_factor"]})
+        for k in starts:
+            ref = full if k == 0 else QposTrajectory(qpos=np.asarray(full.qpos)[k:], fps=full.fps,
+                                                     ground_offset=full.ground_offset)
+            rows.append(_figure_row(label if k == 0 else f"{label} @{k}", h, ref, assist, balance,
+                                    physical_metrics))
     return rows
+
+
+def _figure_row(label: str, h, ref, assist: str, balance: bool | BalanceConfig, physical_metrics) -> dict:
+    rec = play_physical(h, ref, assist=assist, balance=balance)
+    m = physical_metrics(rec, ref, h)
+    return {"motion": label, "length_s": (ref.n_frames - 1) / ref.fps, "fell": m["fell"],
+            "fall_s": m["fall_time_s"], "skate_touch": m["foot_skate_touch_mm_per_frame"],
+            "hip_rms": m["tracking_hip_rms_deg"], "knee_rms": m["tracking_knee_rms_deg"],
+            "lean_ratio": m["lean_ratio"], "assist_rms": m["assist_force_rms_mg"],
+            "assist_share": m["assist_active_share"], "rtf": m["real_time_factor"]}
 
 
 def seed_motion(kind: str, seed: int, duration: float = DURATION_S):
@@ -156,8 +167,14 @@ def main(argv: list[str]) -> None:
         assist = argv[argv.index("--assist") + 1] if "--assist" in argv else "off"
         bal = False if "--no-balance" in argv else balance_config(argv)
         only = GRID if "--grid" in argv else None
-        for r in figures(balance=bal, assist=assist, only=only):
+        starts = (tuple(int(x) for x in argv[argv.index("--starts") + 1].split(","))
+                  if "--starts" in argv else (0,))
+        rows = figures(balance=bal, assist=assist, only=only, starts=starts)
+        for r in rows:
             print(" | ".join(f"{v:.2f}" if isinstance(v, float) else str(v) for v in r.values()))
+        held = [r["length_s"] if r["fall_s"] is None else r["fall_s"] for r in rows]
+        print(f"mean fall (length if standing): {np.mean(held):.2f} s; "
+              f"standing: {sum(r['fall_s'] is None for r in rows)} of {len(rows)}")
     elif "--seeds" in argv:
         print(seeds(int(argv[argv.index("--seeds") + 1])))
     elif "--push" in argv:

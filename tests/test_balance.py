@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from simglove.body import retarget_motion
+from simglove.metrics import physical_metrics
 from simglove.motion.gait import builtin_walk
 from simglove.sim.balance import BalanceConfig, balance_reference
 from simglove.sim.physical import play_physical
@@ -262,6 +263,27 @@ def test_wrench_row_weights_trade_torque_for_horizontal_force(walk):
     assert abs(c[5]) < 1e-6 + 0.2 * abs(e[5]) and abs(e[5] - 60.0) < 10.0
 
 
+def test_wrench_pitch_row_weight_about_the_heading():
+    # The horizontal torque rows taken about the heading (roll) and across it (pitch): with the pitch
+    # weight equal to the torque weight nothing changes; lower, the pitch torque gives way first.
+    from simglove.sim.wrench import distribute_wrench
+
+    rng = np.random.default_rng(0)
+    pts = np.c_[rng.uniform(-0.1, 0.1, (8, 2)), np.zeros(8)]
+    com = np.array([0.0, 0.0, 0.9])
+    force, torque = np.array([10.0, -5.0, 700.0]), np.array([60.0, -80.0, 1.0])
+    h = np.array([0.6, 0.8])
+    f1, a1 = distribute_wrench(pts, com, force, torque, torque_weight=10.0)
+    f2, a2 = distribute_wrench(pts, com, force, torque, torque_weight=10.0, pitch=(h[0], h[1], 10.0))
+    assert np.allclose(f1, f2, atol=1e-8) and np.allclose(a1, a2, atol=1e-8)
+    f3, a3 = distribute_wrench(pts, com, force, torque, torque_weight=10.0, pitch=(h[0], h[1], 1.0))
+    r = pts - com
+    assert np.allclose(np.concatenate([f3.sum(axis=0), np.cross(r, f3).sum(axis=0)]), a3)  # world frame
+    across = np.array([-h[1], h[0]])
+    err = lambda a: (abs((a[3:5] - torque[:2]) @ h), abs((a[3:5] - torque[:2]) @ across))  # noqa: E731
+    assert err(a3)[1] > err(a1)[1]
+
+
 def test_balance_controller_modes_share_one_class(walk):
     """The wrench tick lives in simglove.sim.wrench (WrenchMode, mixed into BalanceController); both modes
     run from the same controller and only wrench builds the distributor."""
@@ -289,15 +311,78 @@ def test_course_start_speed_does_not_depend_on_the_start_frame(walk):
     assert min(v0) > 1.05 and max(v0) < 1.45
 
 
-def test_walk_started_mid_step_stands_5s_with_the_swing_regularisation():
-    # Started 5 frames in (the left foot about to land), w_swing_reg 100 stands 5 s; without the
-    # swing-foot regularisation (the default, w_swing_reg 0) it falls at ~2.1 s.
+#: The layer before the swing foot's toes-up turn, the low-foot-only clearance, the sole levelling and
+#: the pitch row's weight (``docs/physics.md``, Balance, "Swing toes, low-foot clearance, level soles").
+OLD_DEFAULTS = dict(swing_ankle_deg=0.0, clear_m=0.0, sole_level=0.0, w_pitch_weight=None)
+
+
+@pytest.mark.parametrize("start", [10, 15])
+def test_walk_started_mid_step_stands_5s(start):
+    # Started 10 / 15 frames in (mid-step): the default stands 5 s with hip / knee RMS 3.3° / 5.7-5.8°
+    # (the 20 s walk stands from 15 of 16 start frames 0-100); the previous defaults fell at 1.98 /
+    # 1.75 s (hip 10°, knee 18-19°).
     from simglove.body.retarget import QposTrajectory
 
     h, ref = retarget_motion(builtin_walk(duration=5.1))
-    late = QposTrajectory(qpos=np.asarray(ref.qpos)[5:], fps=ref.fps, ground_offset=ref.ground_offset)
-    assert _fall_time(play_physical(h, late, assist="off", balance=BalanceConfig(w_swing_reg=100.0))) is None
-    assert _fall_time(play_physical(h, late, assist="off", balance=BalanceConfig())) is not None
+    late = QposTrajectory(qpos=np.asarray(ref.qpos)[start:], fps=ref.fps, ground_offset=ref.ground_offset)
+    rec = play_physical(h, late, assist="off", balance=BalanceConfig())
+    assert _fall_time(rec) is None
+    m = physical_metrics(rec, late, h)
+    assert m["tracking_hip_rms_deg"] < 8.0 and m["tracking_knee_rms_deg"] < 8.0  # issue 7's bound
+    old = play_physical(h, late, assist="off", balance=BalanceConfig(**OLD_DEFAULTS))
+    assert _fall_time(old) is not None
+
+
+def test_cmu_walk_looped_stands_20s_assist_off():
+    # CMU 07_01 looped to 20 s from its first frame: stands, hip / knee RMS within issue 7's 8° (measured
+    # 4.3° / 7.3°; it stands from frames 5 / 10 / 15 too; the previous defaults fell at 2.9 s;
+    # docs/physics.md, Balance).
+    from pathlib import Path
+
+    from simglove.motion.bvh import read_bvh
+    from simglove.pipeline import loop_trajectory, prepare_base
+
+    bvh = Path("/work/shared/mocap/07_01.bvh")
+    if not bvh.exists():
+        pytest.skip("the shared CMU mocap is not here")
+    b = prepare_base(read_bvh(bvh).motion.slice(1))
+    ref = loop_trajectory(b.humanoid, b.trajectory, 20.0)
+    rec = play_physical(b.humanoid, ref, assist="off", balance=True)
+    assert _fall_time(rec) is None
+    m = physical_metrics(rec, ref, b.humanoid)
+    assert m["tracking_hip_rms_deg"] < 8.0 and m["tracking_knee_rms_deg"] < 8.0
+
+
+def test_sole_levelling_flattens_a_rolled_reference_foot(walk):
+    # The right ankle inverted 15° more through the clip (the foot rolls 7-12°, as the CMU walks' right
+    # foot stands 16-19°): on the frames it stands, the offsets (ankle hinges only) level it within 1°.
+    import mujoco
+
+    from simglove.sim.balance_sole import sole_level_offsets
+
+    h, ref = walk
+    m = h.model
+    d = mujoco.MjData(m)
+    q = np.asarray(ref.qpos)[:60].copy()
+    q[:, m.jnt_qposadr[m.joint("right_ankle_inv").id]] += np.radians(15.0)
+    off = sole_level_offsets(h, q)
+    ankles = {int(np.flatnonzero(h.hinge_qpos == m.jnt_qposadr[m.joint(f"{s}_ankle_{k}").id])[0])
+              for s in ("left", "right") for k in ("flex", "inv")}
+    assert set(np.flatnonzero(np.abs(off).max(axis=0) > 0)) <= ankles
+    foot = m.body("right_foot").id
+
+    def roll_and_height(qq):
+        d.qpos[:] = qq
+        mujoco.mj_kinematics(m, d)
+        return np.degrees(np.arcsin(d.xmat[foot].reshape(3, 3)[2, 1])), d.xpos[foot, 2]
+
+    fixed = q.copy()
+    fixed[:, h.hinge_qpos] += off
+    z = np.array([roll_and_height(qq)[1] for qq in q])
+    standing = np.flatnonzero(z < z.min() + 0.02)
+    assert standing.size > 5
+    for t in standing:
+        assert abs(roll_and_height(q[t])[0]) > 5.0 and abs(roll_and_height(fixed[t])[0]) < 1.0
 
 
 def test_contact_clock_warp_is_inert_at_phase_zero_and_bounded(walk, monkeypatch):

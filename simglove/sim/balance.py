@@ -21,6 +21,10 @@ At every control tick (:data:`BALANCE_DT`) it adds offsets to the servo targets;
 * **Virtual COM force** through the stance leg (Jacobian transpose over the stance leg's hips, knee and
   ankle, foot as the base): a horizontal PD force toward the reference's COM course and velocity.
 * Gravity compensation is the playback's own feed-forward (``docs/physics.md``).
+* **Swing toes and soles** (both modes): the swing foot is turned toes-up (``swing_ankle_deg``), the
+  clearance acts only while the swing foot is low (``clear_m``), and a reference foot near the floor is
+  levelled in roll (``sole_level``, :mod:`simglove.sim.balance_sole`); the swing-leg offsets are
+  :class:`~simglove.sim.balance_swing.SwingPlacement`.
 
 ``BalanceConfig(mode="wrench")`` (the default) replaces the trunk torque and the virtual force by a
 desired centroidal wrench distributed over the simulated contact points inside friction pyramids
@@ -54,6 +58,8 @@ from simglove.sim.balance_ref import (  # noqa: F401 (re-exported)
     balance_reference,
     smooth_reference,
 )
+from simglove.sim.balance_sole import sole_level_offsets
+from simglove.sim.balance_swing import SwingPlacement
 from simglove.sim.clock import ClockWarp
 from simglove.sim.wrench import WrenchMode
 
@@ -122,6 +128,26 @@ class BalanceConfig:
             Off by default: 0.15 s with ``clock_rate`` 0.5 measured 3.35 against 3.00 s (mean fall over
             5 motions × starts 0/5/10/15) but 4.45 against 4.91 s on starts 20/25/30 (noise;
             ``docs/physics.md``, Balance).
+        swing_ankle_deg: toes-up rotation of a swing foot (degrees, scaled by the swing weight; about
+            heel-to-toe × up, through the ankle axes): without it the swing toe drags on the floor and
+            catches (CMU 07_01, built-in walk from mid-step).
+        clear_m: the swing clearance (``swing_knee_deg``, ``swing_hip_deg``) acts only as far as the
+            simulated swing foot's lowest corner is below this height (m; full at the floor; 0: always
+            full): the clearance was most of the knee tracking error (12.5° RMS on the built-in walk;
+            6.1° with 0.07 m).
+        sole_level: share of the sole levelling (:mod:`simglove.sim.balance_sole`): ankle offsets
+            that turn a reference foot near the floor level in roll (the CMU walks stand on a right
+            foot rolled 16-19°).
+        w_pitch_weight: ``wrench``: weight of the pitch torque row, about the horizontal axis across the
+            course heading (None: ``torque_weight``, as the roll row); the contacts give pitch torque
+            as braking or pushing force, so a lower weight trades the pelvis's pitch for the course
+            speed. 5 (against 10): CMU 07_01 looped stands from 4 of 4 starts (3 at 10); 2 keeps CMU
+            08_10 up 8-9.5 s (4-6.6) but the built-in walk from 13 of 16 starts (``docs/physics.md``).
+        yaw_stance: heading through the stance hip rotation: offset ``−yaw_stance·w·(a·e)`` (rad/rad;
+            ``a`` the hip rotation axis, ``e`` the pelvis's world orientation error, ``w`` the stance
+            foot's load share), turning the pelvis over the standing thigh toward the reference. Off
+            (0) by default: 0.5-1 kept the built-in walk up from more start frames (16 of 16 at 0.5)
+            but the CMU walks fell sooner (``docs/physics.md``, Balance).
     """
 
     trunk_kp: float = 1000.0
@@ -160,6 +186,11 @@ class BalanceConfig:
     clock_warp_s: float = 0.0
     clock_rate: float = 1.0
     clock_relax_s: float = 0.5
+    swing_ankle_deg: float = 20.0
+    clear_m: float = 0.07
+    sole_level: float = 1.0
+    yaw_stance: float = 0.0
+    w_pitch_weight: float | None = 5.0
 
     def __post_init__(self) -> None:
         if self.mode not in BALANCE_MODES:
@@ -168,7 +199,7 @@ class BalanceConfig:
                                             if f.type in ("float", "float | None")])
 
 
-class BalanceController(WrenchMode, ClockWarp):
+class BalanceController(WrenchMode, ClockWarp, SwingPlacement):
     """The per-tick balance feedback; :meth:`offsets` returns the hinge target offsets (actuator
     order, rad) for the current state (``mode="wrench"``: :class:`~simglove.sim.wrench.WrenchMode`)."""
 
@@ -203,6 +234,8 @@ class BalanceController(WrenchMode, ClockWarp):
         self.kp = m.actuator_gainprm[:nh, 0].copy()
         self.lim = m.actuator_forcerange[:nh, 1].copy()
         self.foot_b = np.array([m.body(f"{sd}_foot").id for sd in SIDES])
+        self.toe_b = np.array([m.body(f"{sd}_toes").id for sd in SIDES])
+        self.swing_ankle = math.radians(c.swing_ankle_deg)
         self.pelvis = m.body("pelvis").id
         self.prev_com: tuple[float, float] | None = None
         self.vx = self.vy = 0.0
@@ -217,6 +250,12 @@ class BalanceController(WrenchMode, ClockWarp):
         if ref.hinge_dq is not None:
             kv = -m.actuator_biasprm[:nh, 2]
             self.base[:, act] = ref.hinge_dq + (kv[act] / self.kp[act]) * ref.hinge_dv
+        if c.sole_level > 0 and ref.qtgt is not None and ref.fi is not None:
+            from simglove.sim.reference import _lerp_rows
+
+            qs = smooth_reference(ref.qtgt, ref.fps, ref.smooth_s) if ref.smooth_s > 0 else ref.qtgt
+            self.base[:, act] += c.sole_level * _lerp_rows(sole_level_offsets(humanoid, qs), ref.fi)
+        self._pts: F | None = None  # the wrench tick's foot corners, for _foot_low
         self.stance = ref.stance.tolist()
         self.foot_z0 = tuple(float(z) for z in ref.foot_z0)
         self._el, self._tw, self._ew, self._wv = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(12)
@@ -284,37 +323,6 @@ class BalanceController(WrenchMode, ClockWarp):
         if nt > self.trunk_max:
             tw *= self.trunk_max / nt
         return tw
-
-    def _swing_placement(self, d: mujoco.MjData, s: int, f0: F, f1: F, sw: tuple[float, float],
-                         st: tuple[float, float], cx: float, cy: float, dvx: float, dvy: float) -> None:
-        """Swing-hip placement feedback for a foot the reference swings, relative to the stance foot
-        (added to ``self.off``), and the swing clearance."""
-        c, off = self.cfg, self.off
-        (sw0, sw1), (st0, st1) = sw, st
-        k_st = 0 if sw0 + 1e-3 * st0 >= sw1 + 1e-3 * st1 else 1
-        k = 1 - k_st
-        stk = st1 if k else st0
-        if stk >= 1.0:
-            return
-        rc, rf = self.ref.com[s], self.ref.foot[s]
-        fs = f1 if k_st else f0
-        ex = c.cd * (cx - float(fs[0]) - (rc[0] - rf[k_st, 0])) + c.cv * dvx
-        ey = c.cd * (cy - float(fs[1]) - (rc[1] - rf[k_st, 1])) + c.cv * dvy
-        ew = self._ew  # the swing thigh is held in the world (SIMBICON): add the pelvis's error
-        rx, ry, rz = ey + c.swing_world * ew[0], -ex + c.swing_world * ew[1], c.swing_world * ew[2]
-        nr = math.sqrt(rx * rx + ry * ry + rz * rz)
-        if nr > self.max_hip:
-            g = self.max_hip / nr
-            rx, ry, rz = rx * g, ry * g, rz * g
-        u = 1.0 - stk
-        b = 6 * k
-        ax = d.xaxis[self.leg_j[k]]
-        a0, a1 = ax[0], ax[1]
-        la = self.leg_act
-        off[la[b]] += u * (a0[0] * rx + a0[1] * ry + a0[2] * rz) + u * self.swing_hip
-        off[la[b + 1]] += u * (a1[0] * rx + a1[1] * ry + a1[2] * rz)
-        # Clearance: a swing foot that skims the floor in the clip catches it in physics.
-        off[la[b + 3]] += u * self.swing_knee
 
     # --- mode="simbicon" -----------------------------------------------------------------------------
 

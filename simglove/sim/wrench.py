@@ -55,13 +55,16 @@ def foot_corners(d: mujoco.MjData, geoms: NDArray[np.int64], local: F) -> F:
 def distribute_wrench(points: F, com: F, force: F, torque: F, mu: float = 0.8, *, reg: float = 0.05,
                       torque_weight: float = 1.0, heights: F | None = None, hover_m: float = 0.005,
                       exact: bool = False, passes: int = 8, force_xy_weight: float = 1.0,
-                      yaw_weight: float | None = None) -> tuple[F, F]:
+                      yaw_weight: float | None = None, pitch: tuple[float, float, float] | None = None
+                      ) -> tuple[F, F]:
     """Contact forces at ``points (n, 3)`` that best produce the wrench ``force`` (N) and ``torque``
     (N·m about ``com``), inside friction pyramids of coefficient ``mu``.
 
     ``argmin |W (A λ − w)|² + |r ⊙ λ|²`` over edge magnitudes ``λ >= 0`` (exact NNLS), ``W`` weighting
     the torque rows by ``torque_weight`` (the yaw row by ``yaw_weight`` if given) and the horizontal force
-    rows by ``force_xy_weight``; ``r = reg·(1 + (h / hover_m)²)`` with ``h`` the point's height
+    rows by ``force_xy_weight``; ``pitch = (hx, hy, weight)``: the two horizontal torque rows taken about
+    the heading ``(hx, hy)`` (roll) and the horizontal axis across it (pitch), the pitch row weighted
+    ``weight``; ``r = reg·(1 + (h / hover_m)²)`` with ``h`` the point's height
     (``heights``) so load spreads and prefers the points on the floor. ``exact``: SciPy's NNLS (~0.6 ms
     for 16 points); else active-set passes of the closed form ``λ = R⁻²Aᵀ(A R⁻² Aᵀ + I)⁻¹ b`` (6×6
     solves; negative edges dropped and the rest solved again, what is still negative after ``passes``
@@ -82,6 +85,12 @@ def distribute_wrench(points: F, com: F, force: F, torque: F, mu: float = 0.8, *
     yw = torque_weight if yaw_weight is None else yaw_weight
     w = np.array([force_xy_weight, force_xy_weight, 1.0, torque_weight, torque_weight, yw])
     rr = np.full(n, reg) if heights is None else reg * (1.0 + (np.maximum(heights, 0.0) / hover_m) ** 2)
+    if pitch is not None:  # (hx, hy, weight): the torque row about the horizontal axis ⟂ heading
+        hx, hy, pw = pitch
+        R = np.array([[hx, hy], [-hy, hx]])  # world (x, y) -> (roll, pitch)
+        A[3:5] = R @ A[3:5]
+        b[3:5] = R @ b[3:5]
+        w[4] = pw
     Aw, bw = A * w[:, None], b * w
     if exact:
         M = np.vstack([Aw, np.diag(np.repeat(rr, 4))])
@@ -98,7 +107,10 @@ def distribute_wrench(points: F, com: F, force: F, torque: F, mu: float = 0.8, *
             wi = np.where(neg, 0.0, wi)
         lam = np.maximum(lam, 0.0)
     f = lam.reshape(n, 4) @ E
-    return f, A @ lam
+    ach = A @ lam
+    if pitch is not None:
+        ach[3:5] = R.T @ ach[3:5]  # back to world
+    return f, ach
 
 
 def contact_jacobian_torques(m: mujoco.MjModel, d: mujoco.MjData, points: F, bodies: NDArray[np.int64],
@@ -126,6 +138,7 @@ class WrenchDistributor:
         self.local = _BOTTOM[None, :, :] * m.geom_size[self.geoms][:, None, :]  # (G, 4, 3)
         gside = np.repeat(np.arange(2), [len(foot_geoms[s]) for s in sides])
         self.side = np.repeat(gside, 4)  # side of each corner
+        self.side_idx = (np.flatnonzero(self.side == 0), np.flatnonzero(self.side == 1))
         self.cbody = np.repeat(m.geom_bodyid[self.geoms], 4)
         self.leg_j = leg_j
         L = leg_j.shape[1]
@@ -161,12 +174,18 @@ class WrenchDistributor:
         B = self.below[:, sel]  # (2L, n)
         Fs = B @ f  # (2L, 3) force below each joint
         p = pts[sel]
-        pxf = np.column_stack([p[:, 1] * f[:, 2] - p[:, 2] * f[:, 1], p[:, 2] * f[:, 0] - p[:, 0] * f[:, 2],
-                               p[:, 0] * f[:, 1] - p[:, 1] * f[:, 0]])
+        pxf = np.empty_like(f)
+        pxf[:, 0] = p[:, 1] * f[:, 2] - p[:, 2] * f[:, 1]
+        pxf[:, 1] = p[:, 2] * f[:, 0] - p[:, 0] * f[:, 2]
+        pxf[:, 2] = p[:, 0] * f[:, 1] - p[:, 1] * f[:, 0]
         Ms = B @ pxf  # Σ p × f
         x = d.xanchor[self.flat]
-        mom = Ms - np.cross(x, Fs)
-        return -(d.xaxis[self.flat] * mom).sum(axis=1)
+        a = d.xaxis[self.flat]
+        # a·(Σ p × f − x × Σ f), the cross product written out (np.cross costs ~0.1 ms a call here)
+        m0 = Ms[:, 0] - (x[:, 1] * Fs[:, 2] - x[:, 2] * Fs[:, 1])
+        m1 = Ms[:, 1] - (x[:, 2] * Fs[:, 0] - x[:, 0] * Fs[:, 2])
+        m2 = Ms[:, 2] - (x[:, 0] * Fs[:, 1] - x[:, 1] * Fs[:, 0])
+        return -(a[:, 0] * m0 + a[:, 1] * m1 + a[:, 2] * m2)
 
 
 class WrenchMode:
@@ -236,6 +255,7 @@ class WrenchMode:
         az_ = min(max(az_, -0.8 * GRAVITY), 1.0 * GRAVITY)
         fdes = self.mass * np.array([ax_, ay_, GRAVITY + az_])
         pts = self.wd.corners(d)
+        self._pts = pts
         h = pts[:, 2]
         sel = np.flatnonzero(h < c.contact_band)
         hs = h[sel]
@@ -244,9 +264,15 @@ class WrenchMode:
             # swing toe would otherwise carry the trunk torque (offsets 4-20 of the built-in walk).
             u = np.clip((r.foot[s, :, 2] - self.foot_z0_arr - SWING_LIFT_M) / SWING_LIFT_M, 0.0, 1.0)
             hs = hs + self.hover_m * math.sqrt(c.w_swing_reg) * u[self.wd.side[sel]]
+        pw = None
+        if c.w_pitch_weight is not None:
+            vx, vy = float(r.com_vel[s, 0]), float(r.com_vel[s, 1])
+            nv = math.hypot(vx, vy)
+            if nv > 0.2:
+                pw = (vx / nv, vy / nv, c.w_pitch_weight)
         f, ach = distribute_wrench(pts[sel], com, fdes, tw * c.w_torque_scale, c.mu, reg=c.w_reg,
                                    torque_weight=c.torque_weight, heights=hs,
-                                   force_xy_weight=c.w_fxy_weight, yaw_weight=c.w_yaw_weight)
+                                   force_xy_weight=c.w_fxy_weight, yaw_weight=c.w_yaw_weight, pitch=pw)
         self.last_points, self.last_force, self.last_wrench = pts[sel], f, ach
         self.last_wrench_des = np.concatenate([fdes, tw * c.w_torque_scale])
         tau = self.wd.gravity_torques(d) + self.wd.leg_torques(d, pts, sel, f)
