@@ -72,7 +72,8 @@ def test_the_scanned_corners_hold_the_lowest_point_in_any_orientation() -> None:
         d.qpos[3:7] = q / np.linalg.norm(q)  # upside down included
         mujoco.mj_kinematics(m, d)
         z = np.sort(_corners(m, d)[:, 2])
-        got = np.sort(imp.lower_corners(d))
+        (zc, a, b), = imp.box_terms(d)
+        got = np.sort([zc + sa * a + sb * b for sa in (-1, 1) for sb in (-1, 1)])
         assert got[0] == pytest.approx(z[0], abs=1e-12)
         assert all(np.isclose(z, v, atol=1e-12).any() for v in got)  # four real corners
 

@@ -4,17 +4,17 @@ MuJoCo's contacts are soft: a foot arriving at speed ``v`` sinks about ``v·τ/e
 constant, :data:`~simglove.sim.model.CONTACT_SOLREF`) plus up to ``v·dt`` before the contact is even
 detected, and MuJoCo needs ``τ ≥ 2·dt``: at the 2 ms step a 5 m/s heel strike sinks ~1.5 cm. Making both
 smaller everywhere would cut the real-time factor as much. Instead, at each segment start of the
-playback loop (:func:`simglove.sim.loop.simulate`), :meth:`ImpactSteps.due` predicts from every foot box
-corner's height and its speed since the last segment (a heel resting on the floor while the forefoot
-slaps down counts) whether a corner descending faster than :data:`IMPACT_SPEED_M_S` will reach the floor
-within the segment, or is sinking into it; if so the segment runs normal steps up to one step before
-the predicted strike and :data:`IMPACT_SUBSTEPS` times finer steps from there to its end (more for a
-strike faster than :data:`IMPACT_FAST_M_S`), with the contact time constant shortened as much (still
-two steps), and the model is restored after. A gentler touch-down sinks about 2 mm at the normal step
-and is left alone. The same time passes either way; the recording logs how many fine steps each frame
-took (``extras["fine_steps"]``) and how many normal steps they replaced (``extras["fine_covered"]``):
-about 15 % more steps on the built-in walk. Measured in ``docs/physics.md`` (*Smoother edited
-references and impact sub-steps*).
+playback loop (:func:`simglove.sim.loop.simulate`), :meth:`ImpactSteps.due` predicts from the foot
+boxes' lower corners, their heights and speeds since the last segment (a heel resting on the floor
+while the forefoot slaps down counts), whether a corner descending faster than
+:data:`IMPACT_SPEED_M_S` will reach the floor within the segment, or is sinking into it; if so the
+segment runs normal steps up to one step before the predicted strike and :data:`IMPACT_SUBSTEPS` times
+finer steps from there to its end (more for a strike faster than :data:`IMPACT_FAST_M_S`), with the
+contact time constant shortened as much (still two steps), and the model is restored after. A gentler
+touch-down sinks about 2 mm at the normal step and is left alone. The same time passes either way; the
+recording logs how many fine steps each frame took (``extras["fine_steps"]``) and how many normal
+steps they replaced (``extras["fine_covered"]``): about 15 % more steps on the built-in walk. Measured
+in ``docs/physics.md`` (*Smoother edited references and impact sub-steps*).
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ class ImpactSteps:
             raise ValidationError(f"impact_substeps must be an integer >= 1 (1: off), got {substeps!r}")
         self.m = m
         self.geoms = np.asarray(geoms, dtype=np.int64)
-        # Per box, for the per-segment scan in plain floats (faster than numpy on 16 corners): the flat
+        # Per box, for the per-segment scan in plain floats (faster than numpy on four boxes): the flat
         # index of its centre's z and of its rotation's world-z row, and its half sizes.
         self._boxes = [(3 * int(g) + 2, 9 * int(g) + 6, *(float(x) for x in sz))
                        for g, sz in zip(self.geoms.tolist(), np.asarray(sizes), strict=True)]
@@ -87,50 +87,52 @@ class ImpactSteps:
     def reset(self) -> None:
         """Forget the last scan (a new start: the next :meth:`due` only records the corners)."""
         self._flat: tuple[mujoco.MjData, F, F] | None = None
-        self._prev_z = [0.0] * (4 * len(self._boxes))
+        self._prev_z: list[tuple[float, float, float]] = []
         self._prev_t: float | None = None
         self._speed = 0.0  # the fastest predicted strike of the last due() (m/s)
         self._last_dt = self.dt  # the length of the last step taken: d's kinematics are that old
 
-    def lower_corners(self, d: mujoco.MjData) -> list[float]:
-        """Heights (m) of the four corners of each foot box's lower z face, box by box, at ``d``'s
-        current kinematics: each corner of the other z face lies ``2·|R_zz·s_z|`` above one of them, so
-        these hold every box's lowest point and whatever strikes first."""
+    def box_terms(self, d: mujoco.MjData) -> list[tuple[float, float, float]]:
+        """Per foot box, ``(zc, a, b)`` at ``d``'s current kinematics: its lower z face's four corners
+        are at heights ``zc ± a ± b`` (m). Each corner of the other z face lies ``2·|R_zz·s_z|`` above
+        one of them, so these hold every box's lowest point and whatever strikes first."""
         if self._flat is None or self._flat[0] is not d:  # flat views of the data's arrays, taken once
             self._flat = (d, d.geom_xpos.reshape(-1), d.geom_xmat.reshape(-1))
         _, xp, xm = self._flat
-        out = []
-        for iz, ir, sx, sy, sz in self._boxes:
-            a, b = xm[ir] * sx, xm[ir + 1] * sy
-            zc = xp[iz] - abs(xm[ir + 2] * sz)
-            out += (zc - a - b, zc - a + b, zc + a - b, zc + a + b)
-        return out
+        return [(xp[iz] - abs(xm[ir + 2] * sz), xm[ir] * sx, xm[ir + 1] * sy)
+                for iz, ir, sx, sy, sz in self._boxes]
 
     def due(self, d: mujoco.MjData, t_kin: float, t_end: float) -> float | None:
         """When fine steps should start in the segment ending at ``t_end`` (s): the earliest predicted
         strike, or None for none. ``t_kin``: the time of the state whose kinematics ``d`` holds (after
-        ``mj_step`` they are one step old). The corners' speeds come from the previous call; the
-        predicted travel is padded by :data:`IMPACT_LEAD` for a foot still accelerating down."""
+        ``mj_step`` they are one step old). Speeds come from the previous call; the predicted travel is
+        padded by :data:`IMPACT_LEAD` for a foot still accelerating down.
+
+        Per box, conservatively: its fastest-descending lower corner's speed (``ż_c − |ȧ| − |ḃ|``) and
+        its lowest corner's height (``z_c − |a| − |b|``) together; if any one corner would strike within
+        the segment, so would that pair (and the strike time is no later)."""
         if self.substeps == 1:
             return None
-        zs = self.lower_corners(d)
-        prev_t, prev_z, self._prev_t, self._prev_z = self._prev_t, self._prev_z, t_kin, zs
+        terms = self.box_terms(d)
+        prev_t, prev, self._prev_t, self._prev_z = self._prev_t, self._prev_z, t_kin, terms
         self._speed = 0.0
-        if prev_t is None or t_kin <= prev_t:
+        if prev_t is None or t_kin <= prev_t or not prev:
             return None
         inv = 1.0 / (t_kin - prev_t)
         reach = IMPACT_LEAD * (t_end - t_kin)
         fast, gate = -IMPACT_SPEED_M_S, IMPACT_GATE_M
         strike: float | None = None
         speed = 0.0
-        for z, z0 in zip(zs, prev_z, strict=True):
-            v = (z - z0) * inv
-            if v < fast and z + v * reach < gate:
-                lead = max(z - gate, 0.0) / (-IMPACT_LEAD * v)
-                if strike is None or lead < strike:
-                    strike = lead
-                if -v > speed:
-                    speed = -v
+        for (zc, a, b), (zc0, a0, b0) in zip(terms, prev, strict=True):
+            v = (zc - zc0 - abs(a - a0) - abs(b - b0)) * inv
+            if v < fast:
+                z = zc - abs(a) - abs(b)
+                if z + v * reach < gate:
+                    lead = (z - gate) / (-IMPACT_LEAD * v) if z > gate else 0.0
+                    if strike is None or lead < strike:
+                        strike = lead
+                    if -v > speed:
+                        speed = -v
         self._speed = speed
         return None if strike is None else t_kin + strike
 
