@@ -7,7 +7,8 @@ hip and knee tracking RMS against the mapped targets, lean ratio, assist RMS, RT
 seed-robustness fall rate (walk, zigzag, turn, cadence and stride varied ±30 %); ``--push`` the 200 N,
 0.2 s pelvis push mid-walk. ``--grid``: the figures of the five-motion grid only (:data:`GRID`);
 ``--starts 0,5,10,15``: each motion also started that many frames in (the fall time depends on the
-start phase; the grid's mean is over all starts); ``--mode wrench`` / ``--set k=v,...`` pick the
+start phase; the grid's mean is over all starts); ``--only "label;label"``: those motions only (e.g.
+``--only "built-in walk" --starts 0,3,5,...``); ``--mode wrench`` / ``--set k=v,...`` pick the
 controller and its :class:`BalanceConfig` fields.
 """
 
@@ -167,6 +168,8 @@ def main(argv: list[str]) -> None:
         assist = argv[argv.index("--assist") + 1] if "--assist" in argv else "off"
         bal = False if "--no-balance" in argv else balance_config(argv)
         only = GRID if "--grid" in argv else None
+        if "--only" in argv:  # e.g. --only "built-in walk;CMU 07_01 looped"
+            only = tuple(argv[argv.index("--only") + 1].split(";"))
         starts = (tuple(int(x) for x in argv[argv.index("--starts") + 1].split(","))
                   if "--starts" in argv else (0,))
         rows = figures(balance=bal, assist=assist, only=only, starts=starts)

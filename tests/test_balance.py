@@ -312,13 +312,15 @@ def test_course_start_speed_does_not_depend_on_the_start_frame(walk):
 
 
 #: The layer before the swing foot's toes-up turn, the low-foot-only clearance, the sole levelling and
-#: the pitch row's weight (``docs/physics.md``, Balance, "Swing toes, low-foot clearance, level soles").
-OLD_DEFAULTS = dict(swing_ankle_deg=0.0, clear_m=0.0, sole_level=0.0, w_pitch_weight=None)
+#: the pitch row's weight (``docs/physics.md``, Balance, "Swing toes, low-foot clearance, level soles"),
+#: and before the landing lead / touch hold of the swing offsets ("Landing lead and touch hold").
+OLD_DEFAULTS = dict(swing_ankle_deg=0.0, clear_m=0.0, sole_level=0.0, w_pitch_weight=None, land_lead_s=0.0,
+                    swing_touch=0.0)
 
 
 @pytest.mark.parametrize("start", [10, 15])
 def test_walk_started_mid_step_stands_5s(start):
-    # Started 10 / 15 frames in (mid-step): the default stands 5 s with hip / knee RMS 3.3° / 5.7-5.8°
+    # Started 10 / 15 frames in (mid-step): the default stands 5 s with hip / knee RMS 3.0-3.4° / 4.7°
     # (the 20 s walk stands from 15 of 16 start frames 0-100); the previous defaults fell at 1.98 /
     # 1.75 s (hip 10°, knee 18-19°).
     from simglove.body.retarget import QposTrajectory
@@ -433,3 +435,26 @@ def test_balance_config_rejects_bad_values(bad):
     with pytest.raises(ValidationError, match="simbicon, wrench" if "mode" in bad else next(iter(bad))):
         BalanceConfig(**bad)
     BalanceConfig(ref_smooth_s=None, w_yaw_weight=None)  # optional fields may stay unset
+
+
+def test_landing_lead_reads_the_clips_stance_ahead_and_touch_bounds_stance(walk):
+    # land_lead_s: the swing clearance and toes-up fade by the clip's stance weight that far ahead;
+    # touch (the stance weight's height part) is never below the stance weight.
+    import mujoco  # noqa: F401
+
+    from simglove.sim.assist import AssistConfig
+    from simglove.sim.balance import BalanceController
+    from simglove.sim.physical import physics_model
+
+    h, ref = walk
+    m = physics_model(h, AssistConfig(mode="off"), balance=True)
+    q = np.asarray(ref.qpos)
+    fi = np.arange(0.0, q.shape[0] - 1, 0.5)
+    br = balance_reference(h, q, ref.fps, fi)
+    assert br.touch is not None and br.touch.shape == br.stance.shape
+    assert np.all(br.touch >= br.stance - 1e-12)
+    ctl = BalanceController(h, m, br, BalanceConfig(land_lead_s=0.15))
+    lead = np.asarray(ctl.stance_lead)
+    want = np.interp(fi + 0.15 * ref.fps, fi, ctl.ref.stance[:, 1])  # the smoothed clip's
+    assert np.allclose(lead[:, 1], want)
+    assert BalanceController(h, m, br, BalanceConfig(land_lead_s=0.0)).stance_lead is not None

@@ -148,6 +148,22 @@ class BalanceConfig:
             foot's load share), turning the pelvis over the standing thigh toward the reference. Off
             (0) by default: 0.5-1 kept the built-in walk up from more start frames (16 of 16 at 0.5)
             but the CMU walks fell sooner (``docs/physics.md``, Balance).
+        land_lead_s: the swing clearance and the toes-up turn fade by the clip's stance weight this far
+            ahead (s; the larger of it and the current one): a lagging body's swing foot comes down
+            when the clip's lands, not after it (0: the current weight only). Default 0.15 with
+            ``swing_touch`` 0.3 (``docs/physics.md``, Balance, "Landing lead and touch hold").
+        swing_touch: share of the clip foot's touch weight (:attr:`BalanceReference.touch`, the stance
+            weight's height part: heel strikes and push-offs, which the speed test counts as swinging)
+            by which the swing clearance and the toes-up turn are held off (the CMU walks have no
+            double support in the stance weights; 1 lost the built-in walk's skimming swing feet).
+        swing_touch_clear, swing_touch_toe: whether the touch hold acts on the clearance / on the
+            toes-up turn.
+        heel_fade_m: ``wrench``: the toes-up turn fades out as the swing foot's heel corners come within
+            this height (m) of the floor (0: off; 0.02 measured no better).
+        w_pitch_fwd_weight: ``wrench``: the pitch row's weight while the pelvis torque asks to pitch
+            forward (None: ``w_pitch_weight``; 2 measured no better).
+        heel_flatten: ``wrench``: a foot the clip stands on that the simulation has on its heel only is
+            turned toes-down by this share of its sole pitch (0: off; 1 measured worse).
     """
 
     trunk_kp: float = 1000.0
@@ -191,6 +207,13 @@ class BalanceConfig:
     sole_level: float = 1.0
     yaw_stance: float = 0.0
     w_pitch_weight: float | None = 5.0
+    land_lead_s: float = 0.15
+    heel_fade_m: float = 0.0
+    w_pitch_fwd_weight: float | None = None
+    heel_flatten: float = 0.0
+    swing_touch: float = 0.3
+    swing_touch_clear: bool = True
+    swing_touch_toe: bool = True
 
     def __post_init__(self) -> None:
         if self.mode not in BALANCE_MODES:
@@ -257,6 +280,13 @@ class BalanceController(WrenchMode, ClockWarp, SwingPlacement):
             self.base[:, act] += c.sole_level * _lerp_rows(sole_level_offsets(humanoid, qs), ref.fi)
         self._pts: F | None = None  # the wrench tick's foot corners, for _foot_low
         self.stance = ref.stance.tolist()
+        # The clip's stance weights land_lead_s ahead (the swing clearance and toes-up fade by them).
+        self.stance_lead = self.stance
+        self.touch = ref.touch.tolist() if ref.touch is not None else []
+        if c.land_lead_s > 0 and ref.fi is not None and ref.fps > 0:
+            fi = np.asarray(ref.fi, dtype=np.float64)
+            fl = fi + c.land_lead_s * ref.fps
+            self.stance_lead = np.stack([np.interp(fl, fi, ref.stance[:, k]) for k in range(2)], 1).tolist()
         self.foot_z0 = tuple(float(z) for z in ref.foot_z0)
         self._el, self._tw, self._ew, self._wv = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(12)
         self.wrench = c.mode == "wrench"

@@ -53,6 +53,8 @@ class BalanceReference:
         hinge_dq, hinge_dv: ``(B, H)`` smoothed minus played hinge angle (rad) and velocity (rad/s),
             hinge order (zeros without smoothing).
         smooth_s: the smoothing they were made with (s); qtgt, fps, fi: the inputs (to redo it).
+        touch: ``(B, 2)`` the stance weight's height part alone (a clip foot near the floor, moving or
+            not: heel strikes and push-offs, which the speed test counts as swinging).
     """
 
     stance: F
@@ -67,6 +69,7 @@ class BalanceReference:
     qtgt: F | None = None
     fps: float = 0.0
     fi: F | None = None
+    touch: F | None = None
 
 
 def _slope(x: F) -> F:
@@ -128,6 +131,7 @@ def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F,
     h = _feet_from(gp, gm, sizes)[..., 2].min(axis=2)  # (T, 2) lowest corner per foot
     h = h - h.min(axis=1, keepdims=True).clip(max=0.0)  # a sunk clip frame: relative to its lowest
     st = np.clip(2.0 - h / STANCE_BAND_M, 0.0, 1.0)
+    touch = st.copy()
     if T > 1:  # a low foot that moves is swinging (the clip's swing feet may skim the floor)
         sp = np.linalg.norm(np.gradient(foot[..., :2], 1.0 / fps, axis=0), axis=-1)
         st *= np.clip((STANCE_SPEED_MAX - sp) / (STANCE_SPEED_MAX - STANCE_SPEED_MIN), 0.0, 1.0)
@@ -150,4 +154,4 @@ def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F,
     return BalanceReference(_lerp_rows(st, fi), _lerp_rows(com, fi), _lerp_rows(cv, fi),
                             _lerp_rows(foot, fi), quat, np.percentile(foot[..., 2], 5, axis=0),
                             hinge_dq, hinge_dv, float(smooth_s) if hinge_dq is not None else 0.0, raw,
-                            float(fps), np.asarray(fi))
+                            float(fps), np.asarray(fi), _lerp_rows(touch, fi))

@@ -1,8 +1,10 @@
 """The swing leg's part of the balance layer, shared by both modes (:class:`SwingPlacement`, a mixin of
 :class:`~simglove.sim.balance.BalanceController`): SIMBICON foot placement on the swing hip, the swing
 clearance (knee and hip flexion, only as far as the swing foot is low: ``BalanceConfig.clear_m``), the
-swing foot's toes-up turn (``swing_ankle_deg``) and the heading through the stance hip rotation
-(``yaw_stance``). Offsets in radians on the servo targets, added to the controller's ``off``.
+swing foot's toes-up turn (``swing_ankle_deg``; clearance and toes-up fade by the clip's stance
+``land_lead_s`` ahead and are held off by ``swing_touch`` of the clip foot's floor contact) and the
+heading through the stance hip rotation (``yaw_stance``). Offsets in radians on the servo targets,
+added to the controller's ``off``.
 """
 
 from __future__ import annotations
@@ -49,10 +51,22 @@ class SwingPlacement:
             g = self.max_hip / nr
             rx, ry, rz = rx * g, ry * g, rz * g
         u = 1.0 - stk
-        uc = u
+        if c.land_lead_s > 0 and s < len(self.stance_lead):  # fade by the clip's landing ahead
+            stl = self.stance_lead[s][k]
+            ul = 1.0 - (stl if stl > stk else stk)
+        else:
+            ul = u
+        ut = ul
+        if c.swing_touch > 0 and s < len(self.touch):  # a clip foot touching the floor is not lifted
+            tk = c.swing_touch * self.touch[s][k]
+            if 1.0 - tk < ut:
+                ut = 1.0 - tk
+        uc = ut if c.swing_touch_clear else ul
+        if c.swing_touch_toe:
+            ul = ut
         if c.clear_m > 0:
             # Clearance only as far as the swing foot is low: full at the floor, none clear_m up.
-            uc = u * min(1.0, max(0.0, (c.clear_m - self._foot_low(d, k)) / c.clear_m))
+            uc = uc * min(1.0, max(0.0, (c.clear_m - self._foot_low(d, k)) / c.clear_m))
         b = 6 * k
         ax = d.xaxis[self.leg_j[k]]
         a0, a1 = ax[0], ax[1]
@@ -73,7 +87,11 @@ class SwingPlacement:
             fb, tb = self.foot_b[k], self.toe_b[k]
             fx, fy = float(xp[tb, 0] - xp[fb, 0]), float(xp[tb, 1] - xp[fb, 1])
             nf = math.hypot(fx, fy)
+            if nf > 1e-6 and c.heel_fade_m > 0 and self._pts is not None:
+                # A heel on the floor (landing): no toes-up, so the foot can roll flat.
+                hz = float(self._pts[self.heel_idx[k], 2].min())
+                ul *= min(1.0, max(0.0, hz / c.heel_fade_m))
             if nf > 1e-6:
                 ux, uy = fy / nf, -fx / nf  # (f × z) for f = (fx, fy, 0)
                 aa = ax[4]
-                off[la[b + 4]] += u * self.swing_ankle * (aa[0] * ux + aa[1] * uy)
+                off[la[b + 4]] += ul * self.swing_ankle * (aa[0] * ux + aa[1] * uy)

@@ -52,6 +52,10 @@ class ClockWarp:
                                        foot=ext(r.foot), quat=ext(r.quat))
         self.base = ext(self.base)
         self.stance.append(list(self.stance[-1]))
+        if self.stance_lead is not self.stance:  # scratch rows of the landing lead and the touch weight
+            self.stance_lead.append(list(self.stance_lead[-1]))
+        if self.touch:
+            self.touch.append(list(self.touch[-1]))
         self.phase = 0.0
         self.w_air = [False, False]
         self.w_early = [False, False]
@@ -99,6 +103,13 @@ class ClockWarp:
         w = self.wf
         r.stance[B] = (1 - a) * w.stance[i] + a * w.stance[i + 1]
         self.stance[B] = r.stance[B].tolist()
+        if self.stance_lead is not self.stance:
+            fl = min(self.wT - 1.0, f + c.land_lead_s * fps)
+            il = min(int(fl), self.wT - 2)
+            al = fl - il
+            self.stance_lead[B] = ((1 - al) * w.stance[il] + al * w.stance[il + 1]).tolist()
+        if self.touch and w.touch is not None:
+            self.touch[B] = ((1 - a) * w.touch[i] + a * w.touch[i + 1]).tolist()
         r.com[B] = (1 - a) * w.com[i] + a * w.com[i + 1]
         r.com_vel[B] = (1 - a) * w.com_vel[i] + a * w.com_vel[i + 1]
         r.foot[B] = (1 - a) * w.foot[i] + a * w.foot[i + 1]
