@@ -158,12 +158,6 @@ class BalanceConfig:
             double support in the stance weights; 1 lost the built-in walk's skimming swing feet).
         swing_touch_clear, swing_touch_toe: whether the touch hold acts on the clearance / on the
             toes-up turn.
-        heel_fade_m: ``wrench``: the toes-up turn fades out as the swing foot's heel corners come within
-            this height (m) of the floor (0: off; 0.02 measured no better).
-        w_pitch_fwd_weight: ``wrench``: the pitch row's weight while the pelvis torque asks to pitch
-            forward (None: ``w_pitch_weight``; 2 measured no better).
-        heel_flatten: ``wrench``: a foot the clip stands on that the simulation has on its heel only is
-            turned toes-down by this share of its sole pitch (0: off; 1 measured worse).
     """
 
     trunk_kp: float = 1000.0
@@ -208,9 +202,6 @@ class BalanceConfig:
     yaw_stance: float = 0.0
     w_pitch_weight: float | None = 5.0
     land_lead_s: float = 0.15
-    heel_fade_m: float = 0.0
-    w_pitch_fwd_weight: float | None = None
-    heel_flatten: float = 0.0
     swing_touch: float = 0.3
     swing_touch_clear: bool = True
     swing_touch_toe: bool = True

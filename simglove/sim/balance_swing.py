@@ -87,10 +87,6 @@ class SwingPlacement:
             fb, tb = self.foot_b[k], self.toe_b[k]
             fx, fy = float(xp[tb, 0] - xp[fb, 0]), float(xp[tb, 1] - xp[fb, 1])
             nf = math.hypot(fx, fy)
-            if nf > 1e-6 and c.heel_fade_m > 0 and self._pts is not None:
-                # A heel on the floor (landing): no toes-up, so the foot can roll flat.
-                hz = float(self._pts[self.heel_idx[k], 2].min())
-                ul *= min(1.0, max(0.0, hz / c.heel_fade_m))
             if nf > 1e-6:
                 ux, uy = fy / nf, -fx / nf  # (f × z) for f = (fx, fy, 0)
                 aa = ax[4]

@@ -203,19 +203,6 @@ class WrenchMode:
         self.wleg_a = np.vectorize(self.act_of_joint.get)(self.wleg_j).reshape(-1)
         self.wd = WrenchDistributor(m, humanoid.foot_geoms, SIDES, self.wleg_j)
         self.inv_kp_wleg = 1.0 / self.kp[self.wleg_a]
-        # The two rear-most bottom corners of each foot (heel), from the model's rest pose.
-        d0 = mujoco.MjData(m)
-        mujoco.mj_forward(m, d0)
-        pts0 = self.wd.corners(d0)
-        heel, front, flen = [], [], []
-        for k in range(2):
-            idx = self.wd.side_idx[k]
-            fv = d0.xpos[self.toe_b[k], :2] - d0.xpos[self.foot_b[k], :2]
-            order = np.argsort(pts0[idx, :2] @ fv)
-            heel.append(idx[order[:2]])
-            front.append(idx[order[-2:]])
-            flen.append(float(np.linalg.norm(pts0[idx[order[-1]], :2] - pts0[idx[order[0]], :2])))
-        self.heel_idx, self.front_idx, self.foot_len = tuple(heel), tuple(front), tuple(flen)
         # The playback's feed-forward (B, nh) in actuator order, N·m, which the contact torques replace
         # on the legs; None: there is none (feedforward="off").
         self.tau_ff = None if tau_ff is None else np.asarray(tau_ff)[:, self.wleg_a]
@@ -283,10 +270,7 @@ class WrenchMode:
             nv = math.hypot(vx, vy)
             if nv > 0.2:
                 hx, hy = vx / nv, vy / nv
-                wp = c.w_pitch_weight
-                if c.w_pitch_fwd_weight is not None and -hy * tw[0] + hx * tw[1] > 0:
-                    wp = c.w_pitch_fwd_weight  # the pelvis tilted back: forward pitch torque asked
-                pw = (hx, hy, wp)
+                pw = (hx, hy, c.w_pitch_weight)
         f, ach = distribute_wrench(pts[sel], com, fdes, tw * c.w_torque_scale, c.mu, reg=c.w_reg,
                                    torque_weight=c.torque_weight, heights=hs,
                                    force_xy_weight=c.w_fxy_weight, yaw_weight=c.w_yaw_weight, pitch=pw)
@@ -301,31 +285,7 @@ class WrenchMode:
             th = -(ax[self.hip_rows] @ tw) * c.trunk_hips
             wv = np.repeat([sw0 / tot, sw1 / tot], 3)
             off[self.leg_act[self.hip_rows]] += wv * th * self.inv_kp_leg[self.hip_rows]
-        if c.heel_flatten > 0:
-            self._heel_flatten(d, pts, (st0, st1))
         self._swing_placement(d, s, f0, f1, (sw0, sw1), (st0, st1), cx, cy, dvx, dvy)
         np.clip(off, -self.max_off, self.max_off, out=off)
         return off
 
-    def _heel_flatten(self, d: mujoco.MjData, pts: F, st: tuple[float, float]) -> None:
-        """A foot the clip stands on that the simulation has on its heel only (toes up): ankle offset
-        toes-down by ``heel_flatten`` × its sole pitch over the floor, scaled by the stance weight."""
-        c, off, la, xp = self.cfg, self.off, self.leg_act, d.xpos
-        for k in range(2):
-            if st[k] <= 0:
-                continue
-            hz = float(pts[self.heel_idx[k], 2].min())
-            if hz > c.contact_band:
-                continue
-            dz = float(pts[self.front_idx[k], 2].min()) - hz
-            if dz <= 0.0:
-                continue
-            fb, tb = self.foot_b[k], self.toe_b[k]
-            fx, fy = float(xp[tb, 0] - xp[fb, 0]), float(xp[tb, 1] - xp[fb, 1])
-            nf = math.hypot(fx, fy)
-            if nf < 1e-6:
-                continue
-            ux, uy = fy / nf, -fx / nf
-            aa = d.xaxis[self.leg_j[k, 4]]
-            pitch = math.atan2(dz, self.foot_len[k])
-            off[la[6 * k + 4]] -= c.heel_flatten * st[k] * pitch * (aa[0] * ux + aa[1] * uy)
