@@ -101,7 +101,7 @@ def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F,
     """What the balance layer needs of the (floor-corrected) reference ``qtgt (T, nq)`` at ``fps``,
     sampled at fractional frames ``fi (B,)``; ``smooth_s``: taken from the clip smoothed by this much
     (:func:`smooth_reference`), with the hinge offsets to it."""
-    from simglove.sim.reference import _feet_from, _foot_geometry, _lerp_rows, reference_velocities
+    from simglove.sim.reference import _lerp_rows, feet_from, foot_geometry, reference_velocities
 
     m = humanoid.model
     raw = qtgt
@@ -113,7 +113,7 @@ def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F,
         hinge_dq = _lerp_rows(qtgt[:, hq] - raw[:, hq], fi)
         hinge_dv = _lerp_rows(dv[:, hd], fi)
     d = mujoco.MjData(m)
-    geoms, sizes = _foot_geometry(humanoid, m)
+    geoms, sizes = foot_geometry(humanoid, m)
     feet_b = [m.body(f"{s}_foot").id for s in SIDES]
     T = qtgt.shape[0]
     gp = np.empty((T, geoms.shape[0], 3))
@@ -128,7 +128,7 @@ def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F,
         gm[t] = d.geom_xmat[geoms]
         com[t] = d.subtree_com[0]
         foot[t] = d.xpos[feet_b]
-    h = _feet_from(gp, gm, sizes)[..., 2].min(axis=2)  # (T, 2) lowest corner per foot
+    h = feet_from(gp, gm, sizes)[..., 2].min(axis=2)  # (T, 2) lowest corner per foot
     h = h - h.min(axis=1, keepdims=True).clip(max=0.0)  # a sunk clip frame: relative to its lowest
     st = np.clip(2.0 - h / STANCE_BAND_M, 0.0, 1.0)
     touch = st.copy()

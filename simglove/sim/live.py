@@ -81,10 +81,10 @@ class LiveSim:
         self._torso = self.m.body("torso").id
         self._prev_tilt = 0.0
         self._zero_v = np.zeros(6)
-        from simglove.sim.reference import _foot_geometry
+        from simglove.sim.reference import foot_geometry
 
         #: Foot strikes are sub-stepped as in playback (:mod:`simglove.sim.impact`); fine steps so far.
-        self.impacts = ImpactSteps(self.m, *_foot_geometry(humanoid, self.m))
+        self.impacts = ImpactSteps(self.m, *foot_geometry(humanoid, self.m))
         self.fine_steps = 0
 
     def reset(self, pose_qpos: np.ndarray) -> None:

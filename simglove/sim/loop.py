@@ -19,7 +19,7 @@ from simglove.sim.condition import SwingFeedback
 from simglove.sim.falls import MAX_SPEED, FallDetector, check_numerics, tilt_from_xmat
 from simglove.sim.impact import IMPACT_SUBSTEPS, ImpactSteps
 from simglove.sim.record import Recording
-from simglove.sim.reference import CONTACT_TOUCH_M, _feet_from, _foot_geometry
+from simglove.sim.reference import CONTACT_TOUCH_M, feet_from, foot_geometry
 
 F = NDArray[np.float64]
 
@@ -54,7 +54,7 @@ def simulate(
     use_assist = helper.enabled
     auto = cfg.mode == "auto"
     falls = FallDetector()
-    geoms, sizes = _foot_geometry(humanoid, m)
+    geoms, sizes = foot_geometry(humanoid, m)
     impacts = ImpactSteps(m, geoms, sizes, impact_substeps)
     ex_fine = np.zeros(T)
     ex_cov = np.zeros(T)
@@ -175,7 +175,7 @@ def simulate(
     n = j
     if not np.all(np.isfinite(out_q[:n])):
         raise SimulationError("physics produced NaN/inf in the recorded state")
-    feet = _feet_from(out_gp[:n, geoms], out_gm[:n, geoms], sizes)
+    feet = feet_from(out_gp[:n, geoms], out_gm[:n, geoms], sizes)
     extras = {
         "assist_force": ex_force[:n], "assist_torque": ex_torque[:n], "assist_weight": ex_weight[:n],
         "assist_active": (ex_weight[:n] > 0).astype(np.float64),

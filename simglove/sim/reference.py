@@ -240,7 +240,7 @@ def reference_kinematics(humanoid: Humanoid, qpos: F) -> tuple[F, F]:
     from vertical (rad)."""
     m = humanoid.model
     d = mujoco.MjData(m)
-    geoms, sizes = _foot_geometry(humanoid, m)
+    geoms, sizes = foot_geometry(humanoid, m)
     torso = m.body("torso").id
     T = qpos.shape[0]
     gp = np.empty((T, geoms.shape[0], 3))
@@ -252,7 +252,7 @@ def reference_kinematics(humanoid: Humanoid, qpos: F) -> tuple[F, F]:
         gp[t] = d.geom_xpos[geoms]
         gm[t] = d.geom_xmat[geoms]
         cz[t] = d.xmat[torso, 8]
-    low = _feet_from(gp, gm, sizes)[..., 2].min(axis=(1, 2))
+    low = feet_from(gp, gm, sizes)[..., 2].min(axis=(1, 2))
     return low, np.arccos(np.clip(cz, -1.0, 1.0))
 
 
@@ -294,12 +294,14 @@ def _interp_rows(t_src: F, A: F, t_dst: F) -> F:
     return A[i0] * (1.0 - w) + A[i0 + 1] * w
 
 
-def _foot_geometry(humanoid: Humanoid, model: mujoco.MjModel) -> tuple[NDArray[np.int64], F]:
+def foot_geometry(humanoid: Humanoid, model: mujoco.MjModel) -> tuple[NDArray[np.int64], F]:
+    """The foot box geoms of ``model`` (``(4,)`` ids, left then right, rearfoot then toes) and their
+    ``(4, 3)`` half sizes, m."""
     geoms = np.array([g for s in SIDES for g in humanoid.foot_geoms[s]], dtype=np.int64)
     return geoms, model.geom_size[geoms].copy()
 
 
-def _feet_from(gpos: F, gmat: F, sizes: F) -> F:
+def feet_from(gpos: F, gmat: F, sizes: F) -> F:
     """``(T, 2, 16, 3)`` foot corners from ``(T, 4, 3)`` geom positions and ``(T, 4, 9)`` rotations."""
     T = gpos.shape[0]
     R = gmat.reshape(T, 4, 3, 3)
