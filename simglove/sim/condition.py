@@ -30,6 +30,7 @@ from simglove.body.builder import Humanoid
 from simglove.body.retarget import foot_lowest_z
 from simglove.canonical import JOINT_NAMES, SIDES
 from simglove.errors import ValidationError, check_nonnegative
+from simglove.metrics import runs
 
 F = NDArray[np.float64]
 
@@ -78,14 +79,9 @@ def swing_offsets(humanoid: Humanoid, qpos: F, fps: float, floor: F,
     if cfg.knee_deg == 0 and cfg.hip_deg == 0:
         return out
     z = (foot_lowest_z(humanoid, qpos) if lowest is None else lowest) - floor[:, None]
-    n_min = max(1, int(np.ceil(cfg.min_swing_s * fps)))
     for k, s in enumerate(SIDES):
-        sw = np.concatenate([[False], z[:, k] > cfg.height_m, [False]])
-        edges = np.flatnonzero(np.diff(sw.astype(np.int8)))
-        for a, b in zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True):
+        for a, b in _swings(z[:, k], fps, cfg):
             n = b - a
-            if n < n_min:
-                continue
             bump = np.sin(np.pi * (np.arange(n) + 0.5) / n)
             out[a:b, JOINT_NAMES.index(f"{s}_knee")] += np.radians(cfg.knee_deg) * bump
             out[a:b, JOINT_NAMES.index(f"{s}_hip_flex")] += np.radians(cfg.hip_deg) * bump
@@ -164,11 +160,14 @@ def swing_mask(lowest: F, fps: float, cfg: SwingClearance, end: float | None = N
     (default :attr:`SwingClearance.feedback_end`)."""
     e = cfg.feedback_end if end is None else end
     out = np.zeros(lowest.shape, dtype=bool)
-    n_min = max(1, int(np.ceil(cfg.min_swing_s * fps)))
     for k in range(lowest.shape[1]):
-        sw = np.concatenate([[False], lowest[:, k] > cfg.height_m, [False]])
-        edges = np.flatnonzero(np.diff(sw.astype(np.int8)))
-        for a, b in zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True):
-            if b - a >= n_min:
-                out[a:a + int(np.ceil((b - a) * (1 - e))), k] = True
+        for a, b in _swings(lowest[:, k], fps, cfg):
+            out[a:a + int(np.ceil((b - a) * (1 - e))), k] = True
     return out
+
+
+def _swings(z: F, fps: float, cfg: SwingClearance) -> list[tuple[int, int]]:
+    """Half-open frame runs in which a foot's lowest point ``z (T,)`` (m above the clip floor) is over
+    :attr:`SwingClearance.height_m`, at least :attr:`SwingClearance.min_swing_s` long."""
+    n_min = max(1, int(np.ceil(cfg.min_swing_s * fps)))
+    return [(a, b) for a, b in runs(z > cfg.height_m) if b - a >= n_min]
