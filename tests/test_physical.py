@@ -264,7 +264,8 @@ def test_playback_gains_keep_the_edited_hop_up() -> None:
 
 def test_impact_substeps_keep_a_running_foot_out_of_the_floor() -> None:
     """The probe run's heel strikes sink ~4 mm at the 2 ms step; the impact sub-steps
-    (:mod:`simglove.sim.impact`) halve that, and the recording logs the fine steps they took."""
+    (:mod:`simglove.sim.impact`) take a third or more off, and the recording logs the fine steps they
+    took."""
     from simglove.motion.probes import load_any
 
     h, ref = retarget_motion(load_any("probe:run?duration=6"))
@@ -272,5 +273,38 @@ def test_impact_substeps_keep_a_running_foot_out_of_the_floor() -> None:
     rec = play_physical(h, ref, assist="auto")
     assert plain.extras["fine_steps"].sum() == 0 < rec.extras["fine_steps"].sum()
     pen = [physical_metrics(r, ref, h)["penetration_max_mm"] for r in (plain, rec)]
-    assert pen[1] < 0.6 * pen[0]  # measured 3.96 -> 1.72 mm
+    assert pen[1] < 0.75 * pen[0]  # measured 4.15 -> 2.72 mm (pyramidal cone, no no-slip: 3.96 -> 1.72)
     assert (rec.extras["fine_steps"] > 0).mean() < 0.35  # only around strikes (measured ~20 % of frames)
+
+
+def _pushed_box_slide_m(cone_settings: bool, push_frac: float) -> float:
+    """How far (m) a 1 kg box on a μ = 1 floor slides in 1 s under a horizontal push of ``push_frac``·m·g
+    at 45° to the world axes, with MuJoCo's default contact settings or the playback's."""
+    from simglove.sim.model import coulomb_friction
+
+    m = mujoco.MjModel.from_xml_string("""
+<mujoco><option timestep="0.002" integrator="implicitfast"/>
+  <worldbody><geom type="plane" size="5 5 0.1" friction="1 0.005 0.0001"/>
+    <body name="box" pos="0 0 0.05"><freejoint/>
+      <geom type="box" size="0.1 0.05 0.05" mass="1" friction="1 0.005 0.0001"/></body>
+  </worldbody></mujoco>""")
+    if cone_settings:
+        coulomb_friction(m)
+    d = mujoco.MjData(m)
+    mujoco.mj_step(m, d, 100)  # settle
+    x0 = d.qpos[:2].copy()
+    f = push_frac * 9.81 * np.array([1.0, 1.0]) / np.sqrt(2.0)
+    d.xfrc_applied[m.body("box").id, :2] = f
+    mujoco.mj_step(m, d, 500)
+    return float(np.linalg.norm(d.qpos[:2] - x0))
+
+
+def test_friction_holds_a_diagonal_push_below_mu_n() -> None:
+    """Coulomb's cone: a push at 0.85 μ·N between the contact's tangent axes slides a box on MuJoCo's
+    default pyramid (it holds only μ·N/√2 there) and not with the playback's elliptic cone and no-slip
+    pass; above μ·N it slides with both."""
+    assert _pushed_box_slide_m(False, 0.85) > 0.5
+    assert _pushed_box_slide_m(True, 0.85) < 1e-3
+    assert _pushed_box_slide_m(True, 1.1) > 0.2
+    m = physics_model(retarget_motion(builtin_walk(duration=1.0))[0], AssistConfig())
+    assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and m.opt.noslip_iterations > 0

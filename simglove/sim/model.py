@@ -16,6 +16,13 @@ from simglove.sim.reference import _cached
 #: Contact ``solref`` (time constant s, damping ratio) of every geom in the physics model: stiff enough
 #: that a heel strike sinks millimetres, not centimetres; 2 timesteps, MuJoCo's recommended floor.
 CONTACT_SOLREF = (0.004, 1.0)
+#: Friction cone of the physics model: MuJoCo's elliptic cone is Coulomb's circular cone; its default
+#: pyramid (four edges at ±μ along the contact's tangent axes) holds less between the axes, and a
+#: landing foot, pushed obliquely, slid on it (``docs/physics.md``, *Friction*).
+CONTACT_CONE = mujoco.mjtCone.mjCONE_ELLIPTIC
+#: Iterations of MuJoCo's no-slip post-pass, which removes the creep that soft contacts otherwise
+#: allow under a loaded, tangentially pushed foot.
+NOSLIP_ITERATIONS = 3
 
 
 def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False,
@@ -33,6 +40,8 @@ def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False,
     * The six root assist actuators are appended (saturating at ``cfg``'s limits).
     * Contacts are stiffened to :data:`CONTACT_SOLREF` (the default 20 ms time constant lets a heel
       strike sink a centimetre or more).
+    * Without ``balance``, friction acts in an elliptic (Coulomb) cone, :data:`CONTACT_CONE`, with
+      :data:`NOSLIP_ITERATIONS` of the no-slip pass.
     """
     mass = humanoid.total_mass
     limits = (cfg.max_force_frac * mass * GRAVITY, cfg.max_torque_per_kg * mass)
@@ -42,11 +51,13 @@ def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False,
         gains = BALANCE_GAINS if balance else PLAYBACK_GAINS
     key = (*limits, *(x for g in sorted(gains) for x in (g, gains[g].kp, gains[g].torque_limit))) \
         if gains else limits
-    return _cached(humanoid, key, lambda: _build_physics_model(humanoid, *limits, gains=gains))
+    key = (*key, balance)
+    return _cached(humanoid, key, lambda: _build_physics_model(humanoid, *limits, gains=gains,
+                                                                coulomb=not balance))
 
 
 def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: float,
-                         gains: dict[str, Gains] | None = None) -> mujoco.MjModel:
+                         gains: dict[str, Gains] | None = None, coulomb: bool = True) -> mujoco.MjModel:
     import xml.etree.ElementTree as ET
 
     from simglove.canonical import joint
@@ -77,4 +88,15 @@ def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: f
     except ValueError as exc:  # pragma: no cover - the humanoid compiled before
         raise SimulationError(f"physics model did not compile: {exc}") from exc
     m.geom_solref[:] = CONTACT_SOLREF
+    if coulomb:
+        coulomb_friction(m)
+    return m
+
+
+def coulomb_friction(m: mujoco.MjModel) -> mujoco.MjModel:
+    """Set ``m``'s friction to :data:`CONTACT_CONE` with :data:`NOSLIP_ITERATIONS` (in place); returns
+    ``m``. On the pyramid a push between its axes slides a foot at 1/√2 of μ·N; on the elliptic cone it
+    holds up to μ·N in every direction."""
+    m.opt.cone = CONTACT_CONE
+    m.opt.noslip_iterations = NOSLIP_ITERATIONS
     return m
