@@ -308,3 +308,27 @@ def test_friction_holds_a_diagonal_push_below_mu_n() -> None:
     assert _pushed_box_slide_m(True, 1.1) > 0.2
     m = physics_model(retarget_motion(builtin_walk(duration=1.0))[0], AssistConfig())
     assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and m.opt.noslip_iterations > 0
+
+
+def test_assist_pushes_down_at_most_its_down_limit_and_big_strides_stands() -> None:
+    """The edited big strides dip into a deep crouch at ~6-7 s; an assist allowed to push down at 1 m·g
+    (toward the reference's fast descent) crushed the body there (a height fall at 7.0 s). Capped at
+    :attr:`AssistConfig.max_down_frac` (0.5 m·g) it stands 20 s, and the logged force never pushes
+    down harder, while upward it still reaches past that."""
+    from simglove.pipeline import CAPTURE_SECONDS, capture_stage, edit, glove_take, prepare_base
+
+    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
+    cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
+    ref = edit(base, cap.mapping, glove_take("virtual:big-strides", duration_s=21.0), seconds=20.5).trajectory
+    h = base.humanoid
+    mg = h.total_mass * GRAVITY
+    heavy = AssistConfig(max_down_frac=1.0)
+    old = physical_metrics(play_physical(h, ref, assist="auto", assist_config=heavy), ref, h)
+    assert old["fell"] and old["fall_cause"] == "pelvis height"
+    rec = play_physical(h, ref, assist="auto")
+    assert not physical_metrics(rec, ref, h)["fell"] and rec.n_frames == ref.n_frames
+    fz = rec.extras["assist_force"][:, 2] / mg
+    assert fz.min() >= -AssistConfig().max_down_frac - 1e-9
+    assert fz.min() < -0.45 and fz.max() > 0.6  # the cap is reached, and only downward
+    with pytest.raises(ValidationError, match="max_down_frac"):
+        AssistConfig(max_down_frac=-0.1)

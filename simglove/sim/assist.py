@@ -49,6 +49,9 @@ class AssistConfig:
             m·g·h of a standing body, h ≈ 1 m).
         rot_damping_per_kg: orientation damping per kg, N·m·s/rad/kg.
         max_force_frac: saturation of the force, as a fraction of body weight m·g.
+        max_down_frac: saturation of the force's downward part (world −z), fraction of m·g: the
+            assist may steer the body toward a descending reference but never load it with much more
+            than its own weight (at 1 m·g down it crushed a deep crouch, ``docs/physics.md``).
         max_torque_per_kg: saturation of the torque, N·m/kg.
         engage_tilt_deg: ``auto`` engages when the predicted trunk tilt exceeds the reference's by this.
         engage_height_frac: ``auto`` engages when the predicted pelvis height falls under this fraction
@@ -67,6 +70,7 @@ class AssistConfig:
     rot_stiffness_per_kg: float = 20.0
     rot_damping_per_kg: float = 3.0
     max_force_frac: float = 1.0
+    max_down_frac: float = 0.5
     max_torque_per_kg: float = 10.0
     engage_tilt_deg: float = 8.0
     engage_height_frac: float = 0.92
@@ -86,8 +90,9 @@ class AssistConfig:
         object.__setattr__(self, "parts", parts)
         check_nonnegative("assist", self, ("pos_hz_xy", "pos_hz_z", "pos_damping_ratio",
                                            "rot_stiffness_per_kg", "rot_damping_per_kg", "max_force_frac",
-                                           "max_torque_per_kg", "horizon_s", "ramp_in_s", "hold_s", "fade_s",
-                                           "smooth_s", "engage_tilt_deg", "engage_height_frac"))
+                                           "max_down_frac", "max_torque_per_kg", "horizon_s", "ramp_in_s",
+                                           "hold_s", "fade_s", "smooth_s", "engage_tilt_deg",
+                                           "engage_height_frac"))
 
 
 #: Names of the six assist actuators the physics model adds on the free root (world force x, y, z at the
@@ -95,12 +100,14 @@ class AssistConfig:
 ASSIST_ACTUATORS = ("assist_fx", "assist_fy", "assist_fz", "assist_tx", "assist_ty", "assist_tz")
 
 
-def add_assist_actuators(xml: str, force_limit: float, torque_limit: float) -> str:
+def add_assist_actuators(xml: str, force_limit: float, torque_limit: float,
+                         down_limit: float | None = None) -> str:
     """MJCF ``xml`` with the six root assist actuators appended (inert until given a control).
 
     They are ``general`` actuators on the free joint with unit gear per axis and an affine velocity bias,
     so the assist's damping acts through MuJoCo's implicit integration (an explicit damper on the light
-    pelvis would be unstable at the 2 ms step). ``forcerange`` is the per-axis saturation.
+    pelvis would be unstable at the 2 ms step). ``forcerange`` is the per-axis saturation (N, N·m);
+    ``down_limit`` (N, default ``force_limit``) that of the vertical force downward.
     """
     import xml.etree.ElementTree as ET
 
@@ -112,8 +119,9 @@ def add_assist_actuators(xml: str, force_limit: float, torque_limit: float) -> s
         gear = ["0"] * 6
         gear[i] = "1"
         lim = force_limit if i < 3 else torque_limit
+        low = down_limit if i == 2 and down_limit is not None else lim
         ET.SubElement(act, "general", name=name, joint="root", gear=" ".join(gear), gainprm="1",
-                      biastype="affine", biasprm="0 0 0", forcerange=f"{-lim:.9g} {lim:.9g}")
+                      biastype="affine", biasprm="0 0 0", forcerange=f"{-low:.9g} {lim:.9g}")
     return ET.tostring(root, encoding="unicode")
 
 

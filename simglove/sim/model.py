@@ -37,14 +37,16 @@ def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False,
       replaced (default: :data:`~simglove.sim.gains.PLAYBACK_GAINS`, or
       :data:`~simglove.sim.gains.BALANCE_GAINS` with ``balance``; ``{}``: the table itself); kv keeps
       the table's damping ratio. The playback loop then steps several physics steps per Python call.
-    * The six root assist actuators are appended (saturating at ``cfg``'s limits).
+    * The six root assist actuators are appended (saturating at ``cfg``'s limits, the downward force at
+      :attr:`~simglove.sim.assist.AssistConfig.max_down_frac`).
     * Contacts are stiffened to :data:`CONTACT_SOLREF` (the default 20 ms time constant lets a heel
       strike sink a centimetre or more).
     * Without ``balance``, friction acts in an elliptic (Coulomb) cone, :data:`CONTACT_CONE`, with
       :data:`NOSLIP_ITERATIONS` of the no-slip pass.
     """
     mass = humanoid.total_mass
-    limits = (cfg.max_force_frac * mass * GRAVITY, cfg.max_torque_per_kg * mass)
+    limits = (cfg.max_force_frac * mass * GRAVITY, cfg.max_torque_per_kg * mass,
+              min(cfg.max_down_frac, cfg.max_force_frac) * mass * GRAVITY)
     if gains is None:
         from simglove.sim.gains import BALANCE_GAINS, PLAYBACK_GAINS
 
@@ -56,7 +58,7 @@ def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False,
                                                                 coulomb=not balance))
 
 
-def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: float,
+def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: float, down_limit: float,
                          gains: dict[str, Gains] | None = None, coulomb: bool = True) -> mujoco.MjModel:
     import xml.etree.ElementTree as ET
 
@@ -82,7 +84,7 @@ def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: f
         ET.SubElement(acts, "general", name=el.get("name"), joint=el.get("joint"), dyntype="integrator",
                       gaintype="fixed", gainprm=f"{kp:.9g}", biastype="affine",
                       biasprm=f"0 {-kp:.9g} {-kv:.9g}", forcerange=f"{lo:.9g} {hi:.9g}")
-    xml = add_assist_actuators(ET.tostring(root, encoding="unicode"), force_limit, torque_limit)
+    xml = add_assist_actuators(ET.tostring(root, encoding="unicode"), force_limit, torque_limit, down_limit)
     try:
         m = mujoco.MjModel.from_xml_string(xml)
     except ValueError as exc:  # pragma: no cover - the humanoid compiled before
