@@ -53,7 +53,28 @@ def test_export_skeleton_reproduces_mujoco_bodies() -> None:
         data.qpos[:] = tr.qpos[t]
         mujoco.mj_kinematics(h.model, data)
         ids = [h.model.body(b).id for b, _ in BODIES]
-        assert np.allclose(g[t], data.xpos[ids], atol=1e-7)
+        assert np.allclose(g[t, :len(BODIES)], data.xpos[ids], atol=1e-7)
+        hands = [out.skeleton.index(f"{s}Hand") for s in ("Left", "Right")]
+        sites = [h.model.site(f"{s}_wrist").id for s in ("left", "right")]
+        assert np.allclose(g[t, hands], data.site_xpos[sites], atol=1e-7)
+
+
+def test_exported_bvh_reads_back_onto_the_same_motion(tmp_path) -> None:
+    """An exported BVH (edited or physical results) is a valid input again: its wrists are found, and
+    retargeting it gives back the same joint angles and root."""
+    from simglove.motion.bvh import write_bvh
+
+    m = builtin_walk(duration=1.0)
+    h, roles = humanoid_for(m)
+    tr = retarget(m, h, roles)
+    write_bvh(qpos_to_motion(h, tr.qpos, tr.fps, name="walk"), tmp_path / "out.bvh")
+    back = read_bvh(tmp_path / "out.bvh").motion
+    h2, roles2 = humanoid_for(back)
+    tr2 = retarget(back, h2, roles2)
+    legs = [h.hinge_qpos[JOINT_NAMES.index(f"{s}_{j}")] for s in ("left", "right")
+            for j in ("hip_flex", "knee", "ankle_flex")]
+    assert np.degrees(np.abs(tr2.qpos[:, legs] - tr.qpos[:, legs])).max() < 0.05
+    assert np.abs(tr2.qpos[:, :3] - tr.qpos[:, :3]).max() < 1e-3
 
 
 def test_retarget_respects_joint_limits() -> None:

@@ -32,21 +32,32 @@ BODY_EXPORT_NAMES = {
 _ROT = ("Zrotation", "Yrotation", "Xrotation")
 
 
+#: Length (m) of the exported hands: the humanoid has none, but BVH tools (and simglove's own reader)
+#: expect a wrist joint, so each forearm ends in a rigid ``LeftHand`` / ``RightHand`` at its wrist site.
+HAND_LENGTH_M = 0.08
+
+
 @lru_cache(maxsize=8)
 def _skeleton(h: Humanoid) -> Skeleton:
     m = h.model
     names = [BODY_EXPORT_NAMES[b] for b, _ in BODIES]
     index = {b: i for i, (b, _) in enumerate(BODIES)}
     parents = [index[p] if p is not None else -1 for _, p in BODIES]
-    offsets = np.array([m.body(b).pos for b, _ in BODIES])
-    offsets[0] = 0.0
+    offsets = [np.array(m.body(b).pos) for b, _ in BODIES]
+    offsets[0] = np.zeros(3)
     ends_p, ends_o = [], []
-    for site, body in (("head_top", "head"), ("left_toe_tip", "left_toes"), ("right_toe_tip", "right_toes"),
-                       ("left_wrist", "left_forearm"), ("right_wrist", "right_forearm")):
+    for site, body in (("head_top", "head"), ("left_toe_tip", "left_toes"), ("right_toe_tip", "right_toes")):
         ends_p.append(index[body])
         ends_o.append(m.site(site).pos)
+    for side in ("left", "right"):  # hand joints at the wrists (no rotation of their own)
+        wrist = np.array(m.site(f"{side}_wrist").pos)
+        names.append(f"{side.capitalize()}Hand")
+        parents.append(index[f"{side}_forearm"])
+        offsets.append(wrist)
+        ends_p.append(len(names) - 1)
+        ends_o.append(HAND_LENGTH_M * wrist / max(float(np.linalg.norm(wrist)), 1e-9))
     chans = [("Xposition", "Yposition", "Zposition", *_ROT)] + [_ROT] * (len(names) - 1)
-    return Skeleton(tuple(names), np.array(parents), offsets, tuple(chans), np.array(ends_p),
+    return Skeleton(tuple(names), np.array(parents), np.array(offsets), tuple(chans), np.array(ends_p),
                     np.array(ends_o))
 
 
