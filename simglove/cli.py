@@ -70,9 +70,13 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     data = run_demo(out, args.scenario, assist=args.assist, seconds=args.seconds,
                     balance=_balance(args.balance))
-    single = out / "compare.mp4"
-    if single.exists():  # the top-level clip a newcomer looks for first
-        shutil.copyfile(single, out.parent / f"{out.name}.mp4")
+    # The top-level clip a newcomer looks for first (with --scenario all: the first scenario's).
+    clips = [out / "compare.mp4", *sorted(out.glob("*/compare.mp4"))]
+    single = next((c for c in clips if c.exists()), None)
+    if single is not None:
+        top = out.resolve()
+        shutil.copyfile(single, top.parent / f"{top.name}.mp4")
+        print(f"video -> {top.parent / f'{top.name}.mp4'}")
     print(f"open {out / 'report.md'} ({data['wall_s']:.0f} s)")
     return 0
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from simglove.errors import MappingError
+from simglove.errors import MappingError, ValidationError
 
 
 def _base(spec: str, loop_seconds: float | None = None):
@@ -18,29 +18,45 @@ def _base(spec: str, loop_seconds: float | None = None):
     return prepare_base(load_motion(spec), loop_seconds=loop_seconds)
 
 
-def _take(spec: str, base, seconds: float | None, seed: int | None):
-    """A take from a file or the virtual hand, or recorded live from ``p5`` / ``udp:PORT``."""
+def _is_live(spec: str) -> bool:
+    return not (spec.startswith(("virtual:", "file:")) or spec.endswith(".npz"))
+
+
+def _take(spec: str, base, seconds: float | None, seed: int | None, keep: str | Path):
+    """A take from a file or the virtual hand, or recorded live from ``p5`` / ``udp:PORT``.
+
+    A live take is journalled to ``keep`` as it arrives (:func:`simglove.glove.recorder.record`): it is
+    on disk before anything is done with it, also when the glove unplugs or Ctrl-C stops it early."""
     from simglove.pipeline import glove_take
 
-    if spec.startswith(("virtual:", "file:")) or spec.endswith(".npz"):
+    if not _is_live(spec):
         return glove_take(spec, base=base, seed=seed, duration_s=seconds)
-    from simglove.glove.source import open_source
-    from simglove.glove.take import GloveTake
+    import sys
+
+    from simglove.cli_glove import open_glove
+    from simglove.glove.recorder import record
 
     if seconds is None:
         raise MappingError(f"--glove {spec}: a live glove needs --seconds (how long to perform)")
-    frames = []
-    with open_source(spec) as src:
-        t_end = time.monotonic() + seconds
-        print(f"performing on {spec} for {seconds:g} s ...")
-        while time.monotonic() < t_end:
-            fr = src.read(timeout=0.5)
-            if fr is not None:
-                frames.append(fr)
-        if len(frames) < 16:
-            raise MappingError(f"--glove {spec}: only {len(frames)} frames arrived in {seconds:g} s")
-        return GloveTake.from_frames(frames, rate_hz=src.rate_hz, device=src.device,
-                                     calibration=src.calibration, source=f"live {spec}")
+    src = open_glove(spec)  # a P5 gets the user's calibration and reconnects
+    print(f"performing on {spec} for {seconds:g} s (recording to {keep}) ...")
+    res = record(src, keep, seconds=seconds)
+    take = res.take
+    print(f"take: {take.n_frames} frames, {take.duration:.1f} s at {take.rate_hz:.1f} Hz -> {res.path}")
+    if res.stopped_by == "unplug":
+        print(f"warning: the glove failed ({res.error}); going on with the frames recorded before",
+              file=sys.stderr)
+    elif res.stopped_by == "interrupt":
+        print("stopped early (Ctrl-C); going on with the frames recorded", file=sys.stderr)
+    if take.n_frames < 16:
+        raise MappingError(f"--glove {spec}: only {take.n_frames} frames arrived in {seconds:g} s "
+                           f"(saved to {res.path})")
+    return take
+
+
+def _keep_path(args: argparse.Namespace) -> Path:
+    """Where a live take is kept: ``--take-out``, else beside ``--out`` as ``OUT.take.npz``."""
+    return Path(args.take_out) if args.take_out else Path(args.out).with_suffix(".take.npz")
 
 
 def _mapping_and_base(args: argparse.Namespace):
@@ -61,9 +77,13 @@ def cmd_capture(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     base = _base(args.motion, args.loop)
-    live = not (args.glove.startswith(("virtual:", "file:")) or args.glove.endswith(".npz"))
+    live = _is_live(args.glove)
     take = _take(args.glove, base, args.seconds if args.seconds is not None or not live else args.loop,
-                 args.seed)
+                 args.seed, _keep_path(args))
+    if args.take_out and not live:
+        from simglove.glove.take import save_take
+
+        save_take(take, args.take_out)
     topo = Topology.from_file(args.topology) if args.topology else None
     cap = capture_stage(base, take, topology=topo, provenance={"base_motion_spec": args.motion,
                                                                "glove_spec": args.glove})
@@ -85,7 +105,11 @@ def cmd_perform(args: argparse.Namespace) -> int:
     from simglove.pipeline import edit
 
     mapping, base = _mapping_and_base(args)
-    take = _take(args.glove, base, args.seconds, args.seed)
+    take = _take(args.glove, base, args.seconds, args.seed, _keep_path(args))
+    if args.take_out and not _is_live(args.glove):  # a live take is already there
+        from simglove.glove.take import save_take
+
+        save_take(take, args.take_out)
     smooth = None if args.smooth_hz == 0 else args.smooth_hz
     ed = edit(base, mapping, take, seconds=args.seconds, block=None,  # per-frame latency, as live
               smooth_hz=smooth)
@@ -94,10 +118,6 @@ def cmd_perform(args: argparse.Namespace) -> int:
     print(f"edited motion ({ed.motion.n_frames} frames, {ed.motion.duration:.1f} s) -> {args.out}; "
           f"mapper {np.percentile(lat, 50):.0f}/{np.percentile(lat, 99):.0f} us per frame (p50/p99) "
           f"+ {ed.performance.t[0] * -1000:.0f} ms fixed delay")
-    if args.take_out:
-        from simglove.glove.take import save_take
-
-        save_take(take, args.take_out)
     if args.plots:
         from simglove.mapping.plots import fig_trajectories
 
@@ -125,7 +145,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="play a shorter base clip in a loop to S seconds while mimicking (default 20)")
     c.add_argument("--seconds", type=float, metavar="S",
                    help="how long the mimic take runs (a live glove: default the --loop length; the "
-                   "virtual hand: its scenario's length)")
+                   "virtual hand: its scenario's length; a take file: its first S seconds)")
+    c.add_argument("--take-out", metavar="take.npz",
+                   help="also save the mimic take (a live glove's is always kept: default OUT.take.npz)")
     c.set_defaults(func=cmd_capture)
     p = sub.add_parser("perform", help="reproduction stage: a new hand performance → edited motion (BVH)",
                        description="Map a glove performance through a mapping onto the base motion.")
@@ -134,7 +156,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--out", required=True, metavar="edited.bvh")
     p.add_argument("--seconds", type=float, help="perform only (or, live, for) S seconds")
     p.add_argument("--motion", help="base motion (default: the one the mapping was captured with)")
-    p.add_argument("--take-out", metavar="take.npz", help="also save the performed take")
+    p.add_argument("--take-out", metavar="take.npz",
+                   help="also save the performed take (a live glove's is always kept, journalled as it "
+                   "arrives: default OUT.take.npz)")
     p.add_argument("--plots", metavar="DIR", help="write the Fig. 9-style trajectories here")
     p.add_argument("--seed", type=int, help="seed of the virtual hand")
     p.add_argument("--smooth-hz", type=float, default=SMOOTH_HZ, metavar="HZ",
@@ -149,7 +173,11 @@ def cmd_regress(args: argparse.Namespace) -> int:
     from simglove.playback import write_json
     from simglove.regress import SCENARIOS, THRESHOLDS, run_regression
 
-    scen = tuple(args.scenarios.split(",")) if args.scenarios else SCENARIOS
+    scen = tuple(x for x in args.scenarios.split(",") if x) if args.scenarios is not None else SCENARIOS
+    if args.seeds < 1 or not scen:
+        raise ValidationError(f"regress needs --seeds >= 1 and at least one scenario (of "
+                              f"{', '.join(SCENARIOS)}); got --seeds {args.seeds}, --scenarios "
+                              f"{args.scenarios!r}")
     runs, bad = run_regression(args.seeds, scenarios=scen, seconds=args.seconds,
                                physics=not args.no_physics)
     keys = [k for k in runs[0] if k not in ("scenario", "seed")]
@@ -183,27 +211,23 @@ def register_regress(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
 def cmd_live(args: argparse.Namespace) -> int:
     import os
 
-    from simglove.glove.source import open_source
+    from simglove.cli_glove import open_glove
     from simglove.sim.live import run_live
 
     mapping, base = _mapping_and_base(args)
-    if args.glove.startswith("virtual:"):
+    if not _is_live(args.glove):  # a take file or the virtual hand, paced as a glove would be
         import simglove.hand  # noqa: F401  (registers the virtual: source)
 
-        src = open_source(args.glove, realtime=True)
+        src = open_glove(args.glove, realtime=True)
     else:
-        src = open_source(args.glove)
+        src = open_glove(args.glove)  # a P5 gets the user's calibration and reconnects
     if args.viewer and not os.environ.get("DISPLAY"):
         print("no display: --viewer ignored, printing statistics instead")
         args.viewer = False
     print(f"live: {args.glove} -> {mapping.provenance.get('base_motion', 'humanoid')} "
           f"(assist {args.assist}); Ctrl-C stops")
-    try:
-        stats = run_live(mapping, base.humanoid, src, assist=args.assist, seconds=args.seconds,
-                         viewer=args.viewer, record=args.record)
-    except KeyboardInterrupt:
-        print("stopped")
-        return 0
+    stats = run_live(mapping, base.humanoid, src, assist=args.assist, seconds=args.seconds,
+                     viewer=args.viewer, record=args.record)  # Ctrl-C ends it with its statistics
     print(stats.line())
     if args.record:
         print(f"take -> {args.record}")
@@ -220,7 +244,8 @@ def register_live(sub: argparse._SubParsersAction) -> None:  # type: ignore[type
                         "glove. With a display, --viewer opens MuJoCo's viewer; headless, rolling "
                         "statistics are printed.")
     lv.add_argument("--mapping", required=True, metavar="mapping.json")
-    lv.add_argument("--glove", required=True, help="p5, udp:PORT or virtual:SCENARIO (paced in real time)")
+    lv.add_argument("--glove", required=True,
+                    help="p5, udp:PORT, or take.npz / virtual:SCENARIO (paced in real time)")
     lv.add_argument("--viewer", action="store_true", help="show MuJoCo's viewer (needs a display)")
     lv.add_argument("--record", metavar="take.npz", help="keep the take (crash-safe journal)")
     lv.add_argument("--seconds", type=float, help="stop after S seconds")

@@ -168,8 +168,6 @@ def run_demo(out: str | Path = "videos/demo", scenario: str = "hop", *, progress
 
 
 def _physical_metrics(base: Base, ed: Edit, phys: Recording) -> dict[str, Any]:
-    try:
-        from simglove.sim.physical import physical_metrics
-    except ImportError:
-        return playback_metrics(phys, base.humanoid.hinge_qpos)
+    from simglove.sim.physical import physical_metrics
+
     return physical_metrics(phys, ed.trajectory, base.humanoid)

@@ -88,6 +88,10 @@ class RenderError(SimgloveError):
     """Offscreen rendering or video encoding failed."""
 
 
+class OutputError(SimgloveError, OSError):
+    """An output file (metrics, report, figure) could not be written; the message names the path."""
+
+
 def unknown_choice(kind: str, value: object, options: Iterable[str]) -> str:
     """Format the standard "unknown X 'v'; valid: a, b, c" message."""
     opts = ", ".join(sorted(options))

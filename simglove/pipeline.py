@@ -93,14 +93,17 @@ def mimic_reference(base: Base):
 
 def glove_take(spec: str, *, base: Base | None = None, seed: int | None = None,
                duration_s: float | None = None) -> GloveTake:
-    """A take from ``PATH.npz`` or ``virtual:SCENARIO`` (a mimic scenario mimics ``base``)."""
+    """A take from ``PATH.npz`` or ``virtual:SCENARIO`` (a mimic scenario mimics ``base``);
+    ``duration_s``: the virtual hand performs that long, a file's take is cut to its first
+    ``duration_s`` seconds."""
     if spec.startswith("virtual:"):
         from simglove.hand import load_scenario, synthesize_take
 
         sc = load_scenario(spec.split(":", 1)[1])
         ref = mimic_reference(base) if (base is not None and sc.mode == "mimic") else None
         return synthesize_take(sc, reference=ref, seed=seed, duration_s=duration_s).take
-    return load_take(spec.removeprefix("file:"))
+    take = load_take(spec.removeprefix("file:"))
+    return take if duration_s is None else take.first_seconds(duration_s)
 
 
 def capture_stage(base: Base, take: GloveTake, **kwargs: object) -> Capture:

@@ -160,6 +160,12 @@ def write_json(obj: Any, path: str | os.PathLike[str]) -> None:
             return o.item()
         raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
+    from simglove.errors import OutputError
+
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(json.dumps(obj, indent=2, default=default) + "\n")
+    text = json.dumps(obj, indent=2, default=default) + "\n"
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(text)
+    except OSError as err:
+        raise OutputError(f"cannot write {p}: {err.strerror or err}") from None

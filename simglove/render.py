@@ -68,7 +68,10 @@ class VideoWriter:
         self._size: tuple[int, int] | None = None
 
     def __enter__(self) -> VideoWriter:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise RenderError(f"cannot write the video {self.path}: {err.strerror or err}") from None
         return self
 
     def write(self, frame: NDArray[np.uint8]) -> None:
@@ -83,14 +86,24 @@ class VideoWriter:
             if h % 2 or w % 2:
                 raise RenderError(f"frame size must be even for yuv420p, got {w}x{h}")
             self._size = (w, h)
-            self._gen = imageio_ffmpeg.write_frames(
-                str(self.path), (w, h), fps=self.fps, codec="libx264", pix_fmt_out="yuv420p",
-                macro_block_size=1, quality=None, output_params=["-crf", "20", "-preset", "veryfast"],
-            )
-            self._gen.send(None)
+            try:
+                self._gen = imageio_ffmpeg.write_frames(
+                    str(self.path), (w, h), fps=self.fps, codec="libx264", pix_fmt_out="yuv420p",
+                    macro_block_size=1, quality=None,
+                    output_params=["-crf", "20", "-preset", "veryfast", "-loglevel", "error"],
+                )
+                self._gen.send(None)
+            except (OSError, RuntimeError) as err:
+                self._gen = None
+                raise RenderError(f"cannot write the video {self.path}: {err}") from None
         elif (w, h) != self._size:
             raise RenderError(f"frame size changed from {self._size} to {(w, h)}")
-        self._gen.send(frame)
+        try:
+            self._gen.send(frame)
+        except (OSError, RuntimeError) as err:  # ffmpeg exited: an unwritable path, a full disk
+            self._gen = None
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise RenderError(f"cannot write the video {self.path}: ffmpeg stopped ({first})") from None
         self.n_frames += 1
 
     def close(self) -> None:

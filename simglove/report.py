@@ -33,7 +33,9 @@ TABLE_ROWS: tuple[tuple[str, str], ...] = (
 
 
 def _fmt(v: Any) -> str:
-    if isinstance(v, bool) or v is None:
+    if v is None:  # a figure that does not apply (no turns to lean in, no fall)
+        return "–"
+    if isinstance(v, bool):
         return str(v)
     if isinstance(v, (int, np.integer)):
         return str(int(v))
@@ -70,7 +72,6 @@ def write_report(
 ) -> tuple[Path, Path]:
     """Write ``report.md`` (steps, tables, figures as relative links) and ``report.json`` (``data``)."""
     out = Path(folder)
-    out.mkdir(parents=True, exist_ok=True)
     md = [f"# {title}", "", "## What was done", ""]
     md += [f"{i}. {s}" for i, s in enumerate(steps, 1)]
     for heading, table in tables.items():
@@ -78,6 +79,13 @@ def write_report(
     if figures:
         md += ["", "## Figures", ""]
         md += [f"![{p.stem}]({os.path.relpath(p, out)})" for p in figures]
-    (out / "report.md").write_text("\n".join(md) + "\n")
-    (out / "report.json").write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
+    from simglove.errors import OutputError
+
+    blob = json.dumps(data, indent=2, default=_jsonable) + "\n"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "report.md").write_text("\n".join(md) + "\n")
+        (out / "report.json").write_text(blob)
+    except OSError as err:
+        raise OutputError(f"cannot write the report in {out}: {err.strerror or err}") from None
     return out / "report.md", out / "report.json"

@@ -52,11 +52,3 @@ def test_perform_help_names_the_low_pass(capsys) -> None:
     with pytest.raises(SystemExit):
         main(["perform", "--help"])
     assert "--smooth-hz" in capsys.readouterr().out
-
-
-def test_capture_records_a_live_glove_for_its_seconds(tmp_path, capsys) -> None:
-    """A live glove mimics for ``--seconds`` (nothing sends here, so it says how few frames came)."""
-    rc = main(["capture", "--motion", "builtin:walk", "--glove", "udp:0", "--seconds", "0.3",
-               "--out", str(tmp_path / "m.json")])
-    assert rc == 2
-    assert "frames arrived in 0.3 s" in capsys.readouterr().err

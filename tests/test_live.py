@@ -6,6 +6,7 @@ import socket
 import threading
 import time
 
+import numpy as np
 import pytest
 
 from simglove.glove.take import load_take
@@ -78,9 +79,8 @@ def test_live_udp_stream(mapped) -> None:
 
 def test_live_physics_sub_steps_foot_strikes() -> None:
     """The live loop steps one glove frame at a time and sub-steps strikes as playback does: a probe
-    run fed frame by frame takes fine steps, and the same time passes."""
-    import numpy as np
-
+    run fed frame by frame takes fine steps, and the same time passes: the glove's, to within a physics
+    step, also where a frame is not a whole number of steps (the remainder carries over)."""
     from simglove.body import retarget_motion
     from simglove.motion.probes import load_any
     from simglove.sim.live import LiveSim
@@ -91,6 +91,67 @@ def test_live_physics_sub_steps_foot_strikes() -> None:
     for q in ref.qpos[1:]:
         sim.advance(q, 1.0 / ref.fps)
     assert sim.fine_steps > 0
-    n = (ref.n_frames - 1) * round(1.0 / ref.fps / sim.m.opt.timestep)
-    assert float(sim.d.time) == pytest.approx(n * sim.m.opt.timestep, abs=1e-9)
+    assert float(sim.d.time) == pytest.approx((ref.n_frames - 1) / ref.fps, abs=sim.m.opt.timestep / 2)
     assert np.isfinite(sim.d.qpos).all() and sim.d.qpos[2] > 0.6  # still up (the assist is full)
+
+
+def test_live_measures_the_glove_rate_and_ctrl_c_keeps_the_statistics(mapped, tmp_path) -> None:
+    """A 30 Hz take replayed by a source that claims 60 Hz: the mapper is built at the measured 30 Hz
+    (its 8-frame delay is then 267 ms); Ctrl-C mid-way still returns the statistics and the take."""
+    from dataclasses import replace
+
+    from simglove.glove.file import FileSource
+    from simglove.glove.take import ARRAY_KEYS
+
+    base, mapping = mapped
+    tk = synthesize_take("walk", duration_s=4.0).take
+    keep = np.arange(0, tk.n_frames, 2)
+    tk30 = replace(tk, rate_hz=30.0, **{k: getattr(tk, k)[keep] for k, _, _ in ARRAY_KEYS})
+
+    class Interrupted(FileSource):
+        def read(self, timeout=None):
+            if self._i >= 90:
+                raise KeyboardInterrupt
+            return super().read(timeout)
+
+    src = Interrupted(tk30)
+    src.rate_hz = 60.0
+    lines: list[str] = []
+    out = tmp_path / "live.npz"
+    stats = run_live(mapping, base.humanoid, src, record=str(out), say=lines.append)
+    assert stats.summary()["mapper_delay_ms"] == pytest.approx(266.7, abs=1.0)
+    assert stats.frames == 89 and any("stopped" in ln for ln in lines)
+    assert load_take(out).n_frames == 90
+
+
+def test_live_record_with_no_frames_leaves_nothing_behind(mapped, tmp_path) -> None:
+    base, mapping = mapped
+    out = tmp_path / "none.npz"
+    for _ in range(2):  # a second run to the same path is not blocked by a stale journal
+        stats = run_live(mapping, base.humanoid, UdpSource(_free_port()), seconds=0.3, record=str(out),
+                         say=lambda _: None)
+        assert stats.frames == 0
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_live_assist_tracks_the_mapped_root_speed(mapped) -> None:
+    """The live assist damps toward the mapped root's velocity, not toward rest: with the assist on all
+    the time the body keeps up with the mapped course (it lagged metres behind when damped to rest)."""
+    from simglove.mapping.perform import StreamingMapper
+    from simglove.pipeline import poses_to_qpos
+    from simglove.sim.live import LiveSim
+
+    base, mapping = mapped
+    tk = synthesize_take("walk", duration_s=6.0).take
+    mapper = StreamingMapper(mapping, rate_hz=tk.rate_hz)
+    sim = LiveSim(base.humanoid, assist="full")
+    q = None
+    for k in range(tk.n_frames):
+        pose = mapper.step(float(tk.t[k]), tk.flex[k], tk.wrist_pos[k], bool(tk.tracked[k]))
+        q = poses_to_qpos(base.humanoid, pose[None])[0]
+        if k == 0:
+            sim.reset(q)
+        else:
+            sim.advance(q, float(tk.t[k] - tk.t[k - 1]))
+    assert sim.d.time == pytest.approx(tk.duration, abs=0.003)
+    assert np.linalg.norm(sim.d.qpos[:2] - q[:2]) < 1.0

@@ -11,6 +11,8 @@ import io
 import math
 import os
 import tempfile
+import zipfile
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -142,6 +144,21 @@ class GloveTake:
     def duration(self) -> float:
         """Seconds from the first to the last frame."""
         return float(self.t[-1] - self.t[0])
+
+    def first_seconds(self, seconds: float) -> GloveTake:
+        """The frames within ``seconds`` of the first one (a new take; ``self`` if it is no longer).
+
+        Raises:
+            InvalidTakeError: ``seconds`` not positive and finite.
+        """
+        if not (math.isfinite(seconds) and seconds > 0):
+            raise InvalidTakeError(f"seconds must be positive, got {seconds}")
+        n = int(np.searchsorted(self.t, self.t[0] + seconds, side="right"))
+        if n >= self.n_frames:
+            return self
+        from dataclasses import replace
+
+        return replace(self, **{k: getattr(self, k)[:n] for k, _, _ in ARRAY_KEYS})
 
     @classmethod
     def from_frames(
@@ -281,7 +298,7 @@ def load_take(path: str | os.PathLike[str]) -> GloveTake:
     try:
         with np.load(path, allow_pickle=False) as npz:
             data = {k: npz[k] for k in npz.files}
-    except (OSError, ValueError, EOFError) as err:
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as err:
         raise TakeFormatError(f"{path}: not a readable .npz take ({err})") from None
     needed = ["kind", "format_version", "rate_hz", "device", "calibration"]
     missing = [k for k in needed + [k for k, _, _ in ARRAY_KEYS] if k not in data]

@@ -47,6 +47,8 @@ def render_performance(
 
     if perf.qpos is None:
         raise RenderError("the performance has no recorded states; synthesise with record_states=True")
+    if duration_s is not None and not (np.isfinite(duration_s) and duration_s > 0):
+        raise RenderError(f"the video's duration must be positive, got {duration_s} s")
     t = perf.t
     end = float(t[-1]) if duration_s is None else min(float(t[-1]), start_s + duration_s)
     times = np.arange(start_s, end + 1e-9, 1.0 / fps)

@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from simglove.body.builder import Humanoid
-from simglove.glove.source import GloveSource
+from simglove.glove.source import GloveFrame, GloveSource
 from simglove.mapping.model import Mapping
 from simglove.mapping.perform import StreamingMapper
 from simglove.sim.assist import ASSIST_ACTUATORS, AssistConfig, RootAssist
@@ -27,6 +27,8 @@ from simglove.sim.impact import ImpactSteps
 
 #: Longest frame gap (s) the physics bridges in one go (a stalled glove does not fast-forward time).
 MAX_GAP_S = 0.1
+#: Frames whose timestamps measure the glove's rate before the mapper starts (~0.25 s at 60 Hz).
+RATE_FRAMES = 16
 
 
 @dataclass
@@ -80,7 +82,10 @@ class LiveSim:
         self.falls = FallDetector()
         self._torso = self.m.body("torso").id
         self._prev_tilt = 0.0
-        self._zero_v = np.zeros(6)
+        self._prev_root: np.ndarray | None = None
+        self._root_v = np.zeros(6)  # the mapped root's velocity: linear (world), angular (root frame)
+        self._dq = np.zeros(3)
+        self._t_target = 0.0  # glove time the physics is to reach (s from the reset)
         from simglove.sim.reference import foot_geometry
 
         #: Foot strikes are sub-stepped as in playback (:mod:`simglove.sim.impact`); fine steps so far.
@@ -99,22 +104,41 @@ class LiveSim:
         mujoco.mj_forward(self.m, self.d)
         self.falls = FallDetector()
         self.impacts.reset()
+        self._prev_root = q[:7].copy()
+        self._root_v[:] = 0.0
+        self._t_target = float(self.d.time)
+
+    def _root_velocity(self, root: np.ndarray, dt: float) -> np.ndarray:
+        """The mapped root's velocity from the previous frame's, by finite difference (kept over a
+        repeated or zero-length frame)."""
+        prev = self._prev_root
+        if prev is not None and dt > 1e-4:
+            self._root_v[:3] = (root[:3] - prev[:3]) / dt
+            mujoco.mju_subQuat(self._dq, root[3:7], prev[3:7])  # in the previous root's frame
+            self._root_v[3:] = self._dq / dt
+        self._prev_root = root[:7].copy()
+        return self._root_v
 
     def advance(self, pose_qpos: np.ndarray, dt: float) -> bool:
-        """Targets from ``pose_qpos``; step ``dt`` seconds. Returns whether the humanoid fell."""
+        """Targets from ``pose_qpos``; step ``dt`` seconds (whole physics steps: the remainder is
+        carried to the next frame, so simulated time keeps up with glove time). Returns whether the
+        humanoid fell."""
         m, d = self.m, self.d
         d.act[: self.nh] = pose_qpos[self.h.hinge_qpos]
         d.ctrl[: self.nh] = 0.0
         tilt = tilt_from_xmat(d.xmat[self._torso])
+        root_v = self._root_velocity(pose_qpos, dt)
         if self.assist.enabled:
             if self.cfg.mode == "auto":
                 risk = self.assist.risk(tilt, (tilt - self._prev_tilt) / max(dt, 1e-3), 0.0,
                                         float(d.qpos[2]), float(d.qvel[2]), float(pose_qpos[2]))
                 self.assist.schedule(risk, dt)
-            self.assist.apply(m, d, pose_qpos[:7], self._zero_v)
+            self.assist.apply(m, d, pose_qpos[:7], root_v)
         self._prev_tilt = tilt
-        n = max(1, round(dt / m.opt.timestep))
-        self.fine_steps += self.impacts.advance(d, float(d.time), n, split=False)
+        self._t_target += dt
+        n = round((self._t_target - float(d.time)) / m.opt.timestep)
+        if n > 0:
+            self.fine_steps += self.impacts.advance(d, float(d.time), n, split=False)
         check_numerics(d, float(d.time))
         return self.falls.update(float(d.time), float(d.qpos[2]), float(pose_qpos[2]), tilt)
 
@@ -125,12 +149,19 @@ def run_live(
     report_every_s: float = 2.0, say: Callable[[str], None] = print,
     stop: Callable[[], bool] | None = None,
 ) -> LiveStats:
-    """Drive the humanoid from ``source`` until it ends, ``seconds`` pass, or ``stop()`` says so."""
-    from simglove.pipeline import poses_to_qpos
+    """Drive the humanoid from ``source`` until it ends, ``seconds`` pass, ``stop()`` says so or Ctrl-C
+    (the statistics are returned in every case).
 
-    mapper = StreamingMapper(mapping, rate_hz=getattr(source, "rate_hz", 60.0) or 60.0)
+    The mapper is built once :data:`RATE_FRAMES` frames have arrived, at their measured rate (its
+    fixed delay is a number of frames: a 30 Hz glove mapped as 60 Hz would lag and blur); those frames
+    are then mapped like the rest."""
+    from simglove.glove.take import measured_rate
+
+    nominal = getattr(source, "rate_hz", 60.0) or 60.0
+    mapper: StreamingMapper | None = None
     sim = LiveSim(humanoid, assist=assist)
-    stats = LiveStats(mapper_delay_s=mapper.delay_s)
+    stats = LiveStats()
+    pending: list[GloveFrame] = []
     journal = None
     view = None
     started = False
@@ -157,27 +188,20 @@ def run_live(
                     if source.ended:
                         break
                     continue
-                t_in = time.perf_counter()
                 if journal is not None:
                     journal.append(fr)
-                pose = mapper.step(fr.t, fr.flex, fr.wrist_pos, fr.tracked)
-                q = poses_to_qpos(humanoid, pose[None])[0]
-                if not started:
-                    sim.reset(q)
-                    started, last_t = True, fr.t
-                    continue
-                dt = min(max(fr.t - last_t, 0.0), MAX_GAP_S)
-                last_t = fr.t
-                if sim.advance(q, dt):
-                    stats.falls += 1
-                    sim.reset(q)
-                stats.sim_s += dt
-                stats.frames += 1
-                stats.assist_frames += sim.assist.weight > 0
-                lat = time.perf_counter() - t_in
-                stats.latency_s.append(lat)
-                if lat > dt > 0:
-                    stats.misses += 1
+                if mapper is None:
+                    pending.append(fr)
+                    if len(pending) < RATE_FRAMES:
+                        continue
+                    t_first = np.array([f.t for f in pending])
+                    mapper = StreamingMapper(mapping, rate_hz=measured_rate(t_first, nominal))
+                    stats.mapper_delay_s = mapper.delay_s
+                    todo, pending = pending, []
+                else:
+                    todo = [fr]
+                for f in todo:
+                    started, last_t = _frame(f, mapper, sim, stats, humanoid, started, last_t)
                 if view is not None:
                     if not view.is_running():
                         break
@@ -187,6 +211,14 @@ def run_live(
                 if now - last_report >= report_every_s:
                     say(stats.line())
                     last_report = now
+            if mapper is None and pending:  # the source ended within the first frames
+                mapper = StreamingMapper(mapping, rate_hz=measured_rate(np.array([f.t for f in pending]),
+                                                                         nominal))
+                stats.mapper_delay_s = mapper.delay_s
+                for f in pending:
+                    started, last_t = _frame(f, mapper, sim, stats, humanoid, started, last_t)
+        except KeyboardInterrupt:
+            say("stopped (Ctrl-C)")
         finally:
             stats.wall_s = time.perf_counter() - t_wall0
             if view is not None:
@@ -195,5 +227,33 @@ def run_live(
                 from simglove.glove.recorder import recover
 
                 journal.close()
-                recover(journal.path, record)
+                if journal.n_frames == 0:  # nothing arrived: leave no journal behind to block a rerun
+                    journal.path.unlink(missing_ok=True)
+                else:
+                    recover(journal.path, record)
     return stats
+
+
+def _frame(fr: GloveFrame, mapper: StreamingMapper, sim: LiveSim, stats: LiveStats, humanoid: Humanoid,
+           started: bool, last_t: float | None) -> tuple[bool, float | None]:
+    """Map one glove frame and advance the physics by its interval; returns ``(started, last_t)``."""
+    from simglove.pipeline import poses_to_qpos
+
+    t_in = time.perf_counter()
+    pose = mapper.step(fr.t, fr.flex, fr.wrist_pos, fr.tracked)
+    q = poses_to_qpos(humanoid, pose[None])[0]
+    if not started:
+        sim.reset(q)
+        return True, fr.t
+    dt = min(max(fr.t - last_t, 0.0), MAX_GAP_S)
+    if sim.advance(q, dt):
+        stats.falls += 1
+        sim.reset(q)
+    stats.sim_s += dt
+    stats.frames += 1
+    stats.assist_frames += sim.assist.weight > 0
+    lat = time.perf_counter() - t_in
+    stats.latency_s.append(lat)
+    if lat > dt > 0:
+        stats.misses += 1
+    return True, fr.t

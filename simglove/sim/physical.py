@@ -187,7 +187,8 @@ def play_physical(
     if targets is not None:
         targets = np.asarray(targets, dtype=np.float64)
         if targets.ndim != 2 or targets.shape[1] != nh or targets.shape[0] < T:
-            raise ValidationError(f"targets must be ({reference.n_frames}, {nh}), got {targets.shape}")
+            raise ValidationError(f"targets must be (>= {T}, {nh}): a row per played frame, got "
+                                  f"{targets.shape}")
         if not np.all(np.isfinite(targets[:T])):
             raise ValidationError("targets hold NaN/inf")
         qtgt[:, hq] = targets[:T]

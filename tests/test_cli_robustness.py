@@ -1,0 +1,131 @@
+"""Bad input and failing gloves on the command line: nothing received is lost, every failure is one
+clear error line (found by a review of the CLI; each test fails on the code before its fix)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from simglove.cli import main
+from simglove.errors import DeviceError, RenderError, TakeFormatError
+from simglove.glove.file import FileSource
+from simglove.glove.source import register_source
+from simglove.glove.take import GloveTake, load_take, save_take
+from simglove.hand import synthesize_take
+
+
+class _Unplugging(FileSource):
+    """A take's frames that stop with a :class:`DeviceError` after ``n`` frames, as a glove pulled out
+    mid-take; ``rate_hz`` claims 60 Hz whatever the frames' spacing (a live source's nominal rate)."""
+
+    def __init__(self, take: GloveTake, n: int) -> None:
+        super().__init__(take)
+        self.n = n
+        self.rate_hz = 60.0
+        self.device = "flaky"
+
+    def read(self, timeout: float | None = None):
+        if self._i >= self.n:
+            raise DeviceError("glove stopped answering (test): unplugged?")
+        return super().read(timeout)
+
+
+@pytest.fixture(scope="module")
+def mapping_file(tmp_path_factory) -> str:
+    out = tmp_path_factory.mktemp("cap") / "mapping.json"
+    assert main(["capture", "--motion", "builtin:walk", "--glove", "virtual:mimic-walk",
+                 "--out", str(out)]) == 0
+    return str(out)
+
+
+@pytest.fixture(scope="module")
+def hop30() -> GloveTake:
+    """4 s of the virtual hop at 30 Hz (every other frame)."""
+    tk = synthesize_take("hop", duration_s=4.0).take
+    keep = np.arange(0, tk.n_frames, 2)
+    from dataclasses import replace
+
+    from simglove.glove.take import ARRAY_KEYS
+
+    return replace(tk, rate_hz=30.0, **{k: getattr(tk, k)[keep] for k, _, _ in ARRAY_KEYS})
+
+
+def test_perform_keeps_a_live_take_when_the_glove_unplugs(mapping_file, hop30, tmp_path, capsys) -> None:
+    """The frames that arrived are journalled to OUT.take.npz before anything else happens, at their
+    measured rate (30 Hz, not the source's nominal 60), and the edit goes on with them."""
+    register_source("flaky", lambda arg, **kw: _Unplugging(hop30, n=100))
+    out = tmp_path / "edited.bvh"
+    rc = main(["perform", "--mapping", mapping_file, "--glove", "flaky:", "--seconds", "5",
+               "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 0 and "the glove failed" in err and "unplugged" in err
+    kept = load_take(tmp_path / "edited.take.npz")
+    assert kept.n_frames == 100 and kept.rate_hz == pytest.approx(30.0, rel=1e-6)
+    assert np.array_equal(kept.flex, hop30.flex[:100])
+    assert out.exists()
+
+
+def test_a_live_take_too_short_to_edit_is_still_saved(mapping_file, hop30, tmp_path, capsys) -> None:
+    register_source("flaky", lambda arg, **kw: _Unplugging(hop30, n=3))
+    keep = tmp_path / "kept.npz"
+    rc = main(["perform", "--mapping", mapping_file, "--glove", "flaky:", "--seconds", "5",
+               "--out", str(tmp_path / "x.bvh"), "--take-out", str(keep)])
+    assert rc == 2 and "only 3 frames" in capsys.readouterr().err
+    assert load_take(keep).n_frames == 3 and not (tmp_path / "x.bvh").exists()
+
+
+def test_capture_of_a_silent_live_glove_names_it_and_leaves_no_journal(tmp_path, capsys) -> None:
+    rc = main(["capture", "--motion", "builtin:walk", "--glove", "udp:0", "--seconds", "0.3",
+               "--out", str(tmp_path / "m.json")])
+    assert rc == 2 and "no frames arrived" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_capture_seconds_cut_a_take_file(tmp_path) -> None:
+    tk = synthesize_take("mimic-walk", duration_s=6.0).take
+    cut = tk.first_seconds(2.5)
+    assert cut.duration <= 2.5 < cut.duration + 2.0 / tk.rate_hz
+    assert np.array_equal(cut.flex, tk.flex[:cut.n_frames]) and tk.first_seconds(60.0) is tk
+    from simglove.pipeline import glove_take
+
+    save_take(tk, tmp_path / "t.npz")
+    assert glove_take(str(tmp_path / "t.npz"), duration_s=2.5).n_frames == cut.n_frames
+    with pytest.raises(TakeFormatError, match="positive"):
+        tk.first_seconds(0.0)
+
+
+def test_a_truncated_take_file_is_a_take_format_error(tmp_path, capsys) -> None:
+    good = tmp_path / "good.npz"
+    save_take(synthesize_take("walk", duration_s=1.0).take, good)
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    with pytest.raises(TakeFormatError, match=r"bad\.npz"):
+        load_take(bad)
+    assert main(["take", "info", str(bad)]) == 2
+    assert "bad.npz" in capsys.readouterr().err
+
+
+def test_regress_without_runs_is_a_clear_error(capsys) -> None:
+    assert main(["regress", "--seeds", "0", "--no-physics"]) == 2
+    assert "--seeds >= 1" in capsys.readouterr().err
+    assert main(["regress", "--scenarios", "", "--no-physics"]) == 2
+
+
+def test_unwritable_outputs_are_one_error_line(tmp_path, capsys) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")  # a file where a folder is needed
+    args = ["play", "--motion", "builtin:walk?duration=1", "--mode", "physical", "--seconds", "0.5"]
+    assert main([*args, "--metrics", str(blocker / "m.json")]) == 2
+    assert "cannot write" in capsys.readouterr().err
+    from simglove.render import VideoWriter
+
+    with pytest.raises(RenderError, match="cannot write the video"), VideoWriter(blocker / "v.mp4") as w:
+        w.write(np.zeros((16, 16, 3), dtype=np.uint8))
+
+
+def test_hand_video_of_no_seconds_is_an_error(tmp_path) -> None:
+    from simglove.hand.video import render_performance
+
+    perf = synthesize_take("walk", duration_s=1.0, record_states=True)
+    with pytest.raises(RenderError, match="positive"):
+        render_performance(perf, tmp_path / "h.mp4", duration_s=0.0)
