@@ -285,12 +285,12 @@ def test_wrench_pitch_row_weight_about_the_heading():
 
 
 def test_balance_controller_modes_share_one_class(walk):
-    """The wrench tick lives in simglove.sim.wrench (WrenchMode, mixed into BalanceController); both modes
-    run from the same controller and only wrench builds the distributor."""
+    """The wrench tick lives in simglove.sim.balance_wrench (WrenchMode, mixed into BalanceController);
+    both modes run from the same controller and only wrench builds the distributor."""
     from simglove.sim.assist import AssistConfig
     from simglove.sim.balance import BalanceController
+    from simglove.sim.balance_wrench import WrenchMode
     from simglove.sim.physical import physics_model
-    from simglove.sim.wrench import WrenchMode
 
     h, ref = walk
     m = physics_model(h, AssistConfig(mode="off"), balance=True)

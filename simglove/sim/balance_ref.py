@@ -96,39 +96,60 @@ def smooth_reference(qtgt: F, fps: float, smooth_s: float) -> F:
     return q
 
 
+def _hinge_velocities(q: F, fps: float, smooth_s: float) -> F:
+    """``(T, H)`` velocities of the hinge angles ``q (T, H)`` as
+    :func:`~simglove.sim.reference.reference_velocities` has them (central differences, a hinge's
+    ``mj_differentiatePos`` being ``(q_b − q_a) / dt``; Gaussian-smoothed), without its per-frame loop."""
+    from scipy.ndimage import gaussian_filter1d
+
+    T = q.shape[0]
+    i = np.arange(T)
+    a, b = np.maximum(i - 1, 0), np.minimum(i + 1, T - 1)
+    v = (q[b] - q[a]) / ((b - a) / fps)[:, None]
+    return gaussian_filter1d(v, smooth_s * fps, axis=0, mode="nearest") if smooth_s > 0 else v
+
+
 def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F,
                       smooth_s: float = 0.0) -> BalanceReference:
     """What the balance layer needs of the (floor-corrected) reference ``qtgt (T, nq)`` at ``fps``,
     sampled at fractional frames ``fi (B,)``; ``smooth_s``: taken from the clip smoothed by this much
     (:func:`smooth_reference`), with the hinge offsets to it."""
-    from simglove.sim.reference import _lerp_rows, feet_from, foot_geometry, reference_velocities
+    from simglove.sim.reference import _CORNERS, SMOOTH_S, _lerp_rows, foot_geometry
 
     m = humanoid.model
     raw = qtgt
     hinge_dq = hinge_dv = None
     if smooth_s > 0 and qtgt.shape[0] >= 3:
         qtgt = smooth_reference(raw, fps, smooth_s)
-        hq, hd = humanoid.hinge_qpos, humanoid.hinge_dof
-        dv = reference_velocities(m, qtgt, fps) - reference_velocities(m, raw, fps)
+        hq = humanoid.hinge_qpos
+        # reference_velocities' hinge columns (the hinge dofs in hinge order), from the hinge angles alone
+        dv = _hinge_velocities(qtgt[:, hq], fps, SMOOTH_S) - _hinge_velocities(raw[:, hq], fps, SMOOTH_S)
         hinge_dq = _lerp_rows(qtgt[:, hq] - raw[:, hq], fi)
-        hinge_dv = _lerp_rows(dv[:, hd], fi)
+        hinge_dv = _lerp_rows(dv, fi)
     d = mujoco.MjData(m)
     geoms, sizes = foot_geometry(humanoid, m)
     feet_b = [m.body(f"{s}_foot").id for s in SIDES]
     T = qtgt.shape[0]
-    gp = np.empty((T, geoms.shape[0], 3))
-    gm = np.empty((T, geoms.shape[0], 9))
+    # Whole arrays copied per frame and the rows picked after: the per-frame Python work is most of the cost.
+    gp_all = np.empty((T, m.ngeom, 3))
+    gm_all = np.empty((T, m.ngeom, 9))
+    xp_all = np.empty((T, m.nbody, 3))
     com = np.empty((T, 3))
-    foot = np.empty((T, 2, 3))
-    for t in range(T):
-        d.qpos[:] = qtgt[t]
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        gp[t] = d.geom_xpos[geoms]
-        gm[t] = d.geom_xmat[geoms]
-        com[t] = d.subtree_com[0]
-        foot[t] = d.xpos[feet_b]
-    h = feet_from(gp, gm, sizes)[..., 2].min(axis=2)  # (T, 2) lowest corner per foot
+    qpos, gxpos, gxmat, xpos, scom = d.qpos, d.geom_xpos, d.geom_xmat, d.xpos, d.subtree_com
+    kinematics, com_pos = mujoco.mj_kinematics, mujoco.mj_comPos
+    for t, q in enumerate(qtgt):
+        qpos[:] = q
+        kinematics(m, d)
+        com_pos(m, d)
+        gp_all[t] = gxpos
+        gm_all[t] = gxmat
+        com[t] = scom[0]
+        xp_all[t] = xpos
+    gp, gm, foot = gp_all[:, geoms], gm_all[:, geoms], xp_all[:, feet_b]
+    # (T, 2) lowest corner per foot: feet_from's corners, their heights only (its einsum's z row)
+    local = _CORNERS[None, :, :] * sizes[:, None, :]  # (G, 8, 3)
+    z = gp[:, :, None, 2] + np.einsum("gkj,tgj->tgk", local, gm.reshape(T, -1, 3, 3)[:, :, 2, :])
+    h = z.reshape(T, 2, -1).min(axis=2)
     h = h - h.min(axis=1, keepdims=True).clip(max=0.0)  # a sunk clip frame: relative to its lowest
     st = np.clip(2.0 - h / STANCE_BAND_M, 0.0, 1.0)
     touch = st.copy()

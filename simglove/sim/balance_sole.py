@@ -44,17 +44,25 @@ def sole_level_offsets(humanoid: Humanoid, qpos: F, passes: int = 3) -> F:
     qa = np.array([[int(m.jnt_qposadr[j]) for j in js] for js in ank])  # (2, 2) ankle qpos addresses
     q = np.array(qpos, dtype=np.float64)
     q0 = q[:, qa.reshape(-1)].copy()
-    z = np.empty((T, 2))
+    qp, xpos, xmat, xaxis = d.qpos, d.xpos, d.xmat, d.xaxis
+    X = np.empty((T, m.nbody, 9))
+    Ax = np.empty((T, m.njnt, 3))
+    Xp = np.empty((T, m.nbody, 3))
+    z = np.zeros((T, 2))  # the foot bodies' heights (pass 0)
+    kinematics = mujoco.mj_kinematics
     for it in range(passes):  # Newton: the ankle rotations are linearised
-        R = np.empty((T, 2, 3, 3))
-        A = np.empty((T, 2, 2, 3))  # the two ankle axes (world) per foot
-        for t in range(T):
-            d.qpos[:] = q[t]
-            mujoco.mj_kinematics(m, d)
+        # Whole arrays copied per frame and the rows picked after (the per-frame Python work is the cost).
+        for t, qt in enumerate(q):
+            qp[:] = qt
+            kinematics(m, d)
             if it == 0:
-                z[t] = d.xpos[foot_b, 2]
-            R[t] = d.xmat[foot_b].reshape(2, 3, 3)
-            A[t] = d.xaxis[ank]
+                Xp[t] = xpos
+            X[t] = xmat
+            Ax[t] = xaxis
+        if it == 0:
+            z = Xp[:, foot_b, 2]
+        R = X[:, foot_b].reshape(T, 2, 3, 3)
+        A = Ax[:, ank]  # (T, 2, 2, 3) the two ankle axes (world) per foot
         # The turn about the long axis x that brings local y level: y·cos α + z·sin α has no rise.
         alpha = np.arctan2(-R[..., 2, 1], R[..., 2, 2])
         # Ankle rotations Δq with that turn about x and none about the foot's lateral axis y (pitch kept):

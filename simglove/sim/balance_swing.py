@@ -26,13 +26,15 @@ class SwingPlacement:
         """Height (m) of simulated foot ``k``'s lowest bottom corner (``wrench``: this tick's corners;
         ``simbicon``: from the foot body's height over its flat height)."""
         if self._pts is not None:
-            return float(self._pts[self.wd.side_idx[k], 2].min())
-        return float(d.xpos[self.foot_b[k], 2]) - self.foot_z0[k]
+            return self._low[k]
+        return float(d.xpos[self.foot_bl[k], 2]) - self.foot_z0[k]
 
-    def _swing_placement(self, d: mujoco.MjData, s: int, f0: F, f1: F, sw: tuple[float, float],
-                         st: tuple[float, float], cx: float, cy: float, dvx: float, dvy: float) -> None:
+    def _swing_placement(self, d: mujoco.MjData, s: int, f0: list[float], f1: list[float],
+                         sw: tuple[float, float], st: tuple[float, float], cx: float, cy: float, dvx: float,
+                         dvy: float) -> None:
         """Swing-hip placement feedback for a foot the reference swings, relative to the stance foot
-        (added to ``self.off``), and the swing clearance."""
+        (added to ``self.off``), and the swing clearance. Scalar Python on ``tolist()`` copies: NumPy's
+        per-element access costs more than the arithmetic here."""
         c, off = self.cfg, self.off
         (sw0, sw1), (st0, st1) = sw, st
         k_st = 0 if sw0 + 1e-3 * st0 >= sw1 + 1e-3 * st1 else 1
@@ -40,11 +42,11 @@ class SwingPlacement:
         stk = st1 if k else st0
         if stk >= 1.0:
             return
-        rc, rf = self.ref.com[s], self.ref.foot[s]
+        rc, rf = self.com_l[s], self.foot_l[s][k_st]
         fs = f1 if k_st else f0
-        ex = c.cd * (cx - float(fs[0]) - (rc[0] - rf[k_st, 0])) + c.cv * dvx
-        ey = c.cd * (cy - float(fs[1]) - (rc[1] - rf[k_st, 1])) + c.cv * dvy
-        ew = self._ew  # the swing thigh is held in the world (SIMBICON): add the pelvis's error
+        ex = c.cd * (cx - fs[0] - (rc[0] - rf[0])) + c.cv * dvx
+        ey = c.cd * (cy - fs[1] - (rc[1] - rf[1])) + c.cv * dvy
+        ew = self._ew.tolist()  # the swing thigh is held in the world (SIMBICON): add the pelvis's error
         rx, ry, rz = ey + c.swing_world * ew[0], -ex + c.swing_world * ew[1], c.swing_world * ew[2]
         nr = math.sqrt(rx * rx + ry * ry + rz * rz)
         if nr > self.max_hip:
@@ -68,9 +70,9 @@ class SwingPlacement:
             # Clearance only as far as the swing foot is low: full at the floor, none clear_m up.
             uc = uc * min(1.0, max(0.0, (c.clear_m - self._foot_low(d, k)) / c.clear_m))
         b = 6 * k
-        ax = d.xaxis[self.leg_j[k]]
+        ax = d.xaxis[self.leg_rows[k]].tolist()
         a0, a1 = ax[0], ax[1]
-        la = self.leg_act
+        la = self.leg_act_l
         off[la[b]] += u * (a0[0] * rx + a0[1] * ry + a0[2] * rz) + uc * self.swing_hip
         off[la[b + 1]] += u * (a1[0] * rx + a1[1] * ry + a1[2] * rz)
         # Clearance: a swing foot that skims the floor in the clip catches it in physics.
@@ -79,13 +81,13 @@ class SwingPlacement:
             # Heading through the stance hip rotation: a hip offset −θ turns the pelvis by +θ over the
             # standing thigh (the stance foot holds; the pelvis yaw error ew[2] is world).
             wst = sw1 if k_st else sw0
-            ar = d.xaxis[self.leg_j[k_st, 2]]
-            off[la[6 * k_st + 2]] -= c.yaw_stance * wst * float(ar[0] * ew[0] + ar[1] * ew[1] + ar[2] * ew[2])
+            ar = d.xaxis[self.leg_j[k_st, 2]].tolist()
+            off[la[6 * k_st + 2]] -= c.yaw_stance * wst * (ar[0] * ew[0] + ar[1] * ew[1] + ar[2] * ew[2])
         if self.swing_ankle > 0:
             # Toes up: rotate the foot about (forward × up), forward = heel-to-toe, horizontal.
-            xp = d.xpos
-            fb, tb = self.foot_b[k], self.toe_b[k]
-            fx, fy = float(xp[tb, 0] - xp[fb, 0]), float(xp[tb, 1] - xp[fb, 1])
+            fb = f1 if k else f0  # the swing foot body's position
+            tb = d.xpos[self.toe_bl[k]].tolist()
+            fx, fy = tb[0] - fb[0], tb[1] - fb[1]
             nf = math.hypot(fx, fy)
             if nf > 1e-6:
                 ux, uy = fy / nf, -fx / nf  # (f × z) for f = (fx, fy, 0)

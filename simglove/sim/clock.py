@@ -113,6 +113,8 @@ class ClockWarp:
         r.com[B] = (1 - a) * w.com[i] + a * w.com[i + 1]
         r.com_vel[B] = (1 - a) * w.com_vel[i] + a * w.com_vel[i + 1]
         r.foot[B] = (1 - a) * w.foot[i] + a * w.foot[i + 1]
+        self.com_l[B], self.com_vel_l[B] = r.com[B].tolist(), r.com_vel[B].tolist()  # the tick's list copies
+        self.foot_l[B] = r.foot[B].tolist()
         q = (1 - a) * w.quat[i] + a * w.quat[i + 1]
         r.quat[B] = q / np.linalg.norm(q)
         i0 = min(int(f0), self.wT - 2)

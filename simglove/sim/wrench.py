@@ -9,8 +9,9 @@ Every balance tick (:data:`~simglove.sim.balance.BALANCE_DT`):
 * **Contact points**: the bottom corners of the foot boxes (heel/sole and toe boxes) within
   ``contact_band`` of the floor, as the simulation has them (not the clip's timing).
 * **Distribution**: non-negative edge forces of a linearised friction pyramid (4 edges, ``mu``) at each
-  point, by NNLS (SciPy) on the 6 wrench rows (torque rows weighted ``torque_weight``), regularised so
-  the load spreads and biased away from hovering corners -- the ideas of the gravity feed-forward's
+  point, by active-set passes of a regularised least squares (``exact``: NNLS, SciPy) on the 6 wrench
+  rows (torque rows weighted ``torque_weight``), regularised so the load spreads and biased away from
+  hovering corners -- the ideas of the gravity feed-forward's
   :func:`simglove.sim.reference.inverse_dynamics`, with the simulated contacts.
 * **Joint torques**: ``τ_j = g_j − a_j·Σ_i (p_i − x_j) × f_i`` for each leg hinge ``j`` (hips, knee,
   ankle, toe) over the contact points ``i`` below it: the static torque that holds the leg's own weight
@@ -20,12 +21,12 @@ Every balance tick (:data:`~simglove.sim.balance.BALANCE_DT`):
   the offset is ``(τ − τ_ff) / kp``; the swing leg keeps SIMBICON foot placement
   (:class:`~simglove.sim.balance.BalanceController`).
 
-:class:`WrenchMode` is that tick, mixed into :class:`~simglove.sim.balance.BalanceController`.
+These functions are the reference; the playback's tick runs :class:`~simglove.sim.wrench_tick.WrenchTick`
+(the same problem in preallocated buffers, ~10× cheaper, equal to rounding) from
+:class:`~simglove.sim.balance_wrench.WrenchMode`, mixed into :class:`~simglove.sim.balance.BalanceController`.
 """
 
 from __future__ import annotations
-
-import math
 
 import mujoco
 import numpy as np
@@ -186,106 +187,3 @@ class WrenchDistributor:
         m1 = Ms[:, 1] - (x[:, 2] * Fs[:, 0] - x[:, 0] * Fs[:, 2])
         m2 = Ms[:, 2] - (x[:, 0] * Fs[:, 1] - x[:, 1] * Fs[:, 0])
         return -(a[:, 0] * m0 + a[:, 1] * m1 + a[:, 2] * m2)
-
-
-class WrenchMode:
-    """``BalanceConfig(mode="wrench")``'s part of :class:`~simglove.sim.balance.BalanceController` (a
-    mixin: it uses the controller's state and its shared ``_sim_stance``, ``_trunk_torque`` and
-    ``_swing_placement``)."""
-
-    def _init_wrench(self, humanoid, m: mujoco.MjModel, tau_ff: F | None) -> None:
-        from simglove.canonical import SIDES
-
-        self.mass = float(np.sum(m.body_mass))
-        self.wleg_j = np.array([[m.joint(f"{sd}_{k}").id for k in
-                                 ("hip_flex", "hip_add", "hip_rot", "knee", "ankle_flex", "ankle_inv", "toe")]
-                                for sd in SIDES])  # (2, 7)
-        self.wleg_a = np.vectorize(self.act_of_joint.get)(self.wleg_j).reshape(-1)
-        self.wd = WrenchDistributor(m, humanoid.foot_geoms, SIDES, self.wleg_j)
-        self.inv_kp_wleg = 1.0 / self.kp[self.wleg_a]
-        # The playback's feed-forward (B, nh) in actuator order, N·m, which the contact torques replace
-        # on the legs; None: there is none (feedforward="off").
-        self.tau_ff = None if tau_ff is None else np.asarray(tau_ff)[:, self.wleg_a]
-        self.vz = 0.0
-        self.prev_z: float | None = None
-        self.foot_z0_arr = np.asarray(self.foot_z0)
-        self.hover_m = 0.005
-        self.last_force = np.zeros((0, 3))
-        self.last_points = np.zeros((0, 3))
-        self.last_wrench = np.zeros(6)
-        self.last_wrench_des = np.zeros(6)
-
-    def _offsets_wrench(self, d: mujoco.MjData, s_ff: int, tick_s: float, s: int | None = None) -> F:
-        """The desired centroidal wrench distributed over the simulated contact points, as leg torques
-        replacing the feed-forward, plus the swing-hip placement of ``simbicon``. ``s_ff``: the
-        segment (feed-forward row); ``s``: the reference row (the warped clock's, else ``s_ff``)."""
-        if s is None:
-            s = s_ff
-        r, c, off = self.ref, self.cfg, self.off
-        com = d.subtree_com[0]
-        cx, cy, cz = float(com[0]), float(com[1]), float(com[2])
-        if self.prev_com is None:
-            self.vx, self.vy = float(r.com_vel[s, 0]), float(r.com_vel[s, 1])
-            self.vz = float(r.com_vel[s, 2])
-        elif tick_s > 0:
-            a = min(1.0, tick_s / 0.02)
-            self.vx += a * ((cx - self.prev_com[0]) / tick_s - self.vx)
-            self.vy += a * ((cy - self.prev_com[1]) / tick_s - self.vy)
-            self.vz += a * ((cz - float(self.prev_z)) / tick_s - self.vz)
-        self.prev_com = (cx, cy)
-        self.prev_z = cz
-        st0, st1 = self.stance[s]
-        f0, f1, sw0, sw1 = self._sim_stance(d, st0, st1)
-        off[:] = self.base[s]
-        tw = self._trunk_torque(d, s, c.w_yaw_scale)
-        rc, rf = r.com[s], r.foot[s]
-        dvx, dvy = self.vx - float(r.com_vel[s, 0]), self.vy - float(r.com_vel[s, 1])
-        tot = sw0 + sw1
-        if c.w_relative and tot > 0:
-            w0, w1 = sw0 / tot, sw1 / tot
-            dx = cx - (w0 * f0[0] + w1 * f1[0]) - (rc[0] - (w0 * rf[0, 0] + w1 * rf[1, 0]))
-            dy = cy - (w0 * f0[1] + w1 * f1[1]) - (rc[1] - (w0 * rf[0, 1] + w1 * rf[1, 1]))
-        else:
-            dx, dy = cx - float(rc[0]), cy - float(rc[1])
-        ax_, ay_ = -c.w_kp * dx - c.w_kd * dvx, -c.w_kp * dy - c.w_kd * dvy
-        na = math.hypot(ax_, ay_)
-        if na > c.w_amax:
-            ax_, ay_ = ax_ * c.w_amax / na, ay_ * c.w_amax / na
-        az_ = c.w_z_kp * (float(rc[2]) - cz) + c.w_z_kd * (float(r.com_vel[s, 2]) - self.vz)
-        az_ = min(max(az_, -0.8 * GRAVITY), 1.0 * GRAVITY)
-        fdes = self.mass * np.array([ax_, ay_, GRAVITY + az_])
-        pts = self.wd.corners(d)
-        self._pts = pts
-        h = pts[:, 2]
-        sel = np.flatnonzero(h < c.contact_band)
-        hs = h[sel]
-        if c.w_swing_reg > 0 and sel.shape[0]:
-            # A foot the clip swings (its foot body clear of the floor) is not asked to push: a dragging
-            # swing toe would otherwise carry the trunk torque (offsets 4-20 of the built-in walk).
-            u = np.clip((r.foot[s, :, 2] - self.foot_z0_arr - SWING_LIFT_M) / SWING_LIFT_M, 0.0, 1.0)
-            hs = hs + self.hover_m * math.sqrt(c.w_swing_reg) * u[self.wd.side[sel]]
-        pw = None
-        if c.w_pitch_weight is not None:
-            vx, vy = float(r.com_vel[s, 0]), float(r.com_vel[s, 1])
-            nv = math.hypot(vx, vy)
-            if nv > 0.2:
-                hx, hy = vx / nv, vy / nv
-                pw = (hx, hy, c.w_pitch_weight)
-        f, ach = distribute_wrench(pts[sel], com, fdes, tw * c.w_torque_scale, c.mu, reg=c.w_reg,
-                                   torque_weight=c.torque_weight, heights=hs,
-                                   force_xy_weight=c.w_fxy_weight, yaw_weight=c.w_yaw_weight, pitch=pw)
-        self.last_points, self.last_force, self.last_wrench = pts[sel], f, ach
-        self.last_wrench_des = np.concatenate([fdes, tw * c.w_torque_scale])
-        tau = self.wd.gravity_torques(d) + self.wd.leg_torques(d, pts, sel, f)
-        if self.tau_ff is not None:
-            tau -= self.tau_ff[s_ff]
-        off[self.wleg_a] += tau * self.inv_kp_wleg
-        if c.trunk_hips > 0 and tot > 0:
-            ax = d.xaxis[self.leg_flat]
-            th = -(ax[self.hip_rows] @ tw) * c.trunk_hips
-            wv = np.repeat([sw0 / tot, sw1 / tot], 3)
-            off[self.leg_act[self.hip_rows]] += wv * th * self.inv_kp_leg[self.hip_rows]
-        self._swing_placement(d, s, f0, f1, (sw0, sw1), (st0, st1), cx, cy, dvx, dvy)
-        np.clip(off, -self.max_off, self.max_off, out=off)
-        return off
-
