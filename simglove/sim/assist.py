@@ -146,6 +146,7 @@ class RootAssist:
     _clear_s: float = field(default=1e9, repr=False)
     _err: F = field(default_factory=lambda: np.zeros(3), repr=False)
     _bias_w: float = field(default=-1.0, repr=False)
+    _views: tuple | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         c = self.cfg
@@ -205,11 +206,13 @@ class RootAssist:
         if w != self._bias_w:
             model.actuator_biasprm[self.ids, 2] = -w * self._damp
             self._bias_w = w
+        if self._views is None or self._views[0] is not data:  # views of the data's arrays, taken once
+            self._views = (data, data.qpos, data.qpos[3:7], data.ctrl[self.first:self.first + 6])
+        _, q, q_rot, ctrl = self._views
         u = self._u
         if w <= 0.0:
             u[:] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         else:
-            q = data.qpos
             if self.use_pos:
                 kx, ky, kz = self._kp
                 fx = kx * (float(ref_q[0]) - float(q[0]))
@@ -225,7 +228,7 @@ class RootAssist:
                 u[2] = w * (fz + dz * float(ref_v[2]))
             if self.use_rot:
                 err = self._err
-                mujoco.mju_subQuat(err, ref_q[3:7], q[3:7])  # root-frame rotation to the reference
+                mujoco.mju_subQuat(err, ref_q[3:7], q_rot)  # root-frame rotation to the reference
                 kr = self.kr
                 tx, ty, tz = kr * float(err[0]), kr * float(err[1]), kr * float(err[2])
                 n = math.sqrt(tx * tx + ty * ty + tz * tz)
@@ -236,4 +239,4 @@ class RootAssist:
                 u[3] = w * (tx + kw * float(ref_v[3]))
                 u[4] = w * (ty + kw * float(ref_v[4]))
                 u[5] = w * (tz + kw * float(ref_v[5]))
-        data.ctrl[self.first:self.first + 6] = u
+        ctrl[0], ctrl[1], ctrl[2], ctrl[3], ctrl[4], ctrl[5] = u

@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 
 from simglove.body.builder import Humanoid
 from simglove.errors import SimulationError
+from simglove.motion.rotations import quat_rotate
 from simglove.sim.assist import ASSIST_ACTUATORS, GRAVITY, AssistConfig, RootAssist
 from simglove.sim.balance import BalanceController
 from simglove.sim.condition import SwingFeedback
@@ -146,7 +147,7 @@ def simulate(
             out_gm[j] = gxmat
             out_com[j] = scom[pelvis]
             ex_force[j] = af[:3]
-            mujoco.mju_rotVecQuat(ex_torque[j], af[3:], qpos[3:7])
+            ex_torque[j] = af[3:]  # pelvis frame; turned to the world frame after the loop
             ex_weight[j] = w
             ex_tilt[j] = tilt
             if use_assist and falls.held(k * dt, af[2] / mg, frame_s) and stop_on_fall:
@@ -176,6 +177,7 @@ def simulate(
     if not np.all(np.isfinite(out_q[:n])):
         raise SimulationError("physics produced NaN/inf in the recorded state")
     feet = feet_from(out_gp[:n, geoms], out_gm[:n, geoms], sizes)
+    ex_torque[:n] = quat_rotate(out_q[:n, 3:7], ex_torque[:n])  # the assist torque in the world frame
     extras = {
         "assist_force": ex_force[:n], "assist_torque": ex_torque[:n], "assist_weight": ex_weight[:n],
         "assist_active": (ex_weight[:n] > 0).astype(np.float64),
