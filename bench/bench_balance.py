@@ -123,7 +123,7 @@ def seed_motion(kind: str, seed: int, duration: float = DURATION_S):
     return bend_path(walk, k)
 
 
-def seeds(n: int, duration: float = DURATION_S, balance: bool = True) -> dict:
+def seeds(n: int, duration: float = DURATION_S, balance: bool | BalanceConfig = True) -> dict:
     """Fall rate over ``n`` seeds (walk / turn / zigzag in turn, :func:`seed_motion`), assist off."""
     falls, errors, times = 0, 0, []
     for i in range(n):
@@ -179,7 +179,7 @@ def main(argv: list[str]) -> None:
         print(f"mean fall (length if standing): {np.mean(held):.2f} s; "
               f"standing: {sum(r['fall_s'] is None for r in rows)} of {len(rows)}")
     elif "--seeds" in argv:
-        print(seeds(int(argv[argv.index("--seeds") + 1])))
+        print(seeds(int(argv[argv.index("--seeds") + 1]), balance=balance_config(argv)))
     elif "--push" in argv:
         print(push())
     else:

@@ -458,3 +458,42 @@ def test_landing_lead_reads_the_clips_stance_ahead_and_touch_bounds_stance(walk)
     want = np.interp(fi + 0.15 * ref.fps, fi, ctl.ref.stance[:, 1])  # the smoothed clip's
     assert np.allclose(lead[:, 1], want)
     assert BalanceController(h, m, br, BalanceConfig(land_lead_s=0.0)).stance_lead is not None
+
+
+def test_support_weight_counts_planted_feet_not_skimming_swing_toes(walk):
+    # support_fwd_v: the touch weight gated by the clip foot's forward speed relative to the pelvis
+    # (balance_ref.support_weights). The built-in walk's swing feet skim the 2-4 cm band, so its touch
+    # weight has both feet down ~60 % of the time; the support weight keeps the double support of the
+    # step changes only, and never reads a planted foot (stance) as off.
+    from simglove.sim.assist import AssistConfig
+    from simglove.sim.balance import BalanceController, support_weights
+    from simglove.sim.physical import physics_model
+
+    h, ref = walk
+    q = np.asarray(ref.qpos)
+    br = balance_reference(h, q, ref.fps, np.arange(q.shape[0], dtype=np.float64), smooth_s=0.05)
+    assert br.foot_fwd is not None and br.foot_fwd.shape == br.stance.shape
+    st, touch = support_weights(br, 0.0, 1.0)  # off: the reference's own weights
+    assert st is br.stance and touch is br.touch
+    st, sup = support_weights(br, 0.5, 0.0)
+    assert st is br.stance
+    assert np.all(sup >= br.stance - 1e-12) and np.all(sup <= np.maximum(br.touch, br.stance) + 1e-12)
+    both_touch = np.mean((br.touch >= 0.5).all(axis=1))
+    both_sup = np.mean((sup >= 0.5).all(axis=1))
+    assert both_touch > 0.4 and 0.0 < both_sup < 0.2
+    assert np.mean((sup < 0.5).all(axis=1)) < 0.02  # some foot supports nearly all the time
+    st2, _ = support_weights(br, 0.5, 1.0)  # double support in the stance weight
+    assert np.allclose(st2, sup) and np.mean((br.stance < 0.5).all(axis=1)) > 0.1
+    m = physics_model(h, AssistConfig(mode="off"), balance=True)
+    ctl = BalanceController(h, m, br, BalanceConfig(support_fwd_v=0.5, support_stance=1.0))
+    assert np.allclose(ctl.stance, st2) and np.allclose(ctl.touch, sup)
+
+
+def test_support_weight_paths_play(walk):
+    # The support weight in the touch hold, the stance weights and the wrench's swing regulariser: the
+    # layer plays (finite offsets) and the clip's stance weights stay the reference's without it.
+    h, ref = walk
+    for cfg in (BalanceConfig(support_fwd_v=0.5),
+                BalanceConfig(support_fwd_v=0.5, support_stance=1.0, w_swing_reg=10.0)):
+        rec = play_physical(h, ref, assist="off", balance=cfg, seconds=0.5)
+        assert np.all(np.isfinite(rec.extras["balance_offset"]))

@@ -59,6 +59,7 @@ from simglove.sim.balance_ref import (  # noqa: F401 (re-exported)
     BalanceReference,
     balance_reference,
     smooth_reference,
+    support_weights,
 )
 from simglove.sim.balance_sole import sole_level_offsets
 from simglove.sim.balance_swing import SwingPlacement
@@ -137,14 +138,15 @@ class BalanceController(WrenchMode, ClockWarp, SwingPlacement):
             qs = smooth_reference(ref.qtgt, ref.fps, ref.smooth_s) if ref.smooth_s > 0 else ref.qtgt
             self.base[:, act] += c.sole_level * _lerp_rows(sole_level_offsets(humanoid, qs), ref.fi)
         self._pts: F | None = None  # the wrench tick's foot corners, for _foot_low
-        self.stance = ref.stance.tolist()
+        st_w, touch_w = support_weights(ref, c.support_fwd_v, c.support_stance)
+        self.stance = st_w.tolist()
         # The clip's stance weights land_lead_s ahead (the swing clearance and toes-up fade by them).
         self.stance_lead = self.stance
-        self.touch = ref.touch.tolist() if ref.touch is not None else []
+        self.touch = touch_w.tolist() if touch_w is not None else []
         if c.land_lead_s > 0 and ref.fi is not None and ref.fps > 0:
             fi = np.asarray(ref.fi, dtype=np.float64)
             fl = fi + c.land_lead_s * ref.fps
-            self.stance_lead = np.stack([np.interp(fl, fi, ref.stance[:, k]) for k in range(2)], 1).tolist()
+            self.stance_lead = np.stack([np.interp(fl, fi, st_w[:, k]) for k in range(2)], 1).tolist()
         self.foot_z0 = tuple(float(z) for z in ref.foot_z0)
         self._el, self._tw, self._ew, self._wv = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(12)
         self._tl = np.zeros(3)

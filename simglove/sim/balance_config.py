@@ -58,7 +58,8 @@ class BalanceConfig:
             torque row (None: ``torque_weight``) in the distribution (3-10 / 0-3 measured no better).
         w_swing_reg: ``wrench``: extra regularisation (×(1 + w_swing_reg)) of the contact points of a
             foot the reference swings (its foot body more than
-            :data:`~simglove.sim.wrench.SWING_LIFT_M` above its flat height, fully at twice that): a
+            :data:`~simglove.sim.wrench.SWING_LIFT_M` above its flat height, fully at twice that; with
+            ``support_fwd_v``: by one minus the clip foot's support weight): a
             swing toe that drags on the floor is then not asked to carry the trunk torque. Off (0) by
             default: 100 keeps the built-in walk up from any start phase (mean over starts 0/5/10/15:
             6.4 -> 14 s) but the edited walk falls sooner and a +y 200 N push is no longer survived;
@@ -103,6 +104,13 @@ class BalanceConfig:
             double support in the stance weights; 1 lost the built-in walk's skimming swing feet).
         swing_touch_clear, swing_touch_toe: whether the touch hold acts on the clearance / on the
             toes-up turn.
+        support_fwd_v: the touch weight of ``swing_touch`` (and of ``w_swing_reg``) gated by the clip
+            foot's forward speed relative to the pelvis: full below ``support_fwd_v`` − 0.4, none from
+            it (m/s; 0: the height part alone), so heel strikes and push-offs hold the swing offsets
+            off and skimming swing feet do not (:func:`~simglove.sim.balance_ref.support_weights`).
+            0.5 (the default): CMU 08_10 looped 3.4-10.6 -> 4.0-14.1 s over the grid's starts.
+        support_stance: share of that support weight counted as stance (double support) by the swing
+            placement, the landing lead and the swing-foot choice; 0 (off): 0.5 / 1 lost the edited walk.
     """
 
     trunk_kp: float = 1000.0
@@ -150,6 +158,8 @@ class BalanceConfig:
     swing_touch: float = 0.3
     swing_touch_clear: bool = True
     swing_touch_toe: bool = True
+    support_fwd_v: float = 0.5
+    support_stance: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mode not in BALANCE_MODES:

@@ -55,6 +55,10 @@ class BalanceReference:
         smooth_s: the smoothing they were made with (s); qtgt, fps, fi: the inputs (to redo it).
         touch: ``(B, 2)`` the stance weight's height part alone (a clip foot near the floor, moving or
             not: heel strikes and push-offs, which the speed test counts as swinging).
+        foot_fwd: ``(B, 2)`` each clip foot's horizontal velocity relative to the pelvis along the COM
+            course's heading (m/s; the speed of the relative velocity where the course is slower than
+            0.2 m/s): negative on a planted foot, heel strike and push-off included; positive on a
+            swinging one, also where it skims the floor.
     """
 
     stance: F
@@ -70,6 +74,7 @@ class BalanceReference:
     fps: float = 0.0
     fi: F | None = None
     touch: F | None = None
+    foot_fwd: F | None = None
 
 
 def _slope(x: F) -> F:
@@ -168,11 +173,40 @@ def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F,
                               com[-1] + v1 * np.arange(1, n + 1)[:, None]])
         com = gaussian_filter1d(pad, sig, axis=0, mode="nearest")[n:n + T]
         cv = np.gradient(com, 1.0 / fps, axis=0)
+        rel = np.gradient(foot[..., :2] - qtgt[:, None, :2], 1.0 / fps, axis=0)  # (T, 2, 2)
+        sc = np.linalg.norm(cv[:, :2], axis=1)
+        hd = cv[:, :2] / np.maximum(sc, 1e-9)[:, None]
+        fwd = np.where(sc[:, None] > 0.2, np.einsum("tkx,tx->tk", rel, hd), np.linalg.norm(rel, axis=-1))
     else:
         cv = np.zeros_like(com)
+        fwd = np.zeros((T, 2))
     quat = _lerp_rows(qtgt[:, 3:7], fi)
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)
     return BalanceReference(_lerp_rows(st, fi), _lerp_rows(com, fi), _lerp_rows(cv, fi),
                             _lerp_rows(foot, fi), quat, np.percentile(foot[..., 2], 5, axis=0),
                             hinge_dq, hinge_dv, float(smooth_s) if hinge_dq is not None else 0.0, raw,
-                            float(fps), np.asarray(fi), _lerp_rows(touch, fi))
+                            float(fps), np.asarray(fi), _lerp_rows(touch, fi),
+                            _lerp_rows(fwd, fi))
+
+
+#: The support weight (:func:`support_weights`) fades from full to none over this much of the foot's
+#: forward speed relative to the pelvis (m/s), ending at ``BalanceConfig.support_fwd_v``.
+SUPPORT_RAMP_V = 0.4
+
+
+def support_weights(ref: BalanceReference, fwd_v: float, stance_share: float) -> tuple[F, F | None]:
+    """Stance and touch weights the layer uses (``BalanceConfig.support_fwd_v`` / ``support_stance``).
+
+    ``fwd_v > 0``: the touch weight is gated by the foot's forward speed relative to the pelvis
+    (:attr:`BalanceReference.foot_fwd`; full below ``fwd_v − SUPPORT_RAMP_V``, none from ``fwd_v``) and
+    never below the stance weight: a heel strike or a push-off (planted, moving backward under the
+    pelvis) touches, a swing foot skimming the floor (moving forward faster than the pelvis) does not.
+    ``stance_share``: the stance weight becomes ``max(stance, stance_share · support)`` (double
+    support). ``fwd_v`` 0: the reference's own weights."""
+    st, touch = ref.stance, ref.touch
+    if fwd_v <= 0 or touch is None or ref.foot_fwd is None:
+        return st, touch
+    sup = np.maximum(st, touch * np.clip((fwd_v - ref.foot_fwd) / SUPPORT_RAMP_V, 0.0, 1.0))
+    if stance_share > 0:
+        st = np.maximum(st, np.minimum(1.0, stance_share) * sup)
+    return st, sup

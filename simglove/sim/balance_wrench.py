@@ -165,7 +165,12 @@ class WrenchMode:
         if c.w_swing_reg > 0 and sel_l:
             # A foot the clip swings (its foot body clear of the floor) is not asked to push: a dragging
             # swing toe would otherwise carry the trunk torque (offsets 4-20 of the built-in walk).
-            u = np.clip((self.ref.foot[s, :, 2] - self.foot_z0_arr - SWING_LIFT_M) / SWING_LIFT_M, 0.0, 1.0)
+            if c.support_fwd_v > 0 and s < len(self.touch):  # the clip foot's support weight
+                t0, t1 = self.touch[s]
+                u = np.array([1.0 - t0, 1.0 - t1])
+            else:
+                u = np.clip((self.ref.foot[s, :, 2] - self.foot_z0_arr - SWING_LIFT_M) / SWING_LIFT_M,
+                            0.0, 1.0)
             hs = (np.array(hs) + self.hover_m * math.sqrt(c.w_swing_reg) * u[self.wd.side[sel_l]]).tolist()
         if tk is not None:
             off = tk.solve(d, sel_l, hs, com, fdes, tdes, pw)  # τ / kp

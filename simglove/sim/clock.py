@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simglove.body.builder import Humanoid
-from simglove.sim.balance_ref import STANCE_BAND_M, balance_reference, smooth_reference
+from simglove.sim.balance_ref import STANCE_BAND_M, balance_reference, smooth_reference, support_weights
 
 F = NDArray[np.float64]
 
@@ -35,6 +35,8 @@ class ClockWarp:
         T = r.qtgt.shape[0]
         self.wf = balance_reference(humanoid, r.qtgt, r.fps, np.arange(T, dtype=np.float64),
                                     smooth_s=r.smooth_s)
+        st_w, touch_w = support_weights(self.wf, self.cfg.support_fwd_v, self.cfg.support_stance)
+        self.wf = dataclasses.replace(self.wf, stance=st_w, touch=touch_w)
         qs = smooth_reference(r.qtgt, r.fps, r.smooth_s) if r.smooth_s > 0 else r.qtgt
         vs = reference_velocities(m, qs, r.fps)
         nh, act = self.nh, humanoid.actuator_of_hinge
