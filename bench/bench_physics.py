@@ -7,7 +7,8 @@ then calls ``mujoco.mj_step`` once per physics step in a plain Python loop, timi
 with as many impact sub-steps (:mod:`simglove.sim.impact`) in each frame as the playback took, over
 the same time. So
 both sides integrate the same contacts and constraints; the ratio is what playback adds (preparation,
-inverse dynamics, ticks, records). Run ``python bench/bench_physics.py``; ``run()`` returns the rows.
+inverse dynamics, ticks, records), best of :data:`REPEATS` alternating runs of each side. Run
+``python bench/bench_physics.py``; ``run()`` returns the rows.
 """
 
 from __future__ import annotations
@@ -65,25 +66,23 @@ def bare_loop_s(model: mujoco.MjModel, rec: Recording, nh: int) -> tuple[float, 
     return total, n_total
 
 
-def _best_of(f, n: int = 2):
-    best = None
-    for _ in range(n):
-        t0 = time.perf_counter()
-        out = f()
-        w = time.perf_counter() - t0
-        if best is None or w < best[0]:
-            best = (w, out)
-    return best
+#: Repeats of each side; the best of each is compared (the machines are shared and noisy: the best of
+#: several is the cost without interference). The two sides alternate so that drift hits both alike.
+REPEATS = 5
 
 
 def run() -> list[dict]:
     h, ref = retarget_motion(builtin_walk(duration=DURATION_S))
     rows: list[dict] = []
     for assist in ("auto", "off"):
-        wall, rec = _best_of(lambda a=assist: play_physical(h, ref, assist=a, stop_on_fall=False))
+        model = physics_model(h, AssistConfig(mode=assist))
+        wall = bare = float("inf")
+        for _ in range(REPEATS):
+            t0 = time.perf_counter()
+            rec = play_physical(h, ref, assist=assist, stop_on_fall=False)
+            wall = min(wall, time.perf_counter() - t0)
+            bare = min(bare, bare_loop_s(model, rec, len(h.hinge_qpos))[0])
         sim_s = (rec.n_frames - 1) / rec.fps
-        bare = min(bare_loop_s(physics_model(h, AssistConfig(mode=assist)), rec, len(h.hinge_qpos))[0]
-                   for _ in range(2))
         rows += [
             {"name": f"physical playback, assist {assist}: real-time factor", "value": sim_s / wall,
              "unit": "x", "target": ">= 30"},
