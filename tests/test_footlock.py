@@ -101,6 +101,41 @@ def test_a_scuffing_swing_foot_is_lifted_clear(walk) -> None:
     assert np.degrees(np.abs(np.diff(fixed[:, knees], axis=0))).max() < 12.0
 
 
+def test_a_lower_foot_moving_forward_is_not_folded_for_clearance(walk) -> None:
+    """A foot that moves forward relative to the pelvis while it is the lower one by more than the
+    clearance is carrying the body (a long stride's front foot, a knee-hop's landing): the clearance
+    fix must not flex its knee toward the other foot's height (it folded the stance leg of the edited
+    big strides by up to 120 deg, into a kneel). Here the whole right leg is swung forward while the
+    left is raised behind: the right foot moves forward, yet it is the support."""
+    from simglove.body.footlock import CLEARANCE_M, MAX_SCUFF_M
+    from simglove.canonical import JOINT_NAMES
+
+    h, tr = walk
+    T = 60
+    q = np.repeat(tr.qpos[:1], T, axis=0)
+    names = ("right_hip_flex", "left_hip_flex", "left_knee", "right_knee")
+    col = {n: h.hinge_qpos[JOINT_NAMES.index(n)] for n in names}
+    q[:, col["right_hip_flex"]] = np.linspace(-0.2, 0.4, T)  # the right foot sweeps forward...
+    q[:, col["left_hip_flex"]] = -0.1
+    q[:, col["left_knee"]] = 1.6  # ... while the left one is folded up behind, ~38 cm above it
+    q[:, col["right_knee"]] = 0.05
+    out = foot_lock(h, q, tr.fps)
+    assert np.array_equal(out[:, col["right_knee"]], q[:, col["right_knee"]])
+    assert np.array_equal(out[:, col["left_knee"]], q[:, col["left_knee"]])
+    assert CLEARANCE_M < MAX_SCUFF_M  # (the stiff-kneed walk above shows the fix still acts on scuffs)
+
+
+def test_edited_big_strides_never_kneel() -> None:
+    """End to end: the glove-edited big strides keep the pelvis at a standing height (it dipped to
+    0.40 m, a knee on the floor, when the clearance fix folded the stance leg)."""
+    from simglove.pipeline import CAPTURE_SECONDS, capture_stage, edit, glove_take, prepare_base
+
+    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
+    cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
+    ed = edit(base, cap.mapping, glove_take("virtual:big-strides", duration_s=11.0), seconds=10.5)
+    assert ed.trajectory.qpos[:, 2].min() > 0.6
+
+
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.floats(0.0, 2.0), min_size=1, max_size=80), st.integers(1, 5))
 def test_smooth_envelope_never_dips_below_and_never_overshoots(vals: list[float], radius: int) -> None:

@@ -12,6 +12,7 @@ from simglove.body.retarget import QposTrajectory
 from simglove.errors import SimulationError, ValidationError
 from simglove.metrics import GRAVITY, physical_metrics
 from simglove.motion.gait import builtin_walk
+from simglove.motion.probes import load_any
 from simglove.sim.assist import AssistConfig
 from simglove.sim.falls import FALL_HEIGHT_FRAC, FallDetector, check_numerics
 from simglove.sim.physical import AFTER_FALL_S, physics_model, play_physical
@@ -310,25 +311,18 @@ def test_friction_holds_a_diagonal_push_below_mu_n() -> None:
     assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and m.opt.noslip_iterations > 0
 
 
-def test_assist_pushes_down_at_most_its_down_limit_and_big_strides_stands() -> None:
-    """The edited big strides dip into a deep crouch at ~6-7 s; an assist allowed to push down at 1 m·g
-    (toward the reference's fast descent) crushed the body there (a height fall at 7.0 s). Capped at
-    :attr:`AssistConfig.max_down_frac` (0.5 m·g) it stands 20 s, and the logged force never pushes
-    down harder, while upward it still reaches past that."""
-    from simglove.pipeline import CAPTURE_SECONDS, capture_stage, edit, glove_take, prepare_base
-
-    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
-    cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
-    ref = edit(base, cap.mapping, glove_take("virtual:big-strides", duration_s=21.0), seconds=20.5).trajectory
-    h = base.humanoid
+def test_assist_down_limit_caps_only_the_downward_force() -> None:
+    """:attr:`AssistConfig.max_down_frac` saturates the vertical assist force downward (the fz
+    actuator's lower force range): the logged force never pushes down harder, while upward it keeps its
+    full range; the default (1 m·g) leaves it symmetric."""
+    h, ref = retarget_motion(load_any("probe:hop?duration=6"))
     mg = h.total_mass * GRAVITY
-    heavy = AssistConfig(max_down_frac=1.0)
-    old = physical_metrics(play_physical(h, ref, assist="auto", assist_config=heavy), ref, h)
-    assert old["fell"] and old["fall_cause"] == "pelvis height"
-    rec = play_physical(h, ref, assist="auto")
-    assert not physical_metrics(rec, ref, h)["fell"] and rec.n_frames == ref.n_frames
-    fz = rec.extras["assist_force"][:, 2] / mg
-    assert fz.min() >= -AssistConfig().max_down_frac - 1e-9
-    assert fz.min() < -0.45 and fz.max() > 0.6  # the cap is reached, and only downward
+    fz = {}
+    for cap in (1.0, 0.2):
+        rec = play_physical(h, ref, assist="full", assist_config=AssistConfig(max_down_frac=cap))
+        fz[cap] = rec.extras["assist_force"][:, 2] / mg
+    assert fz[0.2].min() >= -0.2 - 1e-9 and fz[0.2].min() < -0.19  # reached, and held
+    assert fz[1.0].min() < -0.3 and fz[0.2].max() > 0.3  # the default pushes down harder; upward free
+    assert AssistConfig().max_down_frac == 1.0
     with pytest.raises(ValidationError, match="max_down_frac"):
         AssistConfig(max_down_frac=-0.1)

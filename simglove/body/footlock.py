@@ -39,6 +39,11 @@ AIRBORNE_LIFT_M = 0.01
 SWING_SPEED_M_S = 0.3
 #: Height (m) the swinging foot's lowest point keeps above the supporting foot's.
 CLEARANCE_M = 0.015
+#: A "swinging" foot (moving forward relative to the pelvis) more than this (m) below the other is not
+#: scuffing but carrying the body while the other is lifted (a long stride's or a hop's landing): the
+#: clearance fix leaves it alone. A stiff-kneed swing foot sits up to ~9 cm below the stance foot; the
+#: edited big strides had "swing" feet 12-62 cm below, and folding them by up to 120° knelt the body.
+MAX_SCUFF_M = 0.12
 #: Radius (s) of the clearance envelope's running means (:func:`smooth_envelope`): the knee reaches a
 #: needed flexion over about four times this (~0.2 s).
 CLEARANCE_SMOOTH_S = 0.05
@@ -130,10 +135,12 @@ def foot_lock(humanoid: Humanoid, qpos: F, fps: float, lift: F | None = None, *,
         need = np.zeros((T, 2))  # knee flexion (rad) each frame needs for its swinging foot to clear
         for t in np.flatnonzero(swing.sum(axis=1) == 1):
             k = int(np.argmax(swing[t]))
+            r = rel[t]
+            if r[k, :, 2].min() < r[1 - k, :, 2].min() - MAX_SCUFF_M:
+                continue  # far below the other: it carries the body (the other is lifted), not a scuff
             s = SIDES[k]
             want = clearance * ramp[t, k]
             q = out[t].copy()
-            r = rel[t]
             gain = 0.25  # m of foot rise per knee radian, re-measured after each step (secant)
             for _ in range(6):  # flex the knee (and hip) until the swing foot clears
                 z0 = r[k, :, 2].min()

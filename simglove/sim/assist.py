@@ -70,7 +70,7 @@ class AssistConfig:
     rot_stiffness_per_kg: float = 20.0
     rot_damping_per_kg: float = 3.0
     max_force_frac: float = 1.0
-    max_down_frac: float = 0.5
+    max_down_frac: float = 1.0
     max_torque_per_kg: float = 10.0
     engage_tilt_deg: float = 8.0
     engage_height_frac: float = 0.92
