@@ -69,12 +69,12 @@ def _inputs(sm: StreamingMapper, t: ArrayLike, flex: ArrayLike, wrist_pos: Array
         if a.shape != shape:
             raise MappingError(f"step_block: {name} must have shape {shape} (N = {n} from t), got {a.shape}")
     tl, xs = ta.tolist(), [fa[:, c].tolist() for c in sm._col]
-    s = sum(tl) + sum(map(sum, xs))
+    s = sum(tl) + sum(map(sum, xs)) + float(wa.sum())
     if s - s:  # nan: something is not finite (or only the sum overflowed)
-        bad = ~np.isfinite(ta) | ~np.isfinite(fa[:, sm._col]).all(axis=1)
+        bad = ~np.isfinite(ta) | ~np.isfinite(fa[:, sm._col]).all(axis=1) | ~np.isfinite(wa).all(axis=1)
         if bad.any():
             f = int(np.argmax(bad))
-            raise MappingError(sm._bad_frame(float(ta[f]), fa[f], sm._frames + f))
+            raise MappingError(sm._bad_frame(float(ta[f]), fa[f], sm._frames + f, wa[f]))
     return ta, wa, tra, tl, xs
 
 

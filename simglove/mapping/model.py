@@ -61,11 +61,16 @@ class BaseCycle:
                                f"{self.hinges.shape}")
         if self.root_height.shape != (n,) or self.root_tilt.shape != (n, 4):
             raise MappingError("base cycle: root_height/root_tilt disagree with hinges in length")
-        if not 0.0 < self.tip_phase < 1.0 or self.period <= 0 or not np.isfinite(self.speed):
-            raise MappingError(f"base cycle: bad tip_phase {self.tip_phase} / period {self.period}")
+        if not (0.0 < self.tip_phase < 1.0 and 0.0 < self.period < np.inf and np.isfinite(self.speed)):
+            raise MappingError(f"base cycle: bad tip_phase {self.tip_phase} / period {self.period} / "
+                               f"speed {self.speed}")
         for name in ("hinges", "root_height", "root_tilt"):
             if not np.all(np.isfinite(getattr(self, name))):
                 raise MappingError(f"base cycle: {name} holds NaN/inf")
+        norms = np.linalg.norm(self.root_tilt, axis=1)
+        if np.abs(norms - 1.0).max() > 1e-6:
+            raise MappingError(f"base cycle: root_tilt rows must be unit wxyz quaternions (norms "
+                               f"{norms.min():.6g}..{norms.max():.6g})")
 
     @property
     def n(self) -> int:
@@ -154,6 +159,10 @@ class Mapping:
         for f in self.topology.fingers:
             if f not in self.finger_domains:
                 raise MappingError(f"mapping: no flex domain for finger {f!r}")
+            lo, hi = self.finger_domains[f]
+            if not (0.0 <= lo < hi <= 1.0):  # NaN fails too
+                raise MappingError(f"mapping: finger {f!r}'s flex domain must satisfy 0 <= x0 < x1 <= 1, "
+                                   f"got ({lo}, {hi})")
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -179,7 +188,8 @@ class Mapping:
     def from_dict(cls, d: dict[str, Any]) -> Mapping:
         if d.get("kind") != MAPPING_KIND:
             raise MappingError(f"not a simglove mapping (kind {d.get('kind')!r})")
-        if d.get("version") not in READABLE_VERSIONS:
+        version = d.get("version")
+        if isinstance(version, bool) or not isinstance(version, int) or version not in READABLE_VERSIONS:
             raise MappingError(f"mapping version {d.get('version')!r} not supported (this simglove reads "
                                f"versions {', '.join(map(str, READABLE_VERSIONS))})")
         try:
@@ -222,6 +232,8 @@ def load_mapping(path: str | os.PathLike[str]) -> Mapping:
         d = json.loads(p.read_text())
     except FileNotFoundError:
         raise MappingError(f"{p}: no such mapping file") from None
+    except OSError as exc:  # a folder, no permission, an I/O error
+        raise MappingError(f"{p}: cannot read the mapping file ({exc.strerror or exc})") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise MappingError(f"{p}: not JSON ({exc})") from None
     if not isinstance(d, dict):

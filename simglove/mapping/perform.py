@@ -227,25 +227,29 @@ class StreamingMapper:
             self._desk += min(1.0, dt / DESK_TAU_S) * (wz - self._desk)
         return r.lift_scale * max(0.0, wz - self._desk - self._deadband)
 
-    def _bad_frame(self, t: float, flex: ArrayLike, frame: int) -> str:
+    def _bad_frame(self, t: float, flex: ArrayLike, frame: int, wrist_pos: ArrayLike = (0.0, 0.0, 0.0)
+                   ) -> str:
         fa = np.asarray(flex)
         vals = ", ".join(f"{f} {float(fa[c])!r}" for f, c in zip(self.fingers, self._col, strict=True))
-        return (f"mapper: frame {frame} (t = {t!r} s) is not finite (flex {vals}): times and the mapped "
-                "fingers' flex must be finite numbers")
+        wrist = ", ".join(repr(float(w)) for w in np.asarray(wrist_pos, dtype=np.float64))
+        return (f"mapper: frame {frame} (t = {t!r} s) is not finite (flex {vals}; wrist {wrist}): times, "
+                "the mapped fingers' flex and the wrist position must be finite numbers")
 
     def step(self, t: float, flex: F, wrist_pos: F, tracked: bool = True) -> F:
         """One frame: time ``t`` (s), ``flex (5,)`` [0, 1], wrist position (3,) m.
 
         Returns the pose of the moment :attr:`delay_s` earlier (the array is reused: copy it to keep).
-        A non-finite time or mapped flex raises :class:`MappingError` naming the frame, changing nothing.
+        A non-finite time, mapped flex or wrist position raises :class:`MappingError` naming the frame,
+        changing nothing.
         """
         xs = self._get(flex)
         try:
-            s = t + math.fsum(xs)
+            s = t + math.fsum(xs) + math.fsum(wrist_pos)
         except (ValueError, OverflowError):  # inf and -inf among them; a sum of finite values overflowed
             s = math.nan
-        if s - s and not (math.isfinite(t) and all(math.isfinite(x) for x in xs)):  # s - s: 0 or nan
-            raise MappingError(self._bad_frame(t, flex, self._frames))
+        if s - s and not (math.isfinite(t) and all(math.isfinite(x) for x in xs)
+                          and all(math.isfinite(float(w)) for w in wrist_pos)):  # s - s: 0 or nan
+            raise MappingError(self._bad_frame(t, flex, self._frames, wrist_pos))
         self._frames += 1
         for trk, x in zip(self._trk, xs, strict=True):
             trk.push(float(x), t)

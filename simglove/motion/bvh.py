@@ -9,7 +9,7 @@ raises a :class:`~simglove.errors.BVHError` subclass naming the line (:mod:`.bvh
 A lossless round trip::
 
     res = read_bvh(path)
-    write_bvh(res.motion, out, names="source", unit=res.unit_name, floor_at_zero=False,
+    write_bvh(res.motion, out, names="source", unit=res.unit_m, floor_at_zero=False,
               channels="source")
 """
 

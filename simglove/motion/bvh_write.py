@@ -54,7 +54,8 @@ def format_bvh(
             source), else ``"continuous"``.
 
     Joints are written depth first (children in index order); frame time is the shortest decimal
-    that reads back as exactly ``motion.fps``.
+    that reads back as exactly ``motion.fps`` where one exists (always for an fps read from a BVH;
+    :func:`frame_time_text`), else within an ulp.
     """
     if names not in ("cmu", "source"):
         raise ValidationError(unknown_choice("names", names, ("cmu", "source")))
@@ -144,6 +145,7 @@ def frame_time_text(fps: float) -> str:
     Always exists for an ``fps`` read from a file (``fps = 1 / frame_time``); for others (59.94)
     a float within two ulps of ``1 / fps`` may be needed, else ``repr(1 / fps)`` (off by an ulp).
     """
+    fps = float(fps)
     ft = 1.0 / fps
     for digits in range(1, 18):
         s = f"{ft:.{digits}g}"
@@ -152,8 +154,8 @@ def frame_time_text(fps: float) -> str:
     for k in (1, 2):
         for c in (ft + k * math.ulp(ft), ft - k * math.ulp(ft)):
             if 1.0 / c == fps:
-                return repr(c)
-    return repr(ft)
+                return repr(float(c))
+    return repr(float(ft))
 
 
 def _decimals(unit_m: float) -> int:

@@ -214,8 +214,16 @@ def probe_motion(name: str, *, duration: float = 5.0, fps: float = 60.0, height:
 
     if name not in PROBES:
         raise ValidationError(unknown_choice("probe motion", name, PROBES))
+    for key, v, lo, hi in (("duration", duration, 0.0, 3600.0), ("fps", fps, 1.0, 1000.0),
+                           ("height", height, 0.5, 2.5)):
+        if not (lo < v <= hi):  # NaN fails too
+            raise ValidationError(f"probe {name}: {key} must be in ({lo:g}, {hi:g}], got {v}")
+    if not (np.isfinite(radius) and radius != 0.0):
+        raise ValidationError(f"probe {name}: radius must be a non-zero finite length (m), got {radius}")
+    if speed is not None and not (0.0 < speed < 15.0):
+        raise ValidationError(f"probe {name}: speed must be in (0, 15) m/s, got {speed}")
     if name in ("walk", "turn", "zigzag"):
-        walk = builtin_walk(duration=duration, fps=fps, height=height, speed=speed or 1.3)
+        walk = builtin_walk(duration=duration, fps=fps, height=height, speed=1.3 if speed is None else speed)
         if name == "walk":
             return walk
         T = walk.n_frames
@@ -231,7 +239,8 @@ def probe_motion(name: str, *, duration: float = 5.0, fps: float = 60.0, height:
     if name == "hop":
         g = _Gait(stance_s=0.25, flight_s=0.2, speed=0.0, alternate=False, leg_at_touch=0.97)
     else:
-        g = _Gait(stance_s=0.22, flight_s=0.2, speed=speed or 2.2, alternate=True, leg_at_touch=0.98)
+        g = _Gait(stance_s=0.22, flight_s=0.2, speed=2.2 if speed is None else speed, alternate=True,
+                  leg_at_touch=0.98)
     return _bouncing_motion(g, duration, fps, height, name=f"probe:{name}")
 
 
