@@ -129,3 +129,55 @@ def test_hand_video_of_no_seconds_is_an_error(tmp_path) -> None:
     perf = synthesize_take("walk", duration_s=1.0, record_states=True)
     with pytest.raises(RenderError, match="positive"):
         render_performance(perf, tmp_path / "h.mp4", duration_s=0.0)
+
+
+def test_a_non_finite_wrist_is_a_mapping_error_in_both_paths(mapping_file) -> None:
+    from simglove.errors import MappingError
+    from simglove.mapping.model import load_mapping
+    from simglove.mapping.perform import StreamingMapper
+
+    tk = synthesize_take("walk", duration_s=2.0).take
+    wrist = tk.wrist_pos.copy()
+    wrist[10, 1] = np.nan
+    sm = StreamingMapper(load_mapping(mapping_file), rate_hz=tk.rate_hz)
+    for k in range(10):
+        sm.step(float(tk.t[k]), tk.flex[k], wrist[k])
+    with pytest.raises(MappingError, match=r"frame 10 .*wrist"):
+        sm.step(float(tk.t[10]), tk.flex[10], wrist[10])
+    sb = StreamingMapper(load_mapping(mapping_file), rate_hz=tk.rate_hz)
+    with pytest.raises(MappingError, match=r"frame 10 .*wrist"):
+        sb.step_block(tk.t, tk.flex, wrist, tk.tracked)
+
+
+def test_load_mapping_rejects_corrupt_values_and_unreadable_paths(mapping_file, tmp_path) -> None:
+    import json
+    from pathlib import Path
+
+    from simglove.errors import MappingError
+    from simglove.mapping.model import load_mapping
+
+    good = json.loads(Path(mapping_file).read_text())
+    for label, edit_ in (("domain", lambda d: d["finger_domains"].update(index=[0.6, 0.2])),
+                         ("root_tilt", lambda d: d["base_cycle"].update(
+                             root_tilt=[[0.0, 0.0, 0.0, 0.0]] * len(d["base_cycle"]["root_tilt"]))),
+                         ("version", lambda d: d.update(version=True))):
+        d = json.loads(json.dumps(good))
+        edit_(d)
+        p = tmp_path / f"{label}.json"
+        p.write_text(json.dumps(d))
+        with pytest.raises(MappingError):
+            load_mapping(p)
+    with pytest.raises(MappingError, match="cannot read"):
+        load_mapping(tmp_path)  # a folder
+
+
+def test_probe_specs_are_validated() -> None:
+    from simglove.errors import ValidationError
+    from simglove.motion.bvh_write import frame_time_text
+    from simglove.motion.probes import probe_motion
+
+    for kw in ({"radius": 0.0}, {"duration": -1.0}, {"fps": 1e9}, {"speed": 0.0}):
+        with pytest.raises(ValidationError):
+            probe_motion("turn", **kw)
+    assert frame_time_text(np.float64(59.94)) == frame_time_text(59.94)
+    assert float(frame_time_text(np.float64(120.0))) == pytest.approx(1 / 120)
