@@ -251,3 +251,18 @@ def test_extrema_validation() -> None:
         find_extrema(np.arange(5.0), np.arange(5.0), prominence=1.5)
     e = Extrema(np.array([0.0, 1.0]), np.array([1.0, 0.0]), np.array([1, -1]))
     assert len(e) == 2 and e.indices.tolist() == [-1, -1]
+
+
+def test_period_is_not_taken_from_a_long_lag_chance_peak() -> None:
+    """At long lags few samples overlap and the unbiased autocorrelation is noisy: on this 30 Hz mimic
+    take a chance peak at 15.6 s outscored the 1.09 s cycle and the capture failed to sync. Peaks are
+    weighed by their overlap."""
+    from simglove.hand import synthesize_take
+    from simglove.mapping.signal import estimate_period
+    from simglove.motion.gait import builtin_walk
+    from simglove.pipeline import CAPTURE_SECONDS, capture_stage, mimic_reference, prepare_base
+
+    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
+    tk = synthesize_take("mimic-walk", reference=mimic_reference(base), seed=3, rate_hz=30.0).take
+    assert estimate_period(tk.t, tk.flex[:, 1]) == pytest.approx(1.09, abs=0.02)
+    capture_stage(base, tk)  # syncs

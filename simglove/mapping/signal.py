@@ -81,8 +81,9 @@ def estimate_period(t: ArrayLike, x: ArrayLike, *, min_period: float = 0.2,
     """Fundamental period (s) of ``x(t)``.
 
     Autocorrelation (unbiased, normalised) of the linearly detrended signal resampled at its median
-    step: the first peak past the first zero crossing that reaches 90 % of the highest one (or the
-    peak at a half or a third of its lag if that one is nearly as high: the fundamental), refined
+    step: the first peak past the first zero crossing that reaches 90 % of the highest one, weighed by
+    its overlap (or the peak at a half or a third of its lag if that one is nearly as high: the
+    fundamental), refined
     by a parabola, then by the best least-squares fit of a 3-harmonic series within half a spectral
     bin. Lags are searched in [``min_period``, min(duration / 1.5, ``max_period``)].
 
@@ -117,7 +118,11 @@ def estimate_period(t: ArrayLike, x: ArrayLike, *, min_period: float = 0.2,
     if not best >= min_correlation:
         raise MappingError(f"no periodicity: best autocorrelation peak {best:.2f} < "
                            f"{min_correlation} (noise only, or < 1.5 cycles in {dur:.2f} s)")
-    k = int(peaks[np.argmax(r[peaks] >= 0.9 * best)])
+    # The choice weighs each peak by its overlap (the biased estimate, r (n - lag) / n): at long lags
+    # few samples overlap and the unbiased estimate is noisy, so a chance peak at 12 s of a 20 s take
+    # could outscore the 1.1 s cycle (0.95 against 0.83) and no sub-multiple check reaches back.
+    wpk = r[peaks] * (n - peaks) / n
+    k = int(peaks[np.argmax(wpk >= 0.9 * float(np.max(wpk)))])
     # A sub-harmonic check: when the first zero crossing comes late (a strong second harmonic, or a
     # slow drift), the first accepted peak can be two or three cycles; a near-equal peak at k/2 or k/3
     # is the fundamental.
