@@ -501,3 +501,16 @@ def test_bench_clips_parse() -> None:
 def test_load_bvh_is_the_motion(mocap_dir: Path) -> None:
     m = sb.load_bvh(mocap_dir / "07_01.bvh", length_unit="cmu")
     assert m.n_frames == 317 and m.skeleton.names[0] == "Hips"
+
+
+def test_bom_and_a_stray_word_after_the_frames() -> None:
+    """``parse_bvh_text`` strips a UTF-8 BOM as ``read_bvh`` does; a non-numeric line after the frames
+    is a value-count error on that line, not a "truncated file"."""
+    from simglove.motion.bvh import parse_bvh_text
+    from simglove.motion.bvh_errors import BVHTruncatedError, BVHValueCountError
+
+    text = CHAIN
+    assert parse_bvh_text("\ufeff" + text).motion.n_frames == parse_bvh_text(text).motion.n_frames
+    with pytest.raises(BVHValueCountError) as err:
+        parse_bvh_text(text.rstrip() + "\nhello\n")
+    assert not isinstance(err.value, BVHTruncatedError)

@@ -139,6 +139,14 @@ def _frames(lines: list[str], start: int, n_channels: int, n_frames: int, frames
     return a
 
 
+def _numeric(row: list[str]) -> bool:
+    try:
+        [float(x) for x in row]
+    except ValueError:
+        return False
+    return True
+
+
 def _slow_frames(data: list[str], start: int, n_channels: int,
                  path: str | None) -> NDArray[np.float64]:
     """Line-by-line reading: raise the specific error for the first bad frame line."""
@@ -150,7 +158,7 @@ def _slow_frames(data: list[str], start: int, n_channels: int,
     for r_i, (i, row) in enumerate(rows):
         line = start + i + 1
         if len(row) != n_channels:
-            if r_i == len(rows) - 1 and len(row) < n_channels:
+            if r_i == len(rows) - 1 and len(row) < n_channels and _numeric(row):
                 raise BVHTruncatedError(f"last frame has {len(row)} of {n_channels} values "
                                         "(file truncated)", path=path, line=line)
             raise BVHValueCountError(f"expected {n_channels} channel values, found {len(row)}",
@@ -180,7 +188,7 @@ def parse_bvh_text(text: str, *, length_unit: float | str | None = None, name: s
         ValidationError: ``length_unit`` is not a known name or a positive number.
     """
     unit = resolve_unit(length_unit) if length_unit is not None else None
-    lines = text.splitlines()  # CRLF, LF and CR alike
+    lines = text.removeprefix("\ufeff").splitlines()  # a UTF-8 BOM; CRLF, LF and CR alike
     motion_idx = next((i for i, ln in enumerate(lines) if ln.lstrip()[:6].upper() == "MOTION"
                        and ln.split()[0].upper() == "MOTION"), len(lines))
     hp = HierarchyParser(lines, motion_idx, path)
