@@ -189,7 +189,8 @@ def bend_peak_phase(hm: HandModel, sc: Scenario) -> float:
     From the planned joint targets of a steady, noise-free straight walk with ``sc.gait``.
     """
     g = replace(sc.gait, phase_jitter=0.0, amplitude_jitter=0.0, tremor_deg=0.0)
-    quiet = replace(sc, mode="perform", gait=g, noise=NoiseParams(twitch_rate_hz=0.0))
+    quiet = replace(sc, mode="perform", gait=g, noise=NoiseParams(twitch_rate_hz=0.0),
+                    duration_s=max(1.0, sc.duration_s))  # a short mimic is not a short performance
     period = 1.0 / g.cadence_hz
     t_drive = np.arange(-3.0 * period, 7.0 * period, 0.005)
     phase = np.column_stack([g.cadence_hz * t_drive, g.cadence_hz * t_drive + 0.5])

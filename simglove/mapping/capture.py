@@ -56,7 +56,9 @@ class BaseSignals:
 
     def __post_init__(self) -> None:
         T = self.t.shape[0]
-        if T < 8 or self.hinges.shape != (T, len(JOINT_NAMES)) or self.root_pos.shape != (T, 3) \
+        if T < 8:
+            raise MappingError(f"base signals: the base motion needs at least 8 frames, got {T}")
+        if self.hinges.shape != (T, len(JOINT_NAMES)) or self.root_pos.shape != (T, 3) \
                 or self.root_quat.shape != (T, 4):
             raise MappingError(f"base signals: inconsistent shapes for {T} frames")
 
