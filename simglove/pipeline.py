@@ -166,10 +166,11 @@ def edit(
     fps = take.rate_hz
     if perf.t.shape[0] < 2 or perf.t[-1] < 1.0 / fps:
         from simglove.errors import MappingError
-        from simglove.mapping.perform import DELAY_FRAMES
+        from simglove.mapping.online import tracker_frames
 
-        raise MappingError(f"the performance is too short to edit: the mapper answers {DELAY_FRAMES} frames "
-                           f"late ({DELAY_FRAMES / fps:.3f} s), so a take needs more than {DELAY_FRAMES + 1} "
+        delay = tracker_frames(fps)[1]
+        raise MappingError(f"the performance is too short to edit: the mapper answers {delay} frames "
+                           f"late ({delay / fps:.3f} s), so a take needs more than {delay + 1} "
                            f"frames (got {take.n_frames}{'' if seconds is None else f', seconds={seconds}'})")
     # Resample onto a uniform clock: glove frames carry measured times, BVH needs a fixed frame time.
     t_u = np.arange(int(np.floor(perf.t[-1] * fps + 1e-9)) + 1) / fps

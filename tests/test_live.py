@@ -97,7 +97,8 @@ def test_live_physics_sub_steps_foot_strikes() -> None:
 
 def test_live_measures_the_glove_rate_and_ctrl_c_keeps_the_statistics(mapped, tmp_path) -> None:
     """A 30 Hz take replayed by a source that claims 60 Hz: the mapper is built at the measured 30 Hz
-    (its 8-frame delay is then 267 ms); Ctrl-C mid-way still returns the statistics and the take."""
+    (its delay is then 4 frames, the same 133 ms); Ctrl-C mid-way still returns the statistics and
+    the take."""
     from dataclasses import replace
 
     from simglove.glove.file import FileSource
@@ -119,7 +120,8 @@ def test_live_measures_the_glove_rate_and_ctrl_c_keeps_the_statistics(mapped, tm
     lines: list[str] = []
     out = tmp_path / "live.npz"
     stats = run_live(mapping, base.humanoid, src, record=str(out), say=lines.append)
-    assert stats.summary()["mapper_delay_ms"] == pytest.approx(266.7, abs=1.0)
+    assert stats.summary()["glove_rate_hz"] == pytest.approx(30.0, rel=1e-6)
+    assert stats.summary()["mapper_delay_ms"] == pytest.approx(133.3, abs=1.0)
     assert stats.frames == 89 and any("stopped" in ln for ln in lines)
     assert load_take(out).n_frames == 90
 

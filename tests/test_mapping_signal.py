@@ -266,3 +266,22 @@ def test_period_is_not_taken_from_a_long_lag_chance_peak() -> None:
     tk = synthesize_take("mimic-walk", reference=mimic_reference(base), seed=3, rate_hz=30.0).take
     assert estimate_period(tk.t, tk.flex[:, 1]) == pytest.approx(1.09, abs=0.02)
     capture_stage(base, tk)  # syncs
+
+
+def test_tracker_keeps_its_times_at_other_glove_rates() -> None:
+    """The streaming mapper's smoothing window and delay are times (frames at 60 Hz): at 120 Hz the
+    identity (a mimic take performed back) stays as good as at 60 Hz (the knees were ~11.5 deg with
+    the 60 Hz frame counts, against ~8 at 60 Hz)."""
+    from simglove.hand import synthesize_take
+    from simglove.mapping.online import tracker_frames
+    from simglove.mapping.perform import perform_take
+    from simglove.motion.gait import builtin_walk
+    from simglove.pipeline import CAPTURE_SECONDS, capture_stage, identity_rms, mimic_reference, prepare_base
+
+    assert tracker_frames(60.0) == (7, 8) and tracker_frames(120.0) == (15, 16)
+    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
+    tk = synthesize_take("mimic-walk", reference=mimic_reference(base), seed=7, rate_hz=120.0).take
+    cap = capture_stage(base, tk)
+    rms = identity_rms(base, cap, perform_take(cap.mapping, tk), tk)
+    assert max(rms["left_knee"], rms["right_knee"]) < 9.5
+    assert perform_take(cap.mapping, tk).t[0] == pytest.approx(-16 / 120.0)

@@ -24,7 +24,7 @@ from simglove.glove.take import GloveTake
 from simglove.mapping.curves import MappingCurve, fit_mapping_curve
 from simglove.mapping.extrema import find_extrema
 from simglove.mapping.model import BaseCycle, Mapping, RootScale
-from simglove.mapping.online import SMOOTH_FRAMES
+from simglove.mapping.online import SMOOTH_FRAMES, tracker_frames
 from simglove.mapping.perform import DESK_TAU_S, LIFT_DEADBAND_M
 from simglove.mapping.residual import RESIDUAL_BINS, phase_residuals  # noqa: F401 (RESIDUAL_BINS re-exported)
 from simglove.mapping.signal import SmoothingSettings, SmoothResult, smooth_signal
@@ -184,9 +184,10 @@ def root_scale(base: BaseSignals, take: GloveTake, base_speed: float) -> RootSca
 
 def typical_range(t: F, x: F, sync: SyncResult) -> tuple[float, float]:
     """The finger's typical (pit, tip) flex: medians over the matched extrema of the signal as the
-    streaming mapper sees it (centred moving average of ``SMOOTH_FRAMES``), so the reproduction stage
-    compares like with like when it decides whether Eq. (1) applies."""
-    k = SMOOTH_FRAMES
+    streaming mapper sees it (its centred moving average, :func:`~simglove.mapping.online.tracker_frames`
+    at the take's rate), so the reproduction stage compares like with like when it decides whether
+    Eq. (1) applies."""
+    k = tracker_frames(1.0 / float(np.median(np.diff(t))))[0] if t.size > 1 else SMOOTH_FRAMES
     xs = np.convolve(np.pad(x, (k // 2, k // 2), mode="edge"), np.ones(k) / k, mode="valid")
     r = max(1, k // 2)
     vals = []

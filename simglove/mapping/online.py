@@ -41,10 +41,19 @@ def _duration(ft: list[float], half_period: float) -> float:
     return half_period if dd <= 0.0 else dd
 
 
-#: The streaming mapper's tracker settings: frames between a glove frame and the pose it yields, and the
-#: centred moving average's window (:class:`DelayedPhase`; ``docs/mapping.md``).
+#: The streaming mapper's tracker settings at 60 Hz: frames between a glove frame and the pose it
+#: yields, and the centred moving average's window (:class:`DelayedPhase`; ``docs/mapping.md``). Other
+#: rates keep the same times (:func:`tracker_frames`): 133 ms of delay, a 117 ms window.
 DELAY_FRAMES = 8
 SMOOTH_FRAMES = 7
+
+
+def tracker_frames(rate_hz: float) -> tuple[int, int]:
+    """``(window, delay)`` in frames at ``rate_hz``: the times of :data:`SMOOTH_FRAMES` and
+    :data:`DELAY_FRAMES` at 60 Hz (exactly those at 60 Hz), the window odd and at least 3, the delay at
+    least half the window and one frame (a centred average needs its half window of future)."""
+    w = max(3, round(SMOOTH_FRAMES / 60.0 * float(rate_hz)) | 1)
+    return w, max(w // 2 + 1, round(DELAY_FRAMES / 60.0 * float(rate_hz)))
 
 #: How many recent flips :class:`DelayedPhase` keeps to date the delayed moment.
 _N_FLIPS = 6

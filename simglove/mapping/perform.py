@@ -3,7 +3,8 @@
 Per frame, O(1) work and no look-ahead:
 
 1. each finger's :class:`~simglove.mapping.online.DelayedPhase` smooths its bend (centred 7-frame
-   average) and says whether it was rising or falling ``DELAY_FRAMES`` frames ago, dating tips and pits
+   average) and says whether it was rising or falling ``DELAY_FRAMES`` frames ago (at 60 Hz; the same
+   times at other rates, :func:`~simglove.mapping.online.tracker_frames`), dating tips and pits
    exactly; the pose is the pose of that moment. This fixed delay (133 ms at 60 Hz) is the only latency
    the mapper adds, and it is what lets it switch curves at the right frame;
 2. each driven joint takes the curve of that direction, rescaled by Eq. (1) when the finger's last cycles
@@ -40,7 +41,12 @@ from simglove.glove.source import FINGERS
 from simglove.glove.take import GloveTake
 from simglove.mapping.curves import MappingCurve, RescaledCurve, rescale_curve
 from simglove.mapping.model import Mapping
-from simglove.mapping.online import DELAY_FRAMES, SMOOTH_FRAMES, DelayedPhase
+from simglove.mapping.online import (  # noqa: F401 (DELAY_FRAMES, SMOOTH_FRAMES: re-exported)
+    DELAY_FRAMES,
+    SMOOTH_FRAMES,
+    DelayedPhase,
+    tracker_frames,
+)
 from simglove.mapping.residual import residual_at, residual_table
 
 if TYPE_CHECKING:
@@ -115,8 +121,9 @@ class StreamingMapper:
         self.fingers = list(mapping.topology.fingers)
         self._col = [FINGERS.index(f) for f in self.fingers]
         self._get = itemgetter(*self._col) if len(self._col) > 1 else lambda f: (f[self._col[0]],)
-        self._trk = [DelayedPhase(window=SMOOTH_FRAMES, delay=DELAY_FRAMES, fs=rate_hz) for _ in self.fingers]
-        self.delay_s = DELAY_FRAMES / rate_hz
+        window, delay = tracker_frames(rate_hz)
+        self._trk = [DelayedPhase(window=window, delay=delay, fs=rate_hz) for _ in self.fingers]
+        self.delay_s = delay / rate_hz
         self._pairs: list[_Pair] = []
         for (f, j), c in mapping.curves.items():
             self._pairs.append(_Pair(self.fingers.index(f), JOINT_NAMES.index(j), c, joint(j).range, dict(c),

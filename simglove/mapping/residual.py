@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simglove.mapping.curves import MappingCurve
-from simglove.mapping.online import DELAY_FRAMES, ELAPSED_MAX, SMOOTH_FRAMES, DelayedPhase
+from simglove.mapping.online import ELAPSED_MAX, DelayedPhase, tracker_frames
 from simglove.mapping.sync import SyncResult
 
 F = NDArray[np.float64]
@@ -41,12 +41,13 @@ def phase_residuals(t: F, x: F, sync: SyncResult, joints: dict[str, tuple[dict[s
     half-cycle can. The mean is taken with the online tracker's dating and progress, the very values
     the mapper will see, so its errors in both are part of what is learnt.
     """
-    dp = DelayedPhase(window=SMOOTH_FRAMES, delay=DELAY_FRAMES, fs=rate_hz)
+    window, delay = tracker_frames(rate_hz)
+    dp = DelayedPhase(window=window, delay=delay, fs=rate_hz)
     pb = dp.push_block(x, t)
     tt, xs = np.array(pb.t), np.array(pb.x)
     up = np.array(pb.rising, dtype=bool)
     b = np.minimum((np.array(pb.elapsed) * (bins / ELAPSED_MAX)).astype(np.intp), bins - 1)
-    ok = (np.arange(t.size) >= DELAY_FRAMES) & (tt > sync.t_finger[0]) & (tt < sync.t_finger[-1])
+    ok = (np.arange(t.size) >= delay) & (tt > sync.t_finger[0]) & (tt < sync.t_finger[-1])
     out: dict[str, dict[str, F]] = {}
     for name, (curves, target) in joints.items():
         ys = np.interp(tt, t, target)

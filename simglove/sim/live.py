@@ -43,6 +43,7 @@ class LiveStats:
     wall_s: float = 0.0
     latency_s: list[float] = field(default_factory=list)
     mapper_delay_s: float = 0.0
+    glove_rate_hz: float = 0.0  # measured from the first frames' timestamps; the mapper's rate
 
     def summary(self) -> dict[str, float]:
         lat = np.array(self.latency_s[-2000:] or [0.0]) * 1000.0
@@ -52,6 +53,7 @@ class LiveStats:
             "latency_ms_p50": float(np.percentile(lat, 50)),
             "latency_ms_p99": float(np.percentile(lat, 99)),
             "mapper_delay_ms": self.mapper_delay_s * 1000.0,
+            "glove_rate_hz": self.glove_rate_hz,
             "deadline_misses": self.misses,
             "falls": self.falls,
             "assist_share": self.assist_frames / max(self.frames, 1),
@@ -195,7 +197,8 @@ def run_live(
                     if len(pending) < RATE_FRAMES:
                         continue
                     t_first = np.array([f.t for f in pending])
-                    mapper = StreamingMapper(mapping, rate_hz=measured_rate(t_first, nominal))
+                    stats.glove_rate_hz = measured_rate(t_first, nominal)
+                    mapper = StreamingMapper(mapping, rate_hz=stats.glove_rate_hz)
                     stats.mapper_delay_s = mapper.delay_s
                     todo, pending = pending, []
                 else:
@@ -212,8 +215,8 @@ def run_live(
                     say(stats.line())
                     last_report = now
             if mapper is None and pending:  # the source ended within the first frames
-                mapper = StreamingMapper(mapping, rate_hz=measured_rate(np.array([f.t for f in pending]),
-                                                                         nominal))
+                stats.glove_rate_hz = measured_rate(np.array([f.t for f in pending]), nominal)
+                mapper = StreamingMapper(mapping, rate_hz=stats.glove_rate_hz)
                 stats.mapper_delay_s = mapper.delay_s
                 for f in pending:
                     started, last_t = _frame(f, mapper, sim, stats, humanoid, started, last_t)
