@@ -22,15 +22,21 @@ def _is_live(spec: str) -> bool:
     return not (spec.startswith(("virtual:", "file:")) or spec.endswith(".npz"))
 
 
-def _take(spec: str, base, seconds: float | None, seed: int | None, keep: str | Path):
-    """A take from a file or the virtual hand, or recorded live from ``p5`` / ``udp:PORT``.
-
-    A live take is journalled to ``keep`` as it arrives (:func:`simglove.glove.recorder.record`): it is
-    on disk before anything is done with it, also when the glove unplugs or Ctrl-C stops it early."""
+def _take(args: argparse.Namespace, base, seconds: float | None):
+    """``--glove``'s take: from a file or the virtual hand (saved to ``--take-out`` if given), or
+    recorded live from ``p5`` / ``udp:PORT``, journalled to ``--take-out`` (default ``OUT.take.npz``)
+    as it arrives (:func:`simglove.glove.recorder.record`): on disk before anything is done with it,
+    also when the glove unplugs or Ctrl-C stops it early."""
     from simglove.pipeline import glove_take
 
+    spec = args.glove
     if not _is_live(spec):
-        return glove_take(spec, base=base, seed=seed, duration_s=seconds)
+        take = glove_take(spec, base=base, seed=args.seed, duration_s=seconds)
+        if args.take_out:
+            from simglove.glove.take import save_take
+
+            save_take(take, args.take_out)
+        return take
     import sys
 
     from simglove.cli_glove import open_glove
@@ -38,6 +44,7 @@ def _take(spec: str, base, seconds: float | None, seed: int | None, keep: str | 
 
     if seconds is None:
         raise MappingError(f"--glove {spec}: a live glove needs --seconds (how long to perform)")
+    keep = Path(args.take_out) if args.take_out else Path(args.out).with_suffix(".take.npz")
     src = open_glove(spec)  # a P5 gets the user's calibration and reconnects
     print(f"performing on {spec} for {seconds:g} s (recording to {keep}) ...")
     res = record(src, keep, seconds=seconds)
@@ -52,11 +59,6 @@ def _take(spec: str, base, seconds: float | None, seed: int | None, keep: str | 
         raise MappingError(f"--glove {spec}: only {take.n_frames} frames arrived in {seconds:g} s "
                            f"(saved to {res.path})")
     return take
-
-
-def _keep_path(args: argparse.Namespace) -> Path:
-    """Where a live take is kept: ``--take-out``, else beside ``--out`` as ``OUT.take.npz``."""
-    return Path(args.take_out) if args.take_out else Path(args.out).with_suffix(".take.npz")
 
 
 def _mapping_and_base(args: argparse.Namespace):
@@ -78,12 +80,7 @@ def cmd_capture(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     base = _base(args.motion, args.loop)
     live = _is_live(args.glove)
-    take = _take(args.glove, base, args.seconds if args.seconds is not None or not live else args.loop,
-                 args.seed, _keep_path(args))
-    if args.take_out and not live:
-        from simglove.glove.take import save_take
-
-        save_take(take, args.take_out)
+    take = _take(args, base, args.seconds if args.seconds is not None or not live else args.loop)
     topo = Topology.from_file(args.topology) if args.topology else None
     cap = capture_stage(base, take, topology=topo, provenance={"base_motion_spec": args.motion,
                                                                "glove_spec": args.glove})
@@ -105,11 +102,7 @@ def cmd_perform(args: argparse.Namespace) -> int:
     from simglove.pipeline import edit
 
     mapping, base = _mapping_and_base(args)
-    take = _take(args.glove, base, args.seconds, args.seed, _keep_path(args))
-    if args.take_out and not _is_live(args.glove):  # a live take is already there
-        from simglove.glove.take import save_take
-
-        save_take(take, args.take_out)
+    take = _take(args, base, args.seconds)
     smooth = None if args.smooth_hz == 0 else args.smooth_hz
     ed = edit(base, mapping, take, seconds=args.seconds, block=None,  # per-frame latency, as live
               smooth_hz=smooth)

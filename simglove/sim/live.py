@@ -21,6 +21,7 @@ from simglove.body.builder import Humanoid
 from simglove.glove.source import GloveFrame, GloveSource
 from simglove.mapping.model import Mapping
 from simglove.mapping.perform import StreamingMapper
+from simglove.pipeline import poses_to_qpos
 from simglove.sim.assist import ASSIST_ACTUATORS, AssistConfig, RootAssist
 from simglove.sim.falls import FallDetector, check_numerics, tilt_from_xmat
 from simglove.sim.impact import ImpactSteps
@@ -155,10 +156,8 @@ def run_live(
     (the statistics are returned in every case).
 
     The mapper is built once :data:`RATE_FRAMES` frames have arrived, at their measured rate (its
-    fixed delay is a number of frames: a 30 Hz glove mapped as 60 Hz would lag and blur); those frames
-    are then mapped like the rest."""
-    from simglove.glove.take import measured_rate
-
+    smoothing and delay are counted in frames of that rate: a 30 Hz glove mapped as 60 Hz would lag
+    and blur twice as long); those frames are then mapped like the rest."""
     nominal = getattr(source, "rate_hz", 60.0) or 60.0
     mapper: StreamingMapper | None = None
     sim = LiveSim(humanoid, assist=assist)
@@ -196,10 +195,7 @@ def run_live(
                     pending.append(fr)
                     if len(pending) < RATE_FRAMES:
                         continue
-                    t_first = np.array([f.t for f in pending])
-                    stats.glove_rate_hz = measured_rate(t_first, nominal)
-                    mapper = StreamingMapper(mapping, rate_hz=stats.glove_rate_hz)
-                    stats.mapper_delay_s = mapper.delay_s
+                    mapper = _start_mapper(mapping, pending, nominal, stats)
                     todo, pending = pending, []
                 else:
                     todo = [fr]
@@ -215,9 +211,7 @@ def run_live(
                     say(stats.line())
                     last_report = now
             if mapper is None and pending:  # the source ended within the first frames
-                stats.glove_rate_hz = measured_rate(np.array([f.t for f in pending]), nominal)
-                mapper = StreamingMapper(mapping, rate_hz=stats.glove_rate_hz)
-                stats.mapper_delay_s = mapper.delay_s
+                mapper = _start_mapper(mapping, pending, nominal, stats)
                 for f in pending:
                     started, last_t = _frame(f, mapper, sim, stats, humanoid, started, last_t)
         except KeyboardInterrupt:
@@ -237,11 +231,20 @@ def run_live(
     return stats
 
 
+def _start_mapper(mapping: Mapping, first: list[GloveFrame], nominal: float, stats: LiveStats
+                  ) -> StreamingMapper:
+    """The streaming mapper at the rate ``first``'s timestamps measure (``nominal`` below 2 frames)."""
+    from simglove.glove.take import measured_rate
+
+    stats.glove_rate_hz = measured_rate(np.array([f.t for f in first]), nominal)
+    mapper = StreamingMapper(mapping, rate_hz=stats.glove_rate_hz)
+    stats.mapper_delay_s = mapper.delay_s
+    return mapper
+
+
 def _frame(fr: GloveFrame, mapper: StreamingMapper, sim: LiveSim, stats: LiveStats, humanoid: Humanoid,
            started: bool, last_t: float | None) -> tuple[bool, float | None]:
     """Map one glove frame and advance the physics by its interval; returns ``(started, last_t)``."""
-    from simglove.pipeline import poses_to_qpos
-
     t_in = time.perf_counter()
     pose = mapper.step(fr.t, fr.flex, fr.wrist_pos, fr.tracked)
     q = poses_to_qpos(humanoid, pose[None])[0]
