@@ -14,7 +14,7 @@ import tempfile
 import zipfile
 import zlib
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -156,8 +156,6 @@ class GloveTake:
         n = int(np.searchsorted(self.t, self.t[0] + seconds, side="right"))
         if n >= self.n_frames:
             return self
-        from dataclasses import replace
-
         return replace(self, **{k: getattr(self, k)[:n] for k, _, _ in ARRAY_KEYS})
 
     @classmethod

@@ -49,9 +49,10 @@ class AssistConfig:
             m·g·h of a standing body, h ≈ 1 m).
         rot_damping_per_kg: orientation damping per kg, N·m·s/rad/kg.
         max_force_frac: saturation of the force, as a fraction of body weight m·g.
-        max_down_frac: saturation of the force's downward part (world −z), fraction of m·g: the
-            assist may steer the body toward a descending reference but never load it with much more
-            than its own weight (at 1 m·g down it crushed a deep crouch, ``docs/physics.md``).
+        max_down_frac: saturation of the force's downward part (world −z), fraction of m·g (default
+            1: as upward, no cap); below 1 the assist steers the body toward a descending reference
+            without loading it with much more than its weight (``docs/physics.md``, *The assist's
+            downward limit*: it trades the run's landing slip against the hop's skate).
         max_torque_per_kg: saturation of the torque, N·m/kg.
         engage_tilt_deg: ``auto`` engages when the predicted trunk tilt exceeds the reference's by this.
         engage_height_frac: ``auto`` engages when the predicted pelvis height falls under this fraction
