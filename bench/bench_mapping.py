@@ -13,14 +13,17 @@ BLOCK = 60
 
 
 def run() -> list[dict]:
+    from dataclasses import replace
+
     from simglove.mapping.capture import capture
+    from simglove.mapping.model import Mapping
     from simglove.mapping.perform import PERFORM_BLOCK, StreamingMapper
     from simglove.motion.gait import builtin_walk
     from simglove.pipeline import glove_take, prepare_base
 
     base = prepare_base(builtin_walk(duration=30.0))
     take = glove_take("virtual:mimic-walk", base=base)
-    fit_s = best_of(lambda: capture(base.signals, take))
+    fit_s = best_of(lambda: capture(base.signals, take), repeat=5)
     mapping = capture(base.signals, take).mapping
     t, flex, wp, tr = take.t, take.flex, take.wrist_pos, take.tracked
     n = take.n_frames
@@ -35,14 +38,15 @@ def run() -> list[dict]:
         lat[k] = clock() - t0
     step_us = (clock() - t_all) / n / 1000.0
 
-    def blocks(size: int) -> float:
+    def blocks(size: int, m: Mapping = mapping) -> float:
         def go() -> None:
-            bm = StreamingMapper(mapping)
+            bm = StreamingMapper(m)
             for a in range(0, n, size):
                 bm.step_block(t[a:a + size], flex[a:a + size], wp[a:a + size], tr[a:a + size])
         return best_of(go) / n * 1e6
 
     block_us, take_us = blocks(BLOCK), blocks(PERFORM_BLOCK)
+    plain_us = blocks(PERFORM_BLOCK, replace(mapping, data_residual=None))  # curves, phase residuals only
     return [
         {"name": "capture fit, 30 s take", "value": fit_s * 1000.0, "unit": "ms", "target": "<= 100"},
         {"name": "streaming mapper, per-frame step", "value": step_us, "unit": "us/frame", "target": ""},
@@ -52,6 +56,10 @@ def run() -> list[dict]:
          "unit": "us", "target": ""},
         {"name": f"streaming mapper, perform_take (blocks of {PERFORM_BLOCK})", "value": take_us,
          "unit": "us/frame", "target": "<= 10"},
+        {"name": f"streaming mapper, blocks of {PERFORM_BLOCK}, without the data residual", "value": plain_us,
+         "unit": "us/frame", "target": ""},
+        {"name": "streaming mapper, with / without the data residual", "value": take_us / plain_us,
+         "unit": "x", "target": ""},
         {"name": f"streaming mapper, blocks of {BLOCK}", "value": block_us, "unit": "us/frame",
          "target": ""},
         {"name": f"streaming mapper, step / blocks of {BLOCK}", "value": step_us / block_us, "unit": "x",

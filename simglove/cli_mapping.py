@@ -82,12 +82,16 @@ def cmd_capture(args: argparse.Namespace) -> int:
     live = _is_live(args.glove)
     take = _take(args, base, args.seconds if args.seconds is not None or not live else args.loop)
     topo = Topology.from_file(args.topology) if args.topology else None
-    cap = capture_stage(base, take, topology=topo, provenance={"base_motion_spec": args.motion,
-                                                               "glove_spec": args.glove})
+    cap = capture_stage(base, take, topology=topo, data_residual=args.data_residual,
+                        provenance={"base_motion_spec": args.motion, "glove_spec": args.glove})
     save_mapping(cap.mapping, args.out)
     for f, r in cap.mapping.sync.items():
         print(f"{f}: {r['matched']} extrema matched, {r['half_cycles']} half-cycles, "
               f"lag {r['mean_lag_s']:.3f} s, sync score {r['score']:.2f}")
+    dr = cap.mapping.data_residual
+    if dr is not None:
+        rows = ", ".join(f"{f} {r.features.shape[0]}" for f, r in dr.fingers.items())
+        print(f"data residual: rows {rows} (the capture's frames, looked up by the finger's course)")
     print(f"mapping -> {args.out} ({time.perf_counter() - t0:.1f} s)")
     if args.plots:
         from simglove.mapping.plots import capture_figures
@@ -141,6 +145,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    "virtual hand: its scenario's length; a take file: its first S seconds)")
     c.add_argument("--take-out", metavar="take.npz",
                    help="also save the mimic take (a live glove's is always kept: default OUT.take.npz)")
+    c.add_argument("--no-data-residual", dest="data_residual", action="store_false",
+                   help="leave out the data residual (the capture's per-frame corrections, looked up by "
+                   "the finger's recent course): the paper's curves with their phase residuals only")
     c.set_defaults(func=cmd_capture)
     p = sub.add_parser("perform", help="reproduction stage: a new hand performance → edited motion (BVH)",
                        description="Map a glove performance through a mapping onto the base motion.")

@@ -52,3 +52,15 @@ def test_perform_help_names_the_low_pass(capsys) -> None:
     with pytest.raises(SystemExit):
         main(["perform", "--help"])
     assert "--smooth-hz" in capsys.readouterr().out
+
+
+def test_capture_keeps_or_leaves_out_the_data_residual(mapping_file, tmp_path, capsys) -> None:
+    from pathlib import Path
+
+    rows = json.loads(Path(mapping_file).read_text())["data_residual"]["fingers"]
+    assert set(rows) == {"index", "middle"} and all(len(r["rows"]) > 500 for r in rows.values())
+    out = tmp_path / "plain.json"
+    assert main(["capture", "--motion", "builtin:walk", "--glove", "virtual:mimic-walk", "--out", str(out),
+                 "--no-data-residual"]) == 0
+    assert "data residual" not in capsys.readouterr().out
+    assert "data_residual" not in json.loads(out.read_text())

@@ -72,7 +72,8 @@ def _mixed(sm: StreamingMapper, arrays, edges: list[int], blocks: list[bool]):
 def _dp_state(d: DelayedPhase):
     tr = d.tracker
     return copy.deepcopy((d._raw, d._traw, d._sum, d._xs, d._ts, d._k, d._flips, d.extrema, d._typical,
-                          d.x, d.t, d.direction, d.progress, d.elapsed, d.ready, tr._n, tr._t, tr._ext,
+                          d.x, d.x_new, d.t, d.direction, d.progress, d.elapsed, d.ready, tr._n, tr._t,
+                          tr._ext,
                           tr._start, tr._dur, tr.phase, tr.primed, tr.flipped, tr.n_flips, tr.period,
                           tr.last_tip, tr.last_pit, tr.previous_range))
 
@@ -85,7 +86,11 @@ def _state(sm: StreamingMapper):
             sm.phase, sm.lift, sm._frames, sm.pose.tolist())
     live = [(d, type(c).__name__, c.domain) for pr in sm._pairs for d, c in sorted(pr.live.items())]
     switch = [(pr.dir, pr.y, pr.delta, pr.t_sw, pr.inv) for pr in sm._pairs]
-    return copy.deepcopy((trk, root, live, switch))
+    assert sm._dres is not None  # the capture's data residual is exercised too
+    d = sm._dres
+    dres = (d.hist, d.count, None if d.anchor is None else [a.tolist() for a in d.anchor],
+            None if d.last is None else d.last.tolist())
+    return copy.deepcopy((trk, root, live, switch, dres))
 
 
 def _assert_same(a, b) -> None:
@@ -169,7 +174,7 @@ def test_delayed_phase_blocks(window: int, delay: int) -> None:
     states = []
     for k in range(t.size):
         a.push(float(x[k]), float(t[k]))
-        ref.append((a.x, a.t, a.direction == "rising", a.progress, a.elapsed, a.typical_range()))
+        ref.append((a.x, a.t, a.direction == "rising", a.progress, a.elapsed, a.typical_range(), a.x_new))
         states.append(_dp_state(a) if a.tracker.flipped or k % 37 == 0 else None)
     # Blocks that end on every frame that flipped, and on a few others.
     ends = sorted({k + 1 for k, s in enumerate(states) if s is not None} | {1, 4, 500})
@@ -177,7 +182,7 @@ def test_delayed_phase_blocks(window: int, delay: int) -> None:
     for lo, hi in zip([0, *ends[:-1]], ends, strict=True):
         pb = b.push_block(x[lo:hi], t[lo:hi])
         ranges = [rg for a0, b0, _, rg in pb.runs for _ in range(a0, b0)]
-        got += list(zip(pb.x, pb.t, pb.rising, pb.progress, pb.elapsed, ranges, strict=True))
+        got += list(zip(pb.x, pb.t, pb.rising, pb.progress, pb.elapsed, ranges, pb.x_new, strict=True))
         if states[hi - 1] is not None:
             assert _dp_state(b) == states[hi - 1], hi
     assert got == ref

@@ -60,25 +60,54 @@ def test_identity_reproduces_the_base(walk) -> None:
     base, take, cap = walk
     ed = edit(base, cap.mapping, take)
     rms = identity_rms(base, cap, ed.performance, take)
-    # Measured 5.0 / 4.4 deg (hips), 7.6 / 8.0 deg (knees), 2.6 / 3.0 deg (shoulders); before the
-    # curves' phase residuals 5.5 / 4.8, 8.6 / 9.0, 3.3 / 2.9. The issue's target is 5 deg for hips and
-    # knees: the knees' gap is analysed in docs/mapping.md, not hidden here.
-    assert max(rms["left_hip_flex"], rms["right_hip_flex"]) < 5.5
-    assert max(rms["left_knee"], rms["right_knee"]) < 8.5
-    assert max(rms["left_shoulder_flex"], rms["right_shoulder_flex"]) < 4.0
+    # Measured 2.6 / 2.0 deg (hips), 4.2 / 3.0 deg (knees), shoulders 1.6 / 1.2: the capture's data
+    # residual; with the curves and phase residuals alone 5.0 / 4.4, 7.6 / 8.0, 3.0 / 2.6.
+    assert max(rms[j] for j in LEGS) <= 5.0, rms
+    assert max(rms["left_shoulder_flex"], rms["right_shoulder_flex"]) < 3.0, rms
 
 
 @pytest.mark.parametrize("seed", [1, 2])
 def test_identity_on_other_takes_of_the_mimic(walk, seed: int) -> None:
-    """Other seeds of the mimic scenario (not what the figures were tuned on). Measured, legs
-    (hips, knees): seed 1 4.9 / 4.6, 7.6 / 8.6; seed 2 3.6 / 5.2, 4.9 / 10.2 deg (before the phase
-    residuals: 5.6 / 5.1, 9.2 / 9.1 and 5.6 / 5.5, 8.9 / 10.8)."""
+    """Other seeds of the mimic scenario, each captured and performed (the issue's identity)."""
     base = walk[0]
     take = glove_take("virtual:mimic-walk", base=base, seed=seed)
     cap = capture_stage(base, take)
     rms = identity_rms(base, cap, perform_take(cap.mapping, take), take)
-    legs = [rms[j] for j in LEGS]
-    assert max(legs) < 10.5 and np.mean(legs) < 6.8, rms
+    assert max(rms[j] for j in LEGS) <= 5.0, rms
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_data_residual_helps_a_take_it_was_not_learnt_on(walk, seed: int) -> None:
+    """Captured on one take, performed on another (its own sync gives the time warp): the data residual
+    is not a memory of its take. Measured, hips and knees with / without it: seed 1 5.0 / 3.8, 7.6 / 7.2
+    against 6.4 / 4.8, 8.6 / 9.2; seed 2 3.0 / 5.2, 5.3 / 10.5 against 4.3 / 5.9, 6.5 / 11.5 deg."""
+    base, take, cap = walk
+    plain = capture_stage(base, take, data_residual=False).mapping
+    other = glove_take("virtual:mimic-walk", base=base, seed=seed)
+    warp = capture_stage(base, other, data_residual=False)
+    with_dr = identity_rms(base, warp, perform_take(cap.mapping, other), other)
+    without = identity_rms(base, warp, perform_take(plain, other), other)
+    gains = [without[j] - with_dr[j] for j in LEGS]
+    assert min(gains) > 0.3 and np.mean(gains) > 0.8, (with_dr, without)
+
+
+def test_data_residual_leaves_performances_unlike_the_capture_alone(walk) -> None:
+    """A run's features are far from every captured row (mean neighbour distance 0.6-0.9 against the
+    gate's 0.4): the curves and Eq. (1) make the edit, as without the data residual; a walk is near
+    the rows and is corrected. Only the mapped joints change."""
+    from dataclasses import replace
+
+    _base, _take, cap = walk
+    plain = replace(cap.mapping, data_residual=None)
+    mapped = [7 + JOINT_NAMES.index(j) for _, j in cap.mapping.topology]
+    legs = [7 + JOINT_NAMES.index(j) for j in LEGS]
+    diff = {}
+    for name in ("run", "walk"):
+        take = glove_take(f"virtual:{name}")
+        a, b = perform_take(cap.mapping, take).poses, perform_take(plain, take).poses
+        np.testing.assert_array_equal(np.delete(a, mapped, axis=1), np.delete(b, mapped, axis=1))
+        diff[name] = float(np.degrees(np.mean(np.abs(a[:, legs] - b[:, legs]))))
+    assert diff["run"] < 0.1 < 1.0 < diff["walk"], diff
 
 
 def test_identity_on_a_cmu_walk(cmu_clip) -> None:
@@ -86,9 +115,9 @@ def test_identity_on_a_cmu_walk(cmu_clip) -> None:
     take = glove_take("virtual:mimic-walk", base=base)
     cap = capture_stage(base, take)
     rms = identity_rms(base, cap, edit(base, cap.mapping, take).performance, take)
-    # Measured (hips, knees): 07_01 4.6 / 7.0, 6.6 / 9.1; 08_10 4.7 / 5.0, 6.7 / 8.7 deg (before the
-    # phase residuals 4.9 / 7.7, 7.0 / 10.4 and 4.9 / 5.5, 7.8 / 10.0).
-    assert max(rms[j] for j in LEGS) < 10.0, rms
+    # Measured (hips, knees): 07_01 2.2 / 2.9, 3.1 / 3.5; 08_10 1.9 / 2.3, 3.1 / 3.5 deg (without the
+    # data residual 4.6 / 7.0, 6.6 / 9.1 and 4.7 / 5.0, 6.7 / 8.7).
+    assert max(rms[j] for j in LEGS) <= 5.0, rms
 
 
 def test_mapping_json_round_trip(walk, tmp_path) -> None:
@@ -104,7 +133,29 @@ def test_mapping_json_round_trip(walk, tmp_path) -> None:
     assert np.allclose(back.base.hinges, cap.mapping.base.hinges, atol=1e-6)
     assert back.root == cap.mapping.root and back.topology.to_dict() == cap.mapping.topology.to_dict()
     d = json.loads(p.read_text())
-    assert d["version"] == 2 and d["kind"] == "simglove.mapping"
+    assert d["version"] == 3 and d["kind"] == "simglove.mapping"
+    # The data residual's rows come back exactly, so a loaded mapping performs as the captured one (to
+    # the file's rounding of the base cycle, 1e-6).
+    for f, r in cap.mapping.data_residual.fingers.items():
+        np.testing.assert_array_equal(back.data_residual.fingers[f].features, r.features)
+        np.testing.assert_array_equal(back.data_residual.fingers[f].corrections, r.corrections)
+    np.testing.assert_allclose(perform_take(back, _take, seconds=5).poses,
+                               perform_take(cap.mapping, _take, seconds=5).poses, atol=1e-5)
+    assert len(p.read_text().splitlines()) < 8000  # a row to a line, not a number
+    # A version 2 file (no data residual) loads without one; a broken table is named.
+    v2 = dict(d, version=2)
+    v2.pop("data_residual")
+    (tmp_path / "v2.json").write_text(json.dumps(v2))
+    assert load_mapping(tmp_path / "v2.json").data_residual is None
+    bads = (({"offsets_s": d["data_residual"]["offsets_s"][::-1]}, "offsets_s must increase"),
+            ({"k": 0}, "k must be"), ({"gate": [0.5, 0.2]}, "gate"),
+            ({"fingers": {"index": {"joints": ["left_knee"], "rows": [[0.0, 1.0]]}}}, "rows"),
+            ({"fingers": {"thumb": {"joints": ["left_knee"], "rows": [[0.0] * 8]}}}, "topology"))
+    for bad, match in bads:
+        broken = dict(d, data_residual={**d["data_residual"], **bad})
+        (tmp_path / "bad_dr.json").write_text(json.dumps(broken))
+        with pytest.raises(MappingError, match=match):
+            load_mapping(tmp_path / "bad_dr.json")
     d["curves"][0]["rising"].pop("knots")
     (tmp_path / "bad.json").write_text(json.dumps(d))
     with pytest.raises(MappingError, match="knots"):
@@ -123,10 +174,10 @@ def test_mapping_json_round_trip(walk, tmp_path) -> None:
     (tmp_path / "v1.json").write_text(json.dumps(d))
     v1 = load_mapping(tmp_path / "v1.json")
     assert all(c[k].phase_residual.size == 0 for c in v1.curves.values() for k in ("rising", "falling"))
-    d["version"] = 3
-    (tmp_path / "v3.json").write_text(json.dumps(d))
-    with pytest.raises(MappingError, match="versions 1, 2"):
-        load_mapping(tmp_path / "v3.json")
+    d["version"] = 4
+    (tmp_path / "v4.json").write_text(json.dumps(d))
+    with pytest.raises(MappingError, match="versions 1, 2, 3"):
+        load_mapping(tmp_path / "v4.json")
     (tmp_path / "nojson.json").write_text("{")
     with pytest.raises(MappingError, match="not JSON"):
         load_mapping(tmp_path / "nojson.json")

@@ -50,11 +50,14 @@ class Block:
         poses: ``(N, POSE_SIZE)`` the pose of each frame (layout in :mod:`simglove.mapping.perform`).
         phase: ``(N,)`` base-cycle phase used, in [0, 1] (``StreamingMapper.phase`` after each frame).
         lift: ``(N,)`` how far the wrist raised the root, m (``StreamingMapper.lift``).
+        flex_smooth: ``(N, fingers)`` each mapped finger's newest smoothed flex after each frame
+            (``DelayedPhase.x_new``, the mapper's finger order), or None (an empty block).
     """
 
     poses: F
     phase: F
     lift: F
+    flex_smooth: F | None = None
 
 
 def _inputs(sm: StreamingMapper, t: ArrayLike, flex: ArrayLike, wrist_pos: ArrayLike, tracked: ArrayLike
@@ -105,6 +108,8 @@ def map_block(sm: StreamingMapper, t: ArrayLike, flex: ArrayLike, wrist_pos: Arr
     poses *= w
     poses += tb.cycle[i]
     _curves(sm, tb, pbs, poses)
+    if sm._dres is not None:
+        sm._dres.apply([pb.x_new for pb in pbs], poses[:, 7:])
     xyh, lift = _root_block(sm, ta, wa, tra)
     poses[:, :2] = xyh[:2].T
     poses[:, 2] += lift
@@ -116,7 +121,7 @@ def map_block(sm: StreamingMapper, t: ArrayLike, flex: ArrayLike, wrist_pos: Arr
     q[:] = cw * q + sw * q[:, ::-1] * _YAW_SIGN
     sm.pose[:] = poses[-1]
     sm.phase, sm.lift = float(phase[-1]), float(lift[-1])
-    return Block(poses, phase, lift)
+    return Block(poses, phase, lift, np.array([pb.x_new for pb in pbs]).T)
 
 
 class _Tables:

@@ -22,6 +22,7 @@ from simglove.errors import MappingError
 from simglove.glove.source import FINGERS
 from simglove.glove.take import GloveTake
 from simglove.mapping.curves import MappingCurve, fit_mapping_curve
+from simglove.mapping.data_residual import learn_data_residual
 from simglove.mapping.extrema import find_extrema
 from simglove.mapping.model import BaseCycle, Mapping, RootScale
 from simglove.mapping.online import SMOOTH_FRAMES, tracker_frames
@@ -213,8 +214,13 @@ def capture(
     settings: SmoothingSettings | None = None,
     expected_lag: float = 0.15,
     provenance: dict[str, Any] | None = None,
+    data_residual: bool = True,
 ) -> Capture:
-    """Build the mapping from ``base`` and a ``take`` of the hand mimicking it."""
+    """Build the mapping from ``base`` and a ``take`` of the hand mimicking it.
+
+    ``data_residual``: also learn what the mapper still misses on this take, by the finger's recent
+    course (:mod:`simglove.mapping.data_residual`); ``False`` leaves the curves and phase residuals alone.
+    """
     topo = topology or Topology.default()
     s = settings or SmoothingSettings()
     if take.n_frames < 16:
@@ -269,4 +275,6 @@ def capture(
     mapping = Mapping(topology=topo, curves=curves, finger_domains=domains, base=cycle, root=root,
                       smoothing=s, sync={f: r.report() for f, r in syncs.items()},
                       calibration=np.asarray(take.calibration, dtype=np.int64), provenance=prov)
+    if data_residual:
+        mapping = replace(mapping, data_residual=learn_data_residual(mapping, take, base, syncs))
     return Capture(mapping, finger_smooth, syncs, pairs)

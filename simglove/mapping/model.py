@@ -20,13 +20,14 @@ from numpy.typing import NDArray
 from simglove.canonical import JOINT_NAMES
 from simglove.errors import MappingError
 from simglove.mapping.curves import MappingCurve
+from simglove.mapping.data_residual import DataResidual
 from simglove.mapping.signal import SmoothingSettings
 from simglove.mapping.topology import Topology
 
-#: Written by this simglove. Version 2 added the curves' optional ``phase_residual``; version 1 files
-#: (none) still load, without residuals.
-MAPPING_VERSION = 2
-READABLE_VERSIONS = (1, 2)
+#: Written by this simglove. Version 2 added the curves' optional ``phase_residual``, version 3 the
+#: optional ``data_residual``; older files still load, without them.
+MAPPING_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)
 MAPPING_KIND = "simglove.mapping"
 F = NDArray[np.float64]
 
@@ -139,6 +140,8 @@ class Mapping:
         sync: per finger, the sync quality report.
         calibration: ``(5, 2)`` raw min/max of the glove used.
         provenance: free-form (base motion, take source, date, versions).
+        data_residual: the capture's per-frame corrections, looked up by the finger's recent course
+            (:mod:`simglove.mapping.data_residual`), or None.
     """
 
     topology: Topology
@@ -150,6 +153,7 @@ class Mapping:
     sync: dict[str, dict[str, Any]]
     calibration: NDArray[np.int64]
     provenance: dict[str, Any] = field(default_factory=dict)
+    data_residual: DataResidual | None = None
 
     def __post_init__(self) -> None:
         for pair in self.topology:
@@ -163,6 +167,10 @@ class Mapping:
             if not (0.0 <= lo < hi <= 1.0):  # NaN fails too
                 raise MappingError(f"mapping: finger {f!r}'s flex domain must satisfy 0 <= x0 < x1 <= 1, "
                                    f"got ({lo}, {hi})")
+        for f, r in (self.data_residual.fingers.items() if self.data_residual is not None else ()):
+            if f not in self.topology.fingers or set(r.joints) - set(self.topology.joints_of(f)):
+                raise MappingError(f"mapping: the data residual corrects {f!r} -> {list(r.joints)}, not all "
+                                   f"of them in the topology ({self.topology.to_dict()['fingers']})")
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -182,6 +190,7 @@ class Mapping:
             "sync": self.sync,
             "calibration": np.asarray(self.calibration).tolist(),
             "provenance": self.provenance,
+            **({"data_residual": self.data_residual.to_dict()} if self.data_residual is not None else {}),
         }
 
     @classmethod
@@ -210,9 +219,23 @@ class Mapping:
                 sync=dict(d["sync"]),
                 calibration=np.array(d["calibration"], dtype=np.int64).reshape(5, 2),
                 provenance=dict(d.get("provenance", {})),
+                data_residual=DataResidual.from_dict(d["data_residual"]) if "data_residual" in d else None,
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise MappingError(f"malformed mapping: {type(exc).__name__}: {exc}") from None
+
+
+def _dumps(d: dict[str, Any]) -> str:
+    """Indented JSON, but the data residual's rows one to a line (not a number to a line)."""
+    tables = {}
+    for f, r in d.get("data_residual", {}).get("fingers", {}).items():
+        key = f"\u0000rows:{f}"
+        tables[json.dumps(key)], r["rows"] = r["rows"], key
+    text = json.dumps(d, indent=1)
+    for key, rows in tables.items():
+        body = ",\n".join("    " + json.dumps(row, separators=(",", ":")) for row in rows)
+        text = text.replace(key, "[\n" + body + "\n   ]", 1)
+    return text
 
 
 def save_mapping(mapping: Mapping, path: str | os.PathLike[str]) -> Path:
@@ -220,7 +243,7 @@ def save_mapping(mapping: Mapping, path: str | os.PathLike[str]) -> Path:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_suffix(p.suffix + ".tmp")
-    tmp.write_text(json.dumps(mapping.to_dict(), indent=1) + "\n")
+    tmp.write_text(_dumps(mapping.to_dict()) + "\n")
     os.replace(tmp, p)
     return p
 

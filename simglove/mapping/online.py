@@ -73,6 +73,7 @@ class PhaseBlock(NamedTuple):
         elapsed: ``N`` values in [0, :data:`ELAPSED_MAX`], the same ratio before it is clipped at 1.
         runs: ``(start, stop, rising, typical range)`` of the maximal runs of frames ``[start, stop)``
             over which the direction and :meth:`DelayedPhase.typical_range` both hold, in order.
+        x_new: ``N`` newest smoothed flex values (:attr:`DelayedPhase.x_new` after each frame).
     """
 
     x: list[float]
@@ -81,6 +82,7 @@ class PhaseBlock(NamedTuple):
     progress: list[float]
     elapsed: list[float]
     runs: list[tuple[int, int, bool, tuple[float, float] | None]]
+    x_new: list[float]
 
 
 class DelayedPhase:
@@ -97,7 +99,9 @@ class DelayedPhase:
 
     Attributes (after :meth:`push`): ``x`` the smoothed flex and ``t`` the time (s) of the delayed
     moment, ``direction``, ``progress`` (in [0, 1], time into the half-cycle over the last same-
-    direction duration), ``cycle_range`` (the tracker's, for Eq. 1), ``ready`` (enough frames seen).
+    direction duration), ``cycle_range`` (the tracker's, for Eq. 1), ``ready`` (enough frames seen),
+    ``x_new`` the newest smoothed flex (centred ``(window - 1) / 2`` frames back, which is ``delay -
+    (window - 1) / 2`` frames after the delayed moment).
     """
 
     def __init__(self, *, window: int = 7, delay: int = 8, hysteresis_counts: float = 1.2,
@@ -118,6 +122,7 @@ class DelayedPhase:
         self.extrema: list[tuple[float, float, int]] = []
         self._typical: tuple[float, float] | None = None
         self.x = 0.0
+        self.x_new = 0.0
         self.t = 0.0
         self.direction: Direction = "rising"
         self.progress = 0.0
@@ -159,7 +164,7 @@ class DelayedPhase:
         self._k = k = k + 1
         half = (w - 1) // 2
         n_avail = min(k, w)
-        xs = self._sum / n_avail
+        xs = self.x_new = self._sum / n_avail
         tc = self._traw[(k - 1 - half) % w] if k > half else self._traw[0]
         tr = self.tracker
         tr.update(xs, tc)
@@ -222,7 +227,7 @@ class DelayedPhase:
             raise MappingError(f"delayed phase: {n} flex values but {len(tl)} times")
         ranges: list[tuple[float, float] | None] = [self._typical]  # the one after each flip
         if n == 0:
-            return PhaseBlock([], [], [], [], [], [])
+            return PhaseBlock([], [], [], [], [], [], [])
         tr = self.tracker
         w, delay = self.window, self.delay
         half = (w - 1) // 2
@@ -349,7 +354,7 @@ class DelayedPhase:
         self._typical = ranges[-1]
         self._flips = [(a, "rising" if b else "falling") for a, b in zip(ft, fr, strict=True)]
         self.ready = k > delay
-        self.x, self.t = out_x[-1], out_t[-1]
+        self.x, self.t, self.x_new = out_x[-1], out_t[-1], xo[-1]
         self.direction, self.progress, self.elapsed = ("rising" if d_rise else "falling"), prog, el
         # Runs: cut where the direction changes or a flip brought a new typical range.
         cuts, a = [], 0
@@ -368,4 +373,4 @@ class DelayedPhase:
                 j += 1
             runs.append((a, b, ro[a], ranges[j]))
             a = b
-        return PhaseBlock(out_x, out_t, ro, po, eo, runs)
+        return PhaseBlock(out_x, out_t, ro, po, eo, runs, xo)

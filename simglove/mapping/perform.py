@@ -15,7 +15,10 @@ Per frame, O(1) work and no look-ahead:
    index finger's progress through its half-cycles), so a faster hand advances the whole body faster;
 4. the root moves with the wrist, scaled and turned as the capture measured; it heads where the wrist
    travels, and lifts when the wrist rises above the desk level by more than the hand's own bob while
-   it walked in the capture (``RootScale.lift_deadband``): a hop lifts the body, a walk's bob does not.
+   it walked in the capture (``RootScale.lift_deadband``): a hop lifts the body, a walk's bob does not;
+5. last, the capture's data residual (``Mapping.data_residual``, :mod:`~simglove.mapping.residual_lookup`):
+   the corrections of the captured frames whose finger course over the last 0.4 s was nearest this
+   frame's, faded out where none is near (a hop, a run), so that the mapping reproduces its capture.
 
 Whole takes go through :meth:`StreamingMapper.step_block` (:mod:`~simglove.mapping.block`): the same
 poses and state as frame by frame, several times faster per frame.
@@ -48,6 +51,7 @@ from simglove.mapping.online import (  # noqa: F401 (DELAY_FRAMES, SMOOTH_FRAMES
     tracker_frames,
 )
 from simglove.mapping.residual import residual_at, residual_table
+from simglove.mapping.residual_lookup import ResidualLookup
 
 if TYPE_CHECKING:
     from simglove.mapping.block import Block
@@ -111,7 +115,8 @@ class StreamingMapper:
     """
 
     # Slots: more attributes than the 30 for which CPython keeps instance-dict look-ups fast.
-    __slots__ = ("_blk", "_col", "_cos_off", "_deadband", "_desk", "_dql", "_dtab", "_frames", "_get",
+    __slots__ = ("_blk", "_col", "_cos_off", "_deadband", "_desk", "_dql", "_dres", "_dtab", "_frames",
+                 "_get",
                  "_heading", "_hinges", "_hvel", "_lead", "_lost_since", "_n", "_pairs", "_ql", "_range",
                  "_sin_off", "_t_last", "_tab", "_trk", "_vel", "_wrist", "_xy", "_zl", "delay_s", "fingers",
                  "lift", "m", "phase", "pose")
@@ -147,6 +152,9 @@ class StreamingMapper:
         self.lift = 0.0  # m the last pose's root was raised by the wrist
         self._frames = 0  # frames seen (the trackers keep their state across reset)
         self._deadband = mapping.root.lift_deadband  # m, step and step_block both read it here
+        dr = mapping.data_residual
+        self._dres = None if dr is None else ResidualLookup(
+            dr, self.fingers, mapping.finger_domains, rate_hz, delay - (window - 1) // 2)
         self.reset()
 
     def reset(self, start_xy: tuple[float, float] = (0.0, 0.0), heading: float = 0.0) -> None:
@@ -297,6 +305,8 @@ class StreamingMapper:
                     pr.delta = 0.0
             pr.y = y
             hinges[pr.hinge] = y
+        if self._dres is not None:
+            self._dres.apply([[trk.x_new] for trk in self._trk], hinges[None, :])
         lift = self._root(t, float(wrist_pos[0]), float(wrist_pos[1]), float(wrist_pos[2]), bool(tracked))
         self.lift = lift
         q0, q1, q2, q3 = (a + w * d for a, d in zip(self._ql[i], self._dql[i], strict=True))
