@@ -101,11 +101,16 @@ def test_far_features_get_no_correction(walk) -> None:
 
 def test_rows_validate() -> None:
     with pytest.raises(MappingError, match="corrections"):
-        FingerResidual(("left_knee",), np.zeros((4, 7)), np.zeros((4, 2)))
+        FingerResidual(("left_knee",), np.zeros((40, 7)), np.zeros((40, 2)))
     with pytest.raises(MappingError, match="finite"):
-        FingerResidual(("left_knee",), np.full((4, 7), np.nan), np.zeros((4, 1)))
-    ok = FingerResidual(("left_knee",), np.zeros((4, 7)), np.zeros((4, 1)))
-    with pytest.raises(MappingError, match="features per row"):
-        DataResidual({"index": ok}, offsets_s=(0.0, 0.1))
-    with pytest.raises(MappingError, match="gate"):
-        DataResidual({"index": ok}, gate=(0.4, 0.4))
+        FingerResidual(("left_knee",), np.full((40, 7), np.nan), np.zeros((40, 1)))
+    with pytest.raises(MappingError, match="at least 32"):  # fewer rows than a search's window
+        FingerResidual(("left_knee",), np.zeros((10, 7)), np.zeros((10, 1)))
+    with pytest.raises(MappingError, match="distinct"):
+        FingerResidual(("left_knee", "left_knee"), np.zeros((40, 7)), np.zeros((40, 2)))
+    ok = FingerResidual(("left_knee",), np.zeros((40, 7)), np.zeros((40, 1)))
+    for kwargs, match in (({"offsets_s": (0.0, 0.1)}, "features per row"), ({"gate": (0.4, 0.4)}, "gate"),
+                          ({"gate": (0.2, np.inf)}, "finite"), ({"k": 100}, "k must be"),
+                          ({"offsets_s": (0.0,)}, "at least 2"), ({"rate_hz": 0.0}, "rate_hz")):
+        with pytest.raises(MappingError, match=match):
+            DataResidual({"index": ok}, **kwargs)

@@ -270,3 +270,39 @@ def test_blocks_match_steps_with_and_without_phase_residuals(walk, takes, strip:
     ref = _per_frame(StreamingMapper(m2), *_arrays(take))
     r = StreamingMapper(m2).step_block(*_arrays(take))
     _assert_same((r.poses, r.phase, r.lift), ref)
+
+
+@pytest.mark.parametrize("pairs", [(("index", "left_hip_flex"), ("index", "left_knee")),
+                                   (("middle", "right_knee"),)])
+def test_one_finger_topologies_agree_exactly(pairs) -> None:
+    """One finger (and one joint): the data residual's sums over a single finger's neighbours must
+    not round differently in a one-frame block (NumPy pairs up the terms of a short contiguous axis)."""
+    from simglove.mapping.topology import Topology
+
+    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
+    take = glove_take("virtual:mimic-walk", base=base)
+    mapping = capture_stage(base, take, topology=Topology(pairs)).mapping
+    assert mapping.data_residual is not None and len(mapping.data_residual.fingers) == 1
+    arrays = tuple(x[:600] for x in _arrays(take))
+    ref = _per_frame(StreamingMapper(mapping), *arrays)
+    whole = StreamingMapper(mapping).step_block(*arrays)
+    np.testing.assert_array_equal(whole.poses[:, 7:], ref[0][:, 7:])
+    mixed = _mixed(StreamingMapper(mapping), arrays, [0, 1, 2, 97, 98, 350, 600], [True, False, True, False,
+                                                                                True, False])
+    np.testing.assert_array_equal(mixed[0][:, 7:], ref[0][:, 7:])
+
+
+def test_data_residual_follows_at_the_capture_rate() -> None:
+    """Performed at half the capture's rate, the rows followed between searches move on two captured
+    frames per performed frame (the capture's rate is in the mapping)."""
+    from simglove.mapping.residual_lookup import ResidualLookup
+
+    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
+    mapping = capture_stage(base, glove_take("virtual:mimic-walk", base=base)).mapping
+    dr = mapping.data_residual
+    assert dr.rate_hz == pytest.approx(60.0)
+    fingers = list(mapping.topology.fingers)
+    at60 = ResidualLookup(dr, fingers, mapping.finger_domains, 60.0, 5).t
+    at30 = ResidualLookup(dr, fingers, mapping.finger_domains, 30.0, 2).t
+    np.testing.assert_array_equal(at30.ahead[1], at60.ahead[2])
+    np.testing.assert_array_equal(at30.ahead[2], at60.ahead[1][at60.ahead[3]])

@@ -93,7 +93,7 @@ def test_data_residual_helps_a_take_it_was_not_learnt_on(walk, seed: int) -> Non
 
 def test_data_residual_leaves_performances_unlike_the_capture_alone(walk) -> None:
     """A run's features are far from every captured row (mean neighbour distance 0.6-0.9 against the
-    gate's 0.4): the curves and Eq. (1) make the edit, as without the data residual; a walk is near
+    gate's 0.3): the curves and Eq. (1) make the edit, as without the data residual; a walk is near
     the rows and is corrected. Only the mapped joints change."""
     from dataclasses import replace
 
@@ -150,7 +150,8 @@ def test_mapping_json_round_trip(walk, tmp_path) -> None:
     bads = (({"offsets_s": d["data_residual"]["offsets_s"][::-1]}, "offsets_s must increase"),
             ({"k": 0}, "k must be"), ({"gate": [0.5, 0.2]}, "gate"),
             ({"fingers": {"index": {"joints": ["left_knee"], "rows": [[0.0, 1.0]]}}}, "rows"),
-            ({"fingers": {"thumb": {"joints": ["left_knee"], "rows": [[0.0] * 8]}}}, "topology"))
+            ({"fingers": {"thumb": {"joints": ["left_knee"], "rows": [[0.0] * 8] * 40}}}, "topology"),
+            ({"fingers": {"index": {"joints": ["left_knee"], "rows": [["1"] * 8] * 40}}}, "numbers"))
     for bad, match in bads:
         broken = dict(d, data_residual={**d["data_residual"], **bad})
         (tmp_path / "bad_dr.json").write_text(json.dumps(broken))

@@ -16,7 +16,8 @@ A performance unlike the capture (a hop, a run, larger strides) has features far
 the correction fades out with the mean distance of the neighbours (full below ``gate[0]``, none above
 ``gate[1]``), so edits keep what the curves and Eq. (1) make of them. Measured (built-in walk's
 mapping): new walks, zigzags and turns have mean distances of 0.15-0.19 (median), hops, runs and big
-strides 0.55-0.9.
+strides 0.55-0.9; with the gate at 0.2-0.3, 95 % of a walk's frames are corrected, 11 % of a hop's
+(by 0.1 deg on average), 6 % of big strides', none of a run's.
 
 It is a final additive layer: the mapper's own state (switch offsets, trackers) never sees it.
 """
@@ -24,6 +25,7 @@ It is a final additive layer: the mapper's own state (switch offsets, trackers) 
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,9 +44,9 @@ OFFSETS_S = (-0.4, -16 / 60, -8 / 60, -4 / 60, 0.0, 0.05, 5 / 60)
 K_NEAREST = 8
 #: Mean neighbour distance (feature units: flex over the captured domain) below which the correction
 #: is applied in full, and above which not at all.
-GATE = (0.25, 0.4)
-#: Rows kept per finger at most (a long capture is thinned evenly).
-MAX_ROWS = 2400
+GATE = (0.2, 0.3)
+#: Rows a finger needs at least (a search looks at 32 candidates; a capture has hundreds).
+MIN_ROWS = 32
 #: Added to the distances before inverting them (an exact match does not take all the weight).
 EPS = 0.005
 
@@ -68,8 +70,11 @@ class FingerResidual:
         if f.ndim != 2 or c.ndim != 2 or f.shape[0] != c.shape[0] or c.shape[1] != len(self.joints):
             raise MappingError(f"data residual: features (N, K) and corrections (N, {len(self.joints)}) "
                                f"needed, got {f.shape} and {c.shape}")
-        if f.shape[0] == 0 or not (np.isfinite(f).all() and np.isfinite(c).all()):
-            raise MappingError("data residual: rows must be finite and at least one")
+        if f.shape[0] < MIN_ROWS or f.shape[1] < 2 or not (np.isfinite(f).all() and np.isfinite(c).all()):
+            raise MappingError(f"data residual: rows must be finite, at least {MIN_ROWS} of at least 2 "
+                               f"features, got {f.shape[0]} of {f.shape[1]}")
+        if len(set(self.joints)) != len(self.joints):
+            raise MappingError(f"data residual: joints must be distinct, got {list(self.joints)}")
         object.__setattr__(self, "features", f)
         object.__setattr__(self, "corrections", c)
 
@@ -81,25 +86,34 @@ class DataResidual:
     Attributes:
         fingers: ``{finger: FingerResidual}``.
         offsets_s: feature times relative to the answered moment, s (increasing).
-        k: neighbours averaged; gate: ``(full, none)`` mean neighbour distances (see module doc).
+        k: neighbours averaged (at most :data:`MIN_ROWS`); gate: ``(full, none)`` mean neighbour
+            distances (see module doc).
+        rate_hz: the capture take's frame rate: consecutive rows are ``1 / rate_hz`` s apart.
     """
 
     fingers: dict[str, FingerResidual]
     offsets_s: tuple[float, ...] = OFFSETS_S
     k: int = K_NEAREST
     gate: tuple[float, float] = GATE
+    rate_hz: float = 60.0
 
     def __post_init__(self) -> None:
         off = tuple(float(o) for o in self.offsets_s)
         if not off or any(b <= a for a, b in itertools.pairwise(off)) or not np.isfinite(off).all():
             raise MappingError(f"data residual: offsets_s must increase, got {self.offsets_s}")
         object.__setattr__(self, "offsets_s", off)
-        if isinstance(self.k, bool) or not isinstance(self.k, int) or self.k < 1:
-            raise MappingError(f"data residual: k must be a positive integer, got {self.k!r}")
+        if len(off) < 2:
+            raise MappingError(f"data residual: offsets_s needs at least 2 times, got {list(off)}")
+        if isinstance(self.k, bool) or not isinstance(self.k, int) or not 1 <= self.k <= MIN_ROWS:
+            raise MappingError(f"data residual: k must be an integer in [1, {MIN_ROWS}], got {self.k!r}")
         g0, g1 = (float(g) for g in self.gate)
-        if not 0 <= g0 < g1:
-            raise MappingError(f"data residual: gate must be 0 <= full < none, got {self.gate}")
+        if not 0 <= g0 < g1 < math.inf:
+            raise MappingError(f"data residual: gate must be 0 <= full < none, finite, got {self.gate}")
         object.__setattr__(self, "gate", (g0, g1))
+        rate = float(self.rate_hz)
+        if not (math.isfinite(rate) and rate > 0):
+            raise MappingError(f"data residual: rate_hz must be a positive number, got {self.rate_hz!r}")
+        object.__setattr__(self, "rate_hz", rate)
         for name, fr in self.fingers.items():
             if fr.features.shape[1] != len(off):
                 raise MappingError(f"data residual: finger {name!r} has {fr.features.shape[1]} features "
@@ -107,6 +121,7 @@ class DataResidual:
 
     def to_dict(self) -> dict[str, Any]:
         return {"offsets_s": list(self.offsets_s), "k": self.k, "gate": list(self.gate),
+                "rate_hz": self.rate_hz,
                 "fingers": {f: {"joints": list(r.joints),
                                 "rows": np.hstack([r.features, r.corrections]).tolist()}
                             for f, r in self.fingers.items()}}
@@ -118,12 +133,15 @@ class DataResidual:
             fingers = {}
             for f, r in d["fingers"].items():
                 joints = tuple(str(j) for j in r["joints"])
+                if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for row in r["rows"]
+                           for v in row):
+                    raise MappingError(f"data residual: finger {f!r}'s rows must hold numbers only")
                 rows = np.array(r["rows"], dtype=np.float64)
                 if rows.ndim != 2 or rows.shape[1] != len(off) + len(joints):
                     raise MappingError(f"data residual: finger {f!r}'s rows must have {len(off)} features "
                                        f"and {len(joints)} corrections each, got shape {rows.shape}")
                 fingers[str(f)] = FingerResidual(joints, rows[:, :len(off)], rows[:, len(off):])
-            return cls(fingers, off, d["k"], tuple(d["gate"]))
+            return cls(fingers, off, d["k"], tuple(d["gate"]), d.get("rate_hz", 60.0))
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise MappingError(f"malformed data residual: {type(exc).__name__}: {exc}") from None
 
@@ -153,12 +171,10 @@ def learn_data_residual(mapping: Any, take: Any, base: Any, syncs: dict[str, Any
         idx = np.maximum(np.arange(n)[:, None] + back, 0)
         use = (tp > sync.t_finger[0]) & (tp < sync.t_finger[-1])
         rows = np.flatnonzero(use)
-        if rows.size < K_NEAREST:
+        if rows.size < MIN_ROWS:
             continue
-        if rows.size > MAX_ROWS:
-            rows = rows[np.linspace(0, rows.size - 1, MAX_ROWS).round().astype(np.intp)]
         tw = sync.warp(tp[rows])
         corr = np.stack([np.interp(tw, base.t, base.angle(j)) - blk.poses[rows, 7 + JOINT_NAMES.index(j)]
                          for j in joints], axis=1)
         fingers[f] = FingerResidual(joints, np.round(a[idx[rows]], 5), np.round(corr, 6))
-    return DataResidual(fingers)
+    return DataResidual(fingers, rate_hz=float(take.rate_hz))

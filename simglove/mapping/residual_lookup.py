@@ -24,21 +24,31 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simglove.canonical import JOINT_NAMES, joint
-from simglove.mapping.data_residual import EPS, DataResidual, FingerResidual
+from simglove.mapping.data_residual import EPS, MIN_ROWS, DataResidual, FingerResidual
 
 F = NDArray[np.float64]
 Ix = NDArray[np.intp]
 
-#: Candidates per search: the rows nearest in angle.
-WINDOW = 32
+#: Candidates per search: the rows nearest in angle (at most MIN_ROWS, every finger's least).
+WINDOW = min(32, MIN_ROWS)
 #: Frames per search; the frames after one take the rows that follow its neighbours in time.
 SEARCH_EVERY = 4
+
+
+def _sum0(a: F) -> F:
+    """``a.sum(axis=0)``, adding the planes one after the other: NumPy's own sum pairs up the terms
+    of a short contiguous axis (a block of one frame of one finger), which would round differently
+    from a longer block."""
+    out = a[0].copy()
+    for i in range(1, a.shape[0]):
+        out += a[i]
+    return out
 
 
 def _angles(feats: F, mu: F, ax: F) -> F:
     """Angle (rad) of ``feats (K, S, M)`` in each finger's principal plane (``mu (K, S)``,
     ``ax (K, S, 2)``): ``(S, M)``."""
-    p = ((feats - mu[:, :, None])[..., None] * ax[:, :, None, :]).sum(axis=0)  # (S, M, 2)
+    p = _sum0((feats - mu[:, :, None])[..., None] * ax[:, :, None, :])  # (S, M, 2)
     return np.arctan2(p[..., 1], p[..., 0])
 
 
@@ -49,9 +59,10 @@ class _Tables:
     the capture; per finger the mean ``mu (K, S)`` and principal axes ``ax (K, S, 2)``, and the
     sorted angles ``ang`` of all."""
 
-    def __init__(self, dr: DataResidual, rows: list[FingerResidual]) -> None:
-        self.w = w = min([WINDOW] + [r.features.shape[0] for r in rows])
+    def __init__(self, dr: DataResidual, rows: list[FingerResidual], rate_hz: float) -> None:
+        self.w = w = WINDOW  # every finger has at least MIN_ROWS >= WINDOW rows (DataResidual checks)
         self.k = min(dr.k, w)
+        self.every = SEARCH_EVERY
         mus, axes, angs, tabs, corrs, succs = [], [], [], [], [], []
         nj = max((r.corrections.shape[1] for r in rows), default=0)
         at = 0
@@ -85,10 +96,13 @@ class _Tables:
         self.tab = np.ascontiguousarray(np.concatenate(tabs).T) if rows else np.zeros((0, 0))  # (K, total)
         self.corr = np.ascontiguousarray(np.concatenate(corrs, axis=1)) if rows else np.zeros((0, 0))
         succ = np.concatenate(succs) if rows else np.zeros(0, dtype=np.intp)
-        ahead = [np.arange(succ.size)]  # ahead[j][c]: the column j rows after column c in time
-        for _ in range(1, SEARCH_EVERY):
-            ahead.append(succ[ahead[-1]])
-        self.ahead = np.array(ahead)
+        # ahead[j][c]: the column of the row captured j frames of the performance after column c's (the
+        # capture's rows are its frames in order, at dr.rate_hz).
+        steps = np.rint(np.arange(self.every) * dr.rate_hz / rate_hz).astype(np.intp)
+        moved = [np.arange(succ.size)]
+        for _ in range(int(steps[-1])):
+            moved.append(succ[moved[-1]])
+        self.ahead = np.array([moved[j] for j in steps])
         self.ar = np.arange(w)
 
     def search(self, feats: F) -> tuple[Ix, F]:
@@ -99,7 +113,7 @@ class _Tables:
         d = np.take(self.tab, idx, axis=1)  # (K, S, M, w)
         d -= feats[..., None]
         d *= d
-        d2 = d.sum(axis=0).reshape(-1, self.w)
+        d2 = _sum0(d).reshape(-1, self.w)
         sel = np.argpartition(d2, self.k - 1, axis=-1)[:, :self.k]
         sel += (np.arange(d2.shape[0]) * self.w)[:, None]  # flat positions
         shape = (*idx.shape[:2], self.k)
@@ -108,7 +122,7 @@ class _Tables:
 
 
 #: The tables of each data residual, by finger order; weakly held, they go with their mapping.
-_TABLES: weakref.WeakKeyDictionary[DataResidual, dict[tuple[str, ...], _Tables]] = weakref.WeakKeyDictionary()
+_TABLES: weakref.WeakKeyDictionary[DataResidual, dict[tuple, _Tables]] = weakref.WeakKeyDictionary()
 
 
 class ResidualLookup:
@@ -139,10 +153,10 @@ class ResidualLookup:
                       np.array([joint(j).range[0] for j in r.joints]),
                       np.array([joint(j).range[1] for j in r.joints])) for r in rows]
         self.t: _Tables | None = None
-        if rows:  # built once per mapping and finger order; every mapper of it shares them
+        if rows:  # built once per mapping, finger order, rate and settings; mappers share them
             built = _TABLES.setdefault(dr, {})
-            key = tuple(f for _, f in slots)
-            self.t = built[key] if key in built else built.setdefault(key, _Tables(dr, rows))
+            key = (tuple(f for _, f in slots), float(rate_hz), WINDOW, SEARCH_EVERY)
+            self.t = built[key] if key in built else built.setdefault(key, _Tables(dr, rows, rate_hz))
 
     def apply(self, x_new: list[list[float]], hinges: F) -> None:
         """Add the corrections of ``N`` frames to ``hinges (N, 28)`` (rad, in place; a view is fine),
@@ -160,7 +174,7 @@ class ResidualLookup:
         self.hist = [h[max(0, length - self.span):] for h in hist]
         # (K, S, N); at a performance's start the first value stands in for those before it
         feats = a[:, np.maximum(np.arange(length - n, length) + self.back[:, None], 0)].transpose(1, 0, 2)
-        every = SEARCH_EVERY
+        every = t.every
         pos = np.arange(n)
         first = (-self.count) % every  # the block's first frame that searches
         if self.anchor is None:
@@ -178,10 +192,10 @@ class ResidualLookup:
         dd = dist[:, at]
         self.count += n
         w = 1.0 / (dd + EPS)  # (k, N, S)
-        acc = (np.take(t.corr, ii, axis=1) * w).sum(axis=1)  # (J, N, S)
+        acc = _sum0(np.moveaxis(np.take(t.corr, ii, axis=1) * w, 1, 0))  # (J, N, S)
         g0, g1 = self.dr.gate
-        gate = np.minimum(np.maximum((g1 - dd.sum(axis=0) / t.k) / (g1 - g0), 0.0), 1.0)  # (N, S)
-        corr = acc * (gate / w.sum(axis=0))  # (J, N, S)
+        gate = np.minimum(np.maximum((g1 - _sum0(dd) / t.k) / (g1 - g0), 0.0), 1.0)  # (N, S)
+        corr = acc * (gate / _sum0(w))  # (J, N, S)
         # Each frame's correction averaged with the frame's before: where a search finds other rows than
         # the followed ones, the correction moves over two frames (leg frames over 15 deg/frame in 30 s
         # of walks, zigzags and turns: 14 -> 4; the identity and held-out figures within 0.3 deg).
