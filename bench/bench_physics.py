@@ -142,10 +142,13 @@ def suite(assist: str = "auto", mocap: str | None = None) -> list[tuple[str, dic
 EDITED = ("walk", "zigzag", "hop", "run", "big-strides")
 
 
-def edited_suite(assist: str = "auto", seconds: float = 20.0) -> list[tuple[str, dict, dict]]:
+def edited_suite(assist: str = "auto", seconds: float = 20.0, *, ballistic: bool = False,
+                 take_s: float = 1.0) -> list[tuple[str, dict, dict]]:
     """Issue 6's edited motions: the virtual hand mimics the built-in walk (capture), then performs each
     scenario of :data:`EDITED` (reproduction, foot-locked root); each plays kinematically and
-    physically for ``seconds``. Returns ``(label, kinematic metrics, physical metrics)``."""
+    physically for ``seconds``. Returns ``(label, kinematic metrics, physical metrics)``. The takes are
+    ``seconds + take_s`` long and edited for ``seconds + 0.5`` (the hop's figures move with the take
+    length: compare on more than one); ``ballistic``: :func:`~simglove.pipeline.edit`'s option."""
     from simglove.metrics import motion_metrics, physical_metrics
     from simglove.motion.gait import builtin_walk
     from simglove.pipeline import CAPTURE_SECONDS, capture_stage, edit, glove_take, prepare_base
@@ -157,8 +160,8 @@ def edited_suite(assist: str = "auto", seconds: float = 20.0) -> list[tuple[str,
     h = base.humanoid
     out = []
     for name in EDITED:
-        e = edit(base, cap.mapping, glove_take(f"virtual:{name}", duration_s=seconds + 1.0),
-                 seconds=seconds + 0.5)
+        e = edit(base, cap.mapping, glove_take(f"virtual:{name}", duration_s=seconds + take_s),
+                 seconds=seconds + 0.5, ballistic=ballistic)
         mk = motion_metrics(play_kinematic(h, e.trajectory), h)
         mp = physical_metrics(play_physical(h, e.trajectory, assist=assist), e.trajectory, h)
         out.append((f"edited {name}", mk, mp))
@@ -185,7 +188,10 @@ if __name__ == "__main__":
         mocap = next((a.split("=", 1)[1] for a in sys.argv if a.startswith("--mocap=")), None)
         print(suite_table(suite(mocap=mocap)))
     elif "--edited" in sys.argv:
-        print(suite_table(edited_suite()))
+        # --ballistic: the foot lock's ballistic flights; --seconds=S, --take=S: play S s, takes S + take s.
+        opt = {a.split("=", 1)[0]: float(a.split("=", 1)[1]) for a in sys.argv if a.count("=") == 1}
+        print(suite_table(edited_suite(seconds=opt.get("--seconds", 20.0), take_s=opt.get("--take", 1.0),
+                                       ballistic="--ballistic" in sys.argv)))
     else:
         for row in run():
             print(f"{row['name']:<62} {row['value']:8.2f} {row['unit']:<3} (target {row['target']})")

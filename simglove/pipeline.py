@@ -145,7 +145,7 @@ class Edit:
 
 def edit(
     base: Base, mapping: Mapping, take: GloveTake, *, seconds: float | None = None, root: str = "feet",
-    block: int | None = PERFORM_BLOCK, smooth_hz: float | None = SMOOTH_HZ,
+    block: int | None = PERFORM_BLOCK, smooth_hz: float | None = SMOOTH_HZ, ballistic: bool = False,
 ) -> Edit:
     """The reproduction stage: ``take`` through ``mapping`` onto ``base``'s humanoid.
 
@@ -156,6 +156,8 @@ def edit(
     ``smooth_hz``: the joint angles (not the root) are low-passed at this cut-off, zero-phase
     (:func:`lowpass`, offline: the edit sees the whole take), before the root is solved; ``None`` keeps
     the mapper's output as it is. ``performance`` always holds the unfiltered mapper output.
+    ``ballistic``: the foot-locked root flies free-fall arcs where the wrist lifts the body
+    (:func:`~simglove.body.footlock.ballistic_flights`; off by default, ``docs/physics.md``).
     """
     from simglove.body.footlock import foot_lock
     from simglove.errors import ValidationError, unknown_choice
@@ -182,7 +184,8 @@ def edit(
     traj = wrist
     if root == "feet":
         lift = np.interp(t_u, perf.t, perf.lift)
-        traj = QposTrajectory(qpos=foot_lock(base.humanoid, wrist.qpos, fps, lift), fps=fps)
+        locked = foot_lock(base.humanoid, wrist.qpos, fps, lift, ballistic=ballistic)
+        traj = QposTrajectory(qpos=locked, fps=fps)
     motion = qpos_to_motion(base.humanoid, traj.qpos, fps, name=f"edited({base.motion.name})")
     return Edit(perf, traj, motion, wrist)
 

@@ -8,7 +8,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from simglove.body import humanoid_for
-from simglove.body.footlock import foot_lock, lookahead_frames, smooth_envelope
+from simglove.body.footlock import (
+    GRAVITY_M_S2,
+    ballistic_flights,
+    foot_lock,
+    free_fall_arcs,
+    lookahead_frames,
+    smooth_envelope,
+)
 from simglove.body.retarget import QposTrajectory, retarget
 from simglove.errors import ValidationError
 from simglove.metrics import foot_metrics
@@ -153,3 +160,50 @@ def test_smooth_envelope_ramps_a_spike() -> None:
     assert np.abs(np.diff(y)).max() <= 1.0 / 7.0 + 1e-9  # ramps over 2·radius + 1 frames at least
     assert y[20 - 12] > 0.0 and y[20 - 13] == 0.0 and y[20 + 13] == 0.0  # reach: 4 radii
     assert np.allclose(smooth_envelope(np.full(9, 0.7), 2), 0.7)
+
+
+def _push_and_tuck(fps: float = 60.0) -> np.ndarray:
+    """A root height (m) rising at 2 m/s for 0.2 s (legs extending), then dropping at 3 m/s (tucking
+    faster than free fall), then level."""
+    t = np.arange(int(1.5 * fps)) / fps
+    return 0.8 + np.interp(t, [0.0, 0.5, 0.7, 0.8, 1.5], [0.0, 0.0, 0.4, 0.1, 0.1])
+
+
+def test_free_fall_arcs_fall_at_gravity_and_never_below_the_input() -> None:
+    fps = 60.0
+    z = _push_and_tuck(fps)
+    arc, air = free_fall_arcs(z, fps)
+    assert np.all(arc >= z - 1e-12)
+    assert air.sum() > 0.3 * fps  # 2 m/s at take-off: ~0.4 s in the air before meeting z = 0.9 m
+    inner = np.flatnonzero(air[1:-1] & air[:-2] & air[2:]) + 1
+    acc = (arc[inner + 1] - 2 * arc[inner] + arc[inner - 1]) * fps**2
+    assert acc == pytest.approx(-GRAVITY_M_S2, abs=1e-6)
+    assert np.array_equal(arc[~air], z[~air])
+    # A root that only descends (or stands) never takes off.
+    _, air2 = free_fall_arcs(np.linspace(1.0, 0.5, 60), fps)
+    assert not air2.any()
+
+
+def test_ballistic_flights_only_where_the_input_lifts() -> None:
+    fps = 60.0
+    z = _push_and_tuck(fps)
+    T = z.shape[0]
+    root = np.stack([np.cumsum(np.where(np.arange(T) % 20 < 10, 0.06, 0.0)), np.zeros(T), z], 1)
+    # No lift: the arc is not a flight the input asked for; the root is unchanged.
+    assert np.array_equal(ballistic_flights(root, np.zeros(T), fps), root)
+    lift = np.zeros(T)
+    lift[int(0.75 * fps):int(0.95 * fps)] = 0.03  # 0.2 s of wrist lift inside the arc
+    out = ballistic_flights(root, lift, fps)
+    assert np.all(out[:, 2] >= z - 1e-12) and out[:, 2].max() > z.max() + 0.1
+    # Over the flight's frames after the lift the horizontal speed is constant (no pivot steps).
+    from simglove.metrics import runs
+
+    v = np.diff(out[:, 0]) * fps
+    free = (out[:, 2] > z + 1e-9) & (lift <= 0.01)
+    a, b = max(runs(free), key=lambda r: r[1] - r[0])
+    assert b - a > 10 and np.ptp(v[a - 1:b - 1]) < 1e-9  # v[t - 1]: the step into frame t
+
+
+def test_ballistic_lock_leaves_a_walk_alone(walk) -> None:
+    h, tr = walk
+    assert np.array_equal(foot_lock(h, tr.qpos, tr.fps, ballistic=True), foot_lock(h, tr.qpos, tr.fps))

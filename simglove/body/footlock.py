@@ -15,9 +15,17 @@ floor — its Sec. 7 names foot contact as the main flaw. Here, frame by frame:
   on the floor (a swing foot the clearance fix could not lift raises the body rather than sink in),
   plus any lift the input asks for. While the input lifts the body (a hop's flight), the
   root carries on at its last velocity.
+* **Ballistic flights** (``ballistic=True``, off by default). The floor only pushes, so a body cannot
+  fall faster than gravity: where the legs retract faster than free fall from the root's current
+  vertical speed, the feet leave the floor. Such free-fall arcs (:func:`free_fall_arcs`) are kept where
+  the input asks for a flight (at least :data:`BALLISTIC_MIN_LIFT_S` of lift above
+  :data:`AIRBORNE_LIFT_M` within the arc), and the root coasts over them (:func:`ballistic_flights`).
+  A hop's mapped legs extend at up to 3.5 m/s and then tuck on the floor; with this the body takes off
+  at that speed and tucks in the air (feet up to 0.6-0.8 m high: ``docs/physics.md``).
 
 Look-ahead: frame ``t`` uses frames up to ``t +`` :func:`lookahead_frames` (the envelope's reach), so a
-change at frame ``t`` leaves frames before ``t -`` that many untouched.
+change at frame ``t`` leaves frames before ``t -`` that many untouched (with ``ballistic=True`` an arc's
+frames also depend on its whole length, up to the landing: an offline option).
 """
 
 from __future__ import annotations
@@ -44,6 +52,11 @@ CLEARANCE_M = 0.015
 #: clearance fix leaves it alone. A stiff-kneed swing foot sits up to ~9 cm below the stance foot; the
 #: edited big strides had "swing" feet 12-62 cm below, and folding them by up to 120° knelt the body.
 MAX_SCUFF_M = 0.12
+#: Gravity (m/s²) of the ballistic flights.
+GRAVITY_M_S2 = 9.81
+#: Wrist-lifted time (s) a free-fall arc must contain to be kept as a flight (:func:`ballistic_flights`):
+#: a run's or a long stride's arcs hold at most 4 lifted frames at 60 Hz, the hop's 5-17.
+BALLISTIC_MIN_LIFT_S = 0.1
 #: Radius (s) of the clearance envelope's running means (:func:`smooth_envelope`): the knee reaches a
 #: needed flexion over about four times this (~0.2 s).
 CLEARANCE_SMOOTH_S = 0.05
@@ -96,8 +109,64 @@ def _swing_ramp(swing: NDArray[np.bool_], n: int) -> F:
     return out
 
 
+def free_fall_arcs(z: F, fps: float, g: float = GRAVITY_M_S2) -> tuple[F, NDArray[np.bool_]]:
+    """The root height ``z (T,)`` (m) where it would not fall faster than ``g`` (m/s²): a forward pass
+    that, from a frame on the floor, takes off when the next frame's ``z`` is under the free-fall
+    continuation of the current vertical speed (frame differences), and lands where ``z`` meets the
+    arc again. Returns the height ``(T,)``, never below ``z``, and the ``(T,)`` mask of arc frames."""
+    T = z.shape[0]
+    dt = 1.0 / fps
+    out = z.copy()
+    air = np.zeros(T, dtype=bool)
+    v = 0.0
+    for t in range(1, T):
+        pred = out[t - 1] + v * dt - 0.5 * g * dt * dt
+        if z[t] < pred and (air[t - 1] or v > 0.0):
+            out[t] = pred
+            air[t] = True
+            v -= g * dt
+        else:
+            out[t] = z[t]
+            v = (out[t] - out[t - 1]) / dt
+    return out, air
+
+
+def ballistic_flights(root: F, lift: F, fps: float, *, min_lift_s: float = BALLISTIC_MIN_LIFT_S) -> F:
+    """``(T, 3)`` root positions like ``root`` (m; the foot-locked root) with ballistic flights.
+
+    The free-fall arcs of the height (:func:`free_fall_arcs`) that contain at least ``min_lift_s`` of
+    ``lift (T,)`` above :data:`AIRBORNE_LIFT_M` (the input's flights) replace the height there; over
+    their frames outside the input's flight the horizontal velocity is constant, the one at take-off (a
+    running mean of the steps before, as the foot lock carries it through the input's flights, which
+    keep the foot lock's own coasting); elsewhere the root moves by ``root``'s steps. (One velocity
+    over the whole arc, the lifted frames included, was tried: the edited hop fell.)
+    Look-ahead: an arc's frames depend on the arc up to its landing.
+    """
+    T = root.shape[0]
+    out = root.copy()
+    if T < 3:
+        return out
+    z, air = free_fall_arcs(root[:, 2], fps)
+    lifted = lift > AIRBORNE_LIFT_M
+    need = max(1, round(min_lift_s * fps))
+    keep = np.zeros(T, dtype=bool)
+    for a, b in runs(air):
+        if lifted[a:min(b + 1, T)].sum() >= need:
+            keep[a:b] = True
+    out[:, 2] = np.where(keep, z, root[:, 2])
+    dt = 1.0 / fps
+    vel = np.zeros(2)
+    for t in range(1, T):
+        if keep[t] and not lifted[t]:  # the input's flight itself coasts already (the foot lock)
+            out[t, 0:2] = out[t - 1, 0:2] + vel * dt
+        else:
+            out[t, 0:2] = out[t - 1, 0:2] + (root[t, 0:2] - root[t - 1, 0:2])
+            vel = 0.8 * vel + 0.2 * (out[t, 0:2] - out[t - 1, 0:2]) / dt
+    return out
+
+
 def foot_lock(humanoid: Humanoid, qpos: F, fps: float, lift: F | None = None, *,
-              clearance: float = CLEARANCE_M) -> F:
+              clearance: float = CLEARANCE_M, ballistic: bool = False) -> F:
     """``(T, nq)`` coordinates like ``qpos`` with swing clearance and the root's x, y, z from the feet.
 
     Args:
@@ -106,6 +175,7 @@ def foot_lock(humanoid: Humanoid, qpos: F, fps: float, lift: F | None = None, *,
         fps: frame rate, Hz.
         lift: ``(T,)`` metres the input raises the body off the floor (default none).
         clearance: swing-foot clearance, m (0 turns the fix off).
+        ballistic: free-fall flights where the input lifts the body (:func:`ballistic_flights`).
     """
     T = qpos.shape[0]
     m = humanoid.model
@@ -182,4 +252,6 @@ def foot_lock(humanoid: Humanoid, qpos: F, fps: float, lift: F | None = None, *,
         xy[t] = xy[t - 1] - step
         vel = 0.8 * vel + 0.2 * (-step / dt)
     out[:, 0:2] = xy
+    if ballistic:
+        out[:, 0:3] = ballistic_flights(out[:, 0:3], lift, fps)
     return out
