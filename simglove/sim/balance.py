@@ -160,6 +160,14 @@ class BalanceController(WrenchMode, ClockWarp, SwingPlacement):
         # The reference rows as lists (a tick reads a few scalars; NumPy's per-element access costs more).
         self.com_l, self.com_vel_l = self.ref.com.tolist(), self.ref.com_vel.tolist()
         self.foot_l = self.ref.foot.tolist()
+        self.stance_pitch_max = math.radians(c.stance_pitch_max_deg)
+        self.pitch_on = (max(c.stance_pitch, c.stance_roll, c.swing_sole) > 0
+                         and self.ref.foot_pitch is not None)
+        self.foot_pitch_l = self.ref.foot_pitch.tolist() if self.pitch_on else []
+        self.sole_g = [int(humanoid.foot_geoms[sd][0]) for sd in SIDES]  # the rearfoot (sole) boxes
+        self.pitch_flat = math.radians(c.stance_pitch_flat_deg)
+        self.hold_a = min(1.0, BALANCE_DT / c.sole_hold_s) if c.sole_hold_s > 0 else 0.0
+        self._sole_h = [[0.0, 0.0], [0.0, 0.0]]  # the integrated sole turns (pitch, roll; rad) per foot
 
     def offsets(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
         """Target offsets (actuator order, rad) at segment ``s`` (``mode`` picks the controller)."""
@@ -273,6 +281,8 @@ class BalanceController(WrenchMode, ClockWarp, SwingPlacement):
         wv[:6], wv[6:] = w0, w1
         off[self.leg_act] += wv * tf * self.inv_kp_leg
         self._swing_placement(d, s, f0, f1, (sw0, sw1), (st0, st1), cx, cy, dvx, dvy)
+        if self.pitch_on:
+            self._stance_pitch(d, s)
         np.maximum(off, self.neg_max_off, out=off)  # np.clip without its Python wrapper
         np.minimum(off, self.max_off, out=off)
         return off

@@ -59,6 +59,8 @@ class BalanceReference:
             course's heading (m/s; the speed of the relative velocity where the course is slower than
             0.2 m/s): negative on a planted foot, heel strike and push-off included; positive on a
             swinging one, also where it skims the floor.
+        foot_pitch: ``(B, 2)`` each clip foot's pitch: the elevation of its sole box's heel-to-toe axis
+            (rad, toes up positive, 0 on a flat sole; the played, smoothed clip's).
     """
 
     stance: F
@@ -75,6 +77,7 @@ class BalanceReference:
     fi: F | None = None
     touch: F | None = None
     foot_fwd: F | None = None
+    foot_pitch: F | None = None
 
 
 def _slope(x: F) -> F:
@@ -151,6 +154,8 @@ def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F,
         com[t] = scom[0]
         xp_all[t] = xpos
     gp, gm, foot = gp_all[:, geoms], gm_all[:, geoms], xp_all[:, feet_b]
+    # The rearfoot (sole) boxes, geoms 0 and 2: x along the sole heel-to-toe, its z component the pitch.
+    pitch = np.arcsin(np.clip(gm[:, [0, 2], 6], -1.0, 1.0))
     # (T, 2) lowest corner per foot: feet_from's corners, their heights only (its einsum's z row)
     local = _CORNERS[None, :, :] * sizes[:, None, :]  # (G, 8, 3)
     z = gp[:, :, None, 2] + np.einsum("gkj,tgj->tgk", local, gm.reshape(T, -1, 3, 3)[:, :, 2, :])
@@ -186,7 +191,7 @@ def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F,
                             _lerp_rows(foot, fi), quat, np.percentile(foot[..., 2], 5, axis=0),
                             hinge_dq, hinge_dv, float(smooth_s) if hinge_dq is not None else 0.0, raw,
                             float(fps), np.asarray(fi), _lerp_rows(touch, fi),
-                            _lerp_rows(fwd, fi))
+                            _lerp_rows(fwd, fi), _lerp_rows(pitch, fi))
 
 
 #: The support weight (:func:`support_weights`) fades from full to none over this much of the foot's

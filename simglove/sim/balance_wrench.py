@@ -118,6 +118,17 @@ class WrenchMode:
         else:
             dx, dy = cx - rcx, cy - rcy
         ax_, ay_ = -c.w_kp * dx - c.w_kd * dvx, -c.w_kp * dy - c.w_kd * dvy
+        if c.w_kp_lag > 0 or c.w_kp_side > 0:
+            # Position feedback in the course's heading frame: a lag behind it (not a lead) and the
+            # offset across it (the turn's outward drift).
+            nv = math.hypot(rvx, rvy)
+            if nv > 0.2:
+                hx, hy = rvx / nv, rvy / nv
+                along, across = dx * hx + dy * hy, dy * hx - dx * hy
+                pa = -c.w_kp_lag * min(along, 0.0)
+                ps = -c.w_kp_side * across
+                ax_ += pa * hx - ps * hy
+                ay_ += pa * hy + ps * hx
         na = math.hypot(ax_, ay_)
         if na > c.w_amax:
             ax_, ay_ = ax_ * c.w_amax / na, ay_ * c.w_amax / na
@@ -143,6 +154,8 @@ class WrenchMode:
             wv = np.repeat([sw0 / tot, sw1 / tot], 3)
             off[self.leg_act[self.hip_rows]] += wv * th * self.inv_kp_leg[self.hip_rows]
         self._swing_placement(d, s, f0, f1, (sw0, sw1), (st0, st1), cx, cy, dvx, dvy)
+        if self.pitch_on:
+            self._stance_pitch(d, s)
         np.maximum(off, self.neg_max_off, out=off)  # np.clip without its Python wrapper
         np.minimum(off, self.max_off, out=off)
         return off
