@@ -497,3 +497,45 @@ def test_support_weight_paths_play(walk):
                 BalanceConfig(support_fwd_v=0.5, support_stance=1.0, w_swing_reg=10.0)):
         rec = play_physical(h, ref, assist="off", balance=cfg, seconds=0.5)
         assert np.all(np.isfinite(rec.extras["balance_offset"]))
+
+
+def test_stance_pitch_turns_a_stance_foot_toward_the_clips_pitch(walk):
+    # stance_pitch (off by default): the ankle offsets turn a clip-stance foot toward the clip foot's
+    # world pitch; applied to the pose they shrink its pitch error and leave its roll.
+    import math
+
+    import mujoco
+
+    from simglove.sim.assist import AssistConfig
+    from simglove.sim.balance import BalanceController
+    from simglove.sim.physical import physics_model
+
+    h, ref = walk
+    m = physics_model(h, AssistConfig(mode="off"), balance=True)
+    q = np.asarray(ref.qpos)
+    br = balance_reference(h, q, ref.fps, np.arange(q.shape[0], dtype=np.float64))
+    assert br.foot_pitch is not None and br.foot_pitch.shape == br.stance.shape
+    assert BalanceController(h, m, br).pitch_on is False  # the default is off
+    ctl = BalanceController(h, m, br, BalanceConfig(stance_pitch=1.0))
+    st, fp = np.asarray(ctl.stance), ctl.ref.foot_pitch  # the controller's (smoothed) reference
+    s = int(np.argmax(st[:, 0] > 0.99))  # a frame the clip stands on its left foot
+    d = mujoco.MjData(m)
+    d.qpos[:] = q[s]
+    ja = m.jnt_qposadr[ctl.leg_j[0, 4]]
+    d.qpos[ja] += 0.2  # the simulated left foot turned off the clip's pitch through its ankle
+    mujoco.mj_kinematics(m, d)
+
+    def pitch_roll(dd):
+        R = dd.geom_xmat[ctl.sole_g[0]]
+        return math.asin(R[6]), math.atan2(-R[7], R[8])
+
+    p0, r0 = pitch_roll(d)
+    ctl.off[:] = 0.0
+    ctl._stance_pitch(d, s)
+    for jj in (4, 5):
+        d.qpos[m.jnt_qposadr[ctl.leg_j[0, jj]]] += ctl.off[ctl.leg_act_l[jj]]
+    mujoco.mj_kinematics(m, d)
+    p1, r1 = pitch_roll(d)
+    e0, e1 = abs(fp[s, 0] - p0), abs(fp[s, 0] - p1)
+    assert st[s, 0] > 0.99 and e0 > math.radians(5) and e1 < 0.1 * e0
+    assert abs(r1 - r0) < math.radians(1.0)

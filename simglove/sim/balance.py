@@ -161,13 +161,9 @@ class BalanceController(WrenchMode, ClockWarp, SwingPlacement):
         self.com_l, self.com_vel_l = self.ref.com.tolist(), self.ref.com_vel.tolist()
         self.foot_l = self.ref.foot.tolist()
         self.stance_pitch_max = math.radians(c.stance_pitch_max_deg)
-        self.pitch_on = (max(c.stance_pitch, c.stance_roll, c.swing_sole) > 0
-                         and self.ref.foot_pitch is not None)
+        self.pitch_on = c.stance_pitch > 0 and self.ref.foot_pitch is not None
         self.foot_pitch_l = self.ref.foot_pitch.tolist() if self.pitch_on else []
         self.sole_g = [int(humanoid.foot_geoms[sd][0]) for sd in SIDES]  # the rearfoot (sole) boxes
-        self.pitch_flat = math.radians(c.stance_pitch_flat_deg)
-        self.hold_a = min(1.0, BALANCE_DT / c.sole_hold_s) if c.sole_hold_s > 0 else 0.0
-        self._sole_h = [[0.0, 0.0], [0.0, 0.0]]  # the integrated sole turns (pitch, roll; rad) per foot
 
     def offsets(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
         """Target offsets (actuator order, rad) at segment ``s`` (``mode`` picks the controller)."""

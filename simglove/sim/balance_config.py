@@ -37,9 +37,6 @@ class BalanceConfig:
         w_kp, w_kd: ``wrench``: horizontal COM acceleration PD toward the reference course, 1/s² and
             1/s; w_amax: its saturation, m/s²; w_relative: the COM offset is taken relative to the
             stance feet (as ``simbicon``'s virtual force) instead of absolute.
-        w_kp_lag, w_kp_side: ``wrench``: COM position feedback in the course's heading frame (1/s²):
-            on its lag behind the course (a lead is left alone: the built-in walk's body runs ahead,
-            and ``w_kp`` 0.3 made it fall) and on its offset across the course (0: off).
         w_z_kp, w_z_kd: ``wrench``: vertical COM acceleration PD toward the course's height.
         mu, contact_band: ``wrench``: friction pyramid coefficient; foot corners within this height
             (m) of the floor may push.
@@ -114,27 +111,17 @@ class BalanceConfig:
             0.5 (the default): CMU 08_10 looped 3.4-10.6 -> 4.0-14.1 s over the grid's starts.
         support_stance: share of that support weight counted as stance (double support) by the swing
             placement, the landing lead and the swing-foot choice; 0 (off): 0.5 / 1 lost the edited walk.
-        stance_pitch: share of a clip-stance foot's pitch error held in the world
-            (:meth:`~simglove.sim.balance_swing.SwingPlacement._stance_pitch`): an ankle flexion offset
-            ``stance_pitch · w · (p_ref − p_sim)`` (rad; ``p`` the sole's heel-to-toe elevation of the clip's
-            and the simulated foot, ``w`` the clip foot's stance weight), so a foot the clip stands flat on
-            lands and stands flat, and one it pushes off with keeps the clip's heel rise (0: off).
-        stance_pitch_flat_deg: the clip's heel rises below this (degrees) are taken as flat in that
-            target, and those up to twice it are ramped in (the clip's tiptoe stance is not copied; a
-            push-off keeps its heel rise; 0: the clip's pitch as it is).
-        stance_roll: share of that foot's roll (about the sole's long axis) turned level the same way
-            (the ankle's two hinges solve both turns together; 0: off).
-        swing_sole: share of the same hold on a foot the clip swings (by one minus the larger of its stance
-            and support weights, ``support_fwd_v``):
-            pitch to the clip foot's plus ``swing_ankle_deg``, roll level (0: off).
-        sole_hold_s: the sole hold integrated with this time constant (s): its turns grow by the weighted
-            error times ``BALANCE_DT / sole_hold_s`` a tick and fade where the weight is gone (0: the
-            turns are the weighted error itself, a proportional hold).
-        stance_pitch_max_deg: clamp of the pitch and roll errors (degrees).
-        stance_pitch_gate: ``wrench``: the hold acts only as far as the simulated sole's four bottom
-            corners are off the floor (outside ``contact_band``; a flat foot is left to the servos).
-        stance_pitch_up: only toes-up corrections (a simulated heel above the clip's is brought down;
-            a heel below is left to the servos).
+        stance_pitch: share of a clip-stance foot's pitch error corrected through the ankle
+            (:meth:`~simglove.sim.balance_swing.SwingPlacement._stance_pitch`): the turn
+            ``stance_pitch · w · (p_ref − p_sim)`` (rad; ``p`` the sole's heel-to-toe elevation of the
+            clip's and of the simulated foot, world; ``w`` the clip foot's stance weight), so a foot the
+            clip stands flat on stands flat, and one it pushes off with keeps the clip's heel rise. Off
+            (0) by default: 0.5 with ``stance_pitch_up`` keeps the edited zigzag up 5.5 s against 3.9 s
+            (mean over 9 starts, 3 repeats) but the built-in walk tracks its hips 0.7° worse
+            (``docs/physics.md``, Balance); 0.3-1 in both directions measured worse (grid 9.9-11.8 s).
+        stance_pitch_up: only toes-up turns (a simulated heel above the clip's is brought down; one below
+            is left to the servos).
+        stance_pitch_max_deg: clamp of the pitch error (degrees).
     """
 
     trunk_kp: float = 1000.0
@@ -155,8 +142,6 @@ class BalanceConfig:
     w_kp: float = 0.0
     w_kd: float = 2.0
     w_amax: float = 3.0
-    w_kp_lag: float = 0.0
-    w_kp_side: float = 0.0
     w_z_kp: float = 100.0
     w_z_kd: float = 20.0
     w_relative: bool = False
@@ -187,13 +172,8 @@ class BalanceConfig:
     support_fwd_v: float = 0.5
     support_stance: float = 0.0
     stance_pitch: float = 0.0
-    stance_roll: float = 0.0
-    swing_sole: float = 0.0
-    sole_hold_s: float = 0.0
-    stance_pitch_max_deg: float = 20.0
     stance_pitch_up: bool = False
-    stance_pitch_gate: bool = False
-    stance_pitch_flat_deg: float = 0.0
+    stance_pitch_max_deg: float = 20.0
 
     def __post_init__(self) -> None:
         if self.mode not in BALANCE_MODES:

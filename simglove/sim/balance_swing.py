@@ -3,9 +3,9 @@
 clearance (knee and hip flexion, only as far as the swing foot is low: ``BalanceConfig.clear_m``), the
 swing foot's toes-up turn (``swing_ankle_deg``; clearance and toes-up fade by the clip's stance
 ``land_lead_s`` ahead and are held off by ``swing_touch`` of the clip foot's floor contact) and the
-heading through the stance hip rotation (``yaw_stance``); a clip-stance foot's sole is held at the clip
-foot's world pitch and level in roll (``stance_pitch``, ``stance_roll``). Offsets in radians on the servo
-targets, added to the controller's ``off``.
+heading through the stance hip rotation (``yaw_stance``); a clip-stance foot's sole is turned toward the
+clip foot's world pitch (``stance_pitch``). Offsets in radians on the servo targets, added to the
+controller's ``off``.
 """
 
 from __future__ import annotations
@@ -96,69 +96,35 @@ class SwingPlacement:
                 off[la[b + 4]] += ul * self.swing_ankle * (aa[0] * ux + aa[1] * uy)
 
     def _stance_pitch(self, d: mujoco.MjData, s: int) -> None:
-        """``BalanceConfig.stance_pitch`` / ``stance_roll``: ankle offsets (added to ``self.off``) that turn
-        each foot the clip stands on toward the clip foot's world pitch (its sole's heel-to-toe
-        elevation; heel rises below ``stance_pitch_flat_deg`` taken as flat) and level in roll, by the
+        """``BalanceConfig.stance_pitch``: ankle offsets (added to ``self.off``) that turn each foot the
+        clip stands on toward the clip foot's world pitch (its sole's heel-to-toe elevation), by the
         clip's stance weight: the shank's lean differs from the clip's, so tracking the ankle angles
-        alone puts the simulated foot on its toes or an edge where the clip's stands flat. The two ankle
-        hinges' offsets ``Δq`` solve ``[x·a_j; y·a_j] Δq = [roll turn; pitch turn]`` (``x``, ``y`` the
-        sole's axes, ``a_j`` the hinge axes, world; linearised, as
-        :func:`~simglove.sim.balance_sole.sole_level_offsets`)."""
+        alone can put the simulated foot on its toes where the clip's stands flat. The two ankle hinges'
+        offsets ``Δq`` solve ``[x·a_j; y·a_j] Δq = [0; pitch turn]`` (``x``, ``y`` the sole's axes,
+        ``a_j`` the hinge axes, world; linearised, as
+        :func:`~simglove.sim.balance_sole.sole_level_offsets`): the turn is about the sole's lateral axis
+        and leaves its roll."""
         c, off = self.cfg, self.off
         gm, xa = d.geom_xmat, d.xaxis
         pr = self.foot_pitch_l[s]
         st = self.stance[s]
-        tch = self.touch[s] if s < len(self.touch) else None
         la = self.leg_act_l
-        r0, emax = self.pitch_flat, self.stance_pitch_max
-        pts = self._pts if c.stance_pitch_gate else None
-        sp = 0 if pts is None else pts.shape[0] // 2  # per side: the sole's 4 bottom corners, then the toes'
+        emax = self.stance_pitch_max
         for k in (0, 1):
             w = st[k]
-            if pts is not None:  # only as far as the sole's 4 bottom corners are off the floor
-                hz = pts[sp * k:sp * k + 4, 2].tolist()
-                w *= sum(h >= c.contact_band for h in hz) / 4.0
-            # A foot the clip swings (neither stands nor touches): the clip's pitch plus the toes-up.
-            u = c.swing_sole * (1.0 - max(st[k], tch[k] if tch else 0.0))
-            if u > 0.0 and self._pts is not None:  # and as far as the simulated foot is off the floor
-                sq = self._pts.shape[0] // 2
-                hz = self._pts[sq * k:sq * (k + 1), 2].tolist()
-                u *= sum(h >= c.contact_band for h in hz) / sq
-            if w <= 0.0 and u <= 0.0 and (self.hold_a <= 0 or self._sole_h[k] == [0.0, 0.0]):
+            if w <= 0.0:
                 continue
             R = gm[self.sole_g[k]].tolist()  # row-major: the sole's x axis (R[0], R[3], R[6]), y (R[1], ...)
-            p = pr[k]
-            if r0 > 0 and p < 0.0:  # heel rise -p: none below r0, ramped in to the clip's at 2·r0
-                p *= min(1.0, max(0.0, (-p - r0) / r0))
-            e = p - math.asin(min(1.0, max(-1.0, R[6])))  # toes-up turn to that pitch
+            e = pr[k] - math.asin(min(1.0, max(-1.0, R[6])))  # toes-up turn to the clip's pitch
             if c.stance_pitch_up and e < 0.0:
-                e = 0.0
-            e = min(emax, max(-emax, e))
-            a = min(emax, max(-emax, math.atan2(-R[7], R[8])))  # about x: level in roll
-            if u > 0.0:
-                es = min(emax, max(-emax, pr[k] + self.swing_ankle - math.asin(min(1.0, max(-1.0, R[6])))))
-                wp, wr = c.stance_pitch * w + u, c.stance_roll * w + u
-                e = (c.stance_pitch * w * e + u * es) / wp if wp > 0 else 0.0
-            else:
-                wp, wr = c.stance_pitch * w, c.stance_roll * w
-            if self.hold_a > 0:
-                # Integrated (the foot follows its target within a tick: a proportional hold of gain 1
-                # would swing between the two every tick): the turns grow by hold_a of the weighted
-                # error and fade where the weight is gone.
-                h = self._sole_h[k]
-                ha = self.hold_a
-                h[0] = min(emax, max(-emax, h[0] + ha * (wp * e - max(0.0, 1.0 - wp) * h[0])))
-                h[1] = min(emax, max(-emax, h[1] + ha * (wr * a - max(0.0, 1.0 - wr) * h[1])))
-                e, a = h[0], h[1]
-            else:
-                e, a = wp * e, wr * a
-            j0, j1 = self.leg_j[k, 4], self.leg_j[k, 5]
-            f0, f1 = xa[j0].tolist(), xa[j1].tolist()
+                continue
+            e = c.stance_pitch * w * min(emax, max(-emax, e))
+            f0, f1 = xa[self.leg_j[k, 4]].tolist(), xa[self.leg_j[k, 5]].tolist()
             m00, m01 = R[0] * f0[0] + R[3] * f0[1] + R[6] * f0[2], R[0] * f1[0] + R[3] * f1[1] + R[6] * f1[2]
             m10, m11 = R[1] * f0[0] + R[4] * f0[1] + R[7] * f0[2], R[1] * f1[0] + R[4] * f1[1] + R[7] * f1[2]
             det = m00 * m11 - m01 * m10
             if abs(det) < 1e-3:
                 continue
-            b = -e  # toes up is a negative turn about the sole's y axis
-            off[la[6 * k + 4]] += (m11 * a - m01 * b) / det
-            off[la[6 * k + 5]] += (m00 * b - m10 * a) / det
+            # Toes up is a negative turn about the sole's y axis; none about x (roll kept).
+            off[la[6 * k + 4]] += m01 * e / det
+            off[la[6 * k + 5]] -= m00 * e / det

@@ -118,17 +118,6 @@ class WrenchMode:
         else:
             dx, dy = cx - rcx, cy - rcy
         ax_, ay_ = -c.w_kp * dx - c.w_kd * dvx, -c.w_kp * dy - c.w_kd * dvy
-        if c.w_kp_lag > 0 or c.w_kp_side > 0:
-            # Position feedback in the course's heading frame: a lag behind it (not a lead) and the
-            # offset across it (the turn's outward drift).
-            nv = math.hypot(rvx, rvy)
-            if nv > 0.2:
-                hx, hy = rvx / nv, rvy / nv
-                along, across = dx * hx + dy * hy, dy * hx - dx * hy
-                pa = -c.w_kp_lag * min(along, 0.0)
-                ps = -c.w_kp_side * across
-                ax_ += pa * hx - ps * hy
-                ay_ += pa * hy + ps * hx
         na = math.hypot(ax_, ay_)
         if na > c.w_amax:
             ax_, ay_ = ax_ * c.w_amax / na, ay_ * c.w_amax / na
