@@ -276,9 +276,4 @@ class BalanceController(WrenchMode, ClockWarp, SwingPlacement):
         wv = self._wv
         wv[:6], wv[6:] = w0, w1
         off[self.leg_act] += wv * tf * self.inv_kp_leg
-        self._swing_placement(d, s, f0, f1, (sw0, sw1), (st0, st1), cx, cy, dvx, dvy)
-        if self.pitch_on:
-            self._stance_pitch(d, s)
-        np.maximum(off, self.neg_max_off, out=off)  # np.clip without its Python wrapper
-        np.minimum(off, self.max_off, out=off)
-        return off
+        return self._feet_and_clamp(d, s, f0, f1, (sw0, sw1), (st0, st1), cx, cy, dvx, dvy)

@@ -95,6 +95,20 @@ class SwingPlacement:
                 aa = ax[4]
                 off[la[b + 4]] += ul * self.swing_ankle * (aa[0] * ux + aa[1] * uy)
 
+    def _feet_and_clamp(self, d: mujoco.MjData, s: int, f0: list[float], f1: list[float],
+                        sw: tuple[float, float], st: tuple[float, float], cx: float, cy: float,
+                        dvx: float, dvy: float) -> F:
+        """What both modes finish a tick with: the swing placement and clearance
+        (:meth:`_swing_placement`), the stance-foot pitch hold where it is on, and ``self.off``
+        clamped to the servos' reach (returned)."""
+        self._swing_placement(d, s, f0, f1, sw, st, cx, cy, dvx, dvy)
+        if self.pitch_on:
+            self._stance_pitch(d, s)
+        off = self.off
+        np.maximum(off, self.neg_max_off, out=off)  # np.clip without its Python wrapper
+        np.minimum(off, self.max_off, out=off)
+        return off
+
     def _stance_pitch(self, d: mujoco.MjData, s: int) -> None:
         """``BalanceConfig.stance_pitch``: ankle offsets (added to ``self.off``) that turn each foot the
         clip stands on toward the clip foot's world pitch (its sole's heel-to-toe elevation), by the

@@ -142,12 +142,7 @@ class WrenchMode:
             th = -(ax[self.hip_rows] @ tw) * c.trunk_hips
             wv = np.repeat([sw0 / tot, sw1 / tot], 3)
             off[self.leg_act[self.hip_rows]] += wv * th * self.inv_kp_leg[self.hip_rows]
-        self._swing_placement(d, s, f0, f1, (sw0, sw1), (st0, st1), cx, cy, dvx, dvy)
-        if self.pitch_on:
-            self._stance_pitch(d, s)
-        np.maximum(off, self.neg_max_off, out=off)  # np.clip without its Python wrapper
-        np.minimum(off, self.max_off, out=off)
-        return off
+        return self._feet_and_clamp(d, s, f0, f1, (sw0, sw1), (st0, st1), cx, cy, dvx, dvy)
 
     def _contact_offsets(self, d: mujoco.MjData, s: int, s_ff: int, com: F, fdes: tuple[float, float, float],
                          tdes: tuple[float, float, float], pw: tuple[float, float, float] | None) -> F:
