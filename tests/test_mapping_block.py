@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from simglove.errors import MappingError
 from simglove.glove.take import GloveTake
 from simglove.mapping.curves import RescaledCurve
-from simglove.mapping.online import DelayedPhase
+from simglove.mapping.online import DelayedPhase, tracker_frames
 from simglove.mapping.perform import POSE_SIZE, StreamingMapper, perform_take
 from simglove.motion.gait import builtin_walk
 from simglove.pipeline import CAPTURE_SECONDS, capture_stage, glove_take, prepare_base
@@ -83,7 +83,7 @@ def _state(sm: StreamingMapper):
     for d in sm._trk:
         trk.append(_dp_state(d))
     root = (sm._xy, sm._heading, sm._wrist, sm._vel, sm._hvel, sm._desk, sm._t_last, sm._lost_since,
-            sm.phase, sm.lift, sm._frames, sm.pose.tolist())
+            sm.phase, sm.lift, sm._frames, sm.pose.tolist(), list(sm._wq))
     live = [(d, type(c).__name__, c.domain) for pr in sm._pairs for d, c in sorted(pr.live.items())]
     switch = [(pr.dir, pr.y, pr.delta, pr.t_sw, pr.inv) for pr in sm._pairs]
     assert sm._dres is not None  # the capture's data residual is exercised too
@@ -115,8 +115,9 @@ def test_blocks_give_the_poses_of_single_steps(walk, takes, name: str) -> None:
     assert rescaled == (name in ("hop", "big-strides"))  # Eq. 1 exercised where the range grows
     if name == "dropouts":  # no wrist yet: the root waits; a long dropout: it coasts 0.5 s, then stops
         xy = ref[0][:, :2]
-        assert np.all(xy[:20] == 0.0) and np.all(np.diff(xy[300:328, 0]) != 0.0)
-        assert np.all(xy[332:345] == xy[332])
+        lag = tracker_frames(take.rate_hz)[1]  # the root reads the wrist of the joints' moment
+        assert np.all(xy[:20 + lag] == 0.0) and np.all(np.diff(xy[300 + lag:328 + lag, 0]) != 0.0)
+        assert np.all(xy[332 + lag:345 + lag] == xy[332 + lag])
 
 
 def test_steps_and_blocks_mix(walk) -> None:
@@ -306,3 +307,35 @@ def test_data_residual_follows_at_the_capture_rate() -> None:
     at30 = ResidualLookup(dr, fingers, mapping.finger_domains, 30.0, 2).t
     np.testing.assert_array_equal(at30.ahead[1], at60.ahead[2])
     np.testing.assert_array_equal(at30.ahead[2], at60.ahead[1][at60.ahead[3]])
+
+
+@pytest.mark.parametrize("block", [False, True])
+def test_the_root_reads_the_wrist_of_the_joints_moment(walk, block: bool) -> None:
+    """The joints are the pose of ``delay`` frames back (the trackers' delay); the root must be of the
+    same moment, or a hop's lift comes 133 ms before the legs' push-off. A wrist that rises by 5 cm at
+    frame ``j`` lifts the body from frame ``j + delay`` on, by the same amount (minus the dead band;
+    the desk level then creeps up) whichever path maps it, and a wrist that travels moves the root
+    ``delay`` frames late."""
+    take, mapping = walk
+    lag = tracker_frames(take.rate_hz)[1]
+    assert lag == 8  # 133 ms at 60 Hz
+    t, flex, wp, tr = (np.array(a[:300]) for a in _arrays(take))
+    wp = np.repeat(wp[:1], 300, axis=0)  # a still wrist...
+    j = 150
+    wp[j:, 2] += 0.05  # ...that rises at frame j
+    wp[200:, 0] += 0.01 * np.arange(100)  # and travels from frame 200
+    sm = StreamingMapper(mapping)
+    if block:
+        out = sm.step_block(t[:97], flex[:97], wp[:97], tr[:97])  # a block edge inside nothing special
+        rest = sm.step_block(t[97:], flex[97:], wp[97:], tr[97:])
+        lift = np.concatenate([out.lift, rest.lift])
+        x = np.concatenate([out.poses[:, 0], rest.poses[:, 0]])
+    else:
+        poses, _, lift = _per_frame(sm, t, flex, wp, tr)
+        x = poses[:, 0]
+    want = mapping.root.lift_scale * max(0.0, 0.05 - mapping.root.lift_deadband)
+    assert want > 0.0
+    assert np.all(lift[:j + lag] == 0.0)
+    assert 0.9 * want < lift[j + lag] <= want  # the desk level creeps up after the rise (slowly)
+    assert np.all(x[:200 + lag + 1] == x[0])  # the root starts to travel with the delayed wrist
+    assert x[200 + lag + 2] != x[0]

@@ -239,11 +239,13 @@ def test_swing_feedback_lifts_a_swing_foot_the_simulation_drags() -> None:
     assert with_fb["foot_skate_touch_mm_per_frame"] < 0.85 * without["foot_skate_touch_mm_per_frame"]
 
 
-def test_playback_gains_keep_the_edited_hop_up() -> None:
-    """The glove-edited hop (issue 6) crouches lower every cycle on the foundation's gains table (knee
-    160 N·m) until it pitches over (3.9 s into this 20 s take); the playback's
+def test_playback_gains_carry_the_edited_hop_on_its_own_legs() -> None:
+    """The glove-edited hop (issue 6) asks more of the knees than the foundation's gains table gives
+    (knee 160 N·m): on the table its knees sit at their limit for a fifth of the frames or more, they
+    lag the reference by several degrees more, and the assist carries more of the body. The playback's
     stronger knees, hip flexors and ankles (sim/gains.py PLAYBACK_GAINS, within an adult's joint
-    strength) push it back up every cycle: it stands, using more knee torque than the table allows."""
+    strength) use more than 160 N·m, track closer and need less support; it stands. (Before the
+    mapper's root and joints were of the same moment, the table made this hop fall at 3.9 s.)"""
     from simglove.canonical import JOINT_NAMES
     from simglove.motion.gait import builtin_walk
     from simglove.pipeline import CAPTURE_SECONDS, capture_stage, edit, glove_take, prepare_base
@@ -253,14 +255,20 @@ def test_playback_gains_keep_the_edited_hop_up() -> None:
     cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
     ref = edit(base, cap.mapping, glove_take("virtual:hop", duration_s=21.0), seconds=20.5).trajectory
     h = base.humanoid
-    table = physical_metrics(play_physical(h, ref, assist="auto", gains={}), ref, h)
-    assert table["fell"]
-    rec = play_physical(h, ref, assist="auto")
-    m = physical_metrics(rec, ref, h)
-    assert not m["fell"] and rec.n_frames == ref.n_frames
-    knees = rec.extras["actuator_force"][:, [h.actuator_of_hinge[JOINT_NAMES.index(f"{s}_knee")]
-                                             for s in ("left", "right")]]
-    assert GAINS["knee"].torque_limit < np.abs(knees).max() <= PLAYBACK_GAINS["knee"].torque_limit + 1e-6
+    knee_act = [h.actuator_of_hinge[JOINT_NAMES.index(f"{s}_knee")] for s in ("left", "right")]
+
+    def run(gains: dict | None) -> tuple[dict, np.ndarray, int]:
+        rec = play_physical(h, ref, assist="auto", **({} if gains is None else {"gains": gains}))
+        return physical_metrics(rec, ref, h), np.abs(rec.extras["actuator_force"][:, knee_act]), rec.n_frames
+
+    table, table_knees, _ = run({})
+    m, knees, n = run(None)
+    assert not m["fell"] and n == ref.n_frames
+    limit = GAINS["knee"].torque_limit
+    assert (table_knees >= limit - 1.0).any(axis=1).mean() > 0.15
+    assert limit < knees.max() <= PLAYBACK_GAINS["knee"].torque_limit + 1e-6
+    assert m["tracking_knee_rms_deg"] < table["tracking_knee_rms_deg"] - 3.0
+    assert m["assist_support_mean_mg"] < table["assist_support_mean_mg"]
 
 
 def test_impact_substeps_keep_a_running_foot_out_of_the_floor() -> None:

@@ -110,7 +110,7 @@ def map_block(sm: StreamingMapper, t: ArrayLike, flex: ArrayLike, wrist_pos: Arr
     _curves(sm, tb, pbs, poses)
     if sm._dres is not None:
         sm._dres.apply([pb.x_new for pb in pbs], poses[:, 7:])
-    xyh, lift = _root_block(sm, ta, wa, tra)
+    xyh, lift = _delayed_root(sm, ta, wa, tra)
     poses[:, :2] = xyh[:2].T
     poses[:, 2] += lift
     q = poses[:, 3:7]
@@ -381,6 +381,28 @@ def _switch_offsets(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], y: 
 
 
 _TAUS = np.array([[0.15], [HEADING_TAU_S], [DESK_TAU_S]])
+
+
+def _delayed_root(sm: StreamingMapper, t: F, wrist: F, tracked: NDArray[np.bool_]) -> tuple[F, F]:
+    """The root of ``N`` frames as ``step`` makes it: each frame reads the wrist ``sm._wdelay`` frames
+    back (from the mapper's FIFO, then this block); frames with none yet keep the root where it is and
+    lift 0. Returns what :func:`_root_block` does and leaves the FIFO as ``N`` steps would."""
+    n, q, lag = t.shape[0], sm._wq, sm._wdelay
+    rows = np.empty((len(q) + n, 5))
+    if q:
+        rows[:len(q)] = np.array(q, dtype=np.float64)
+    rows[len(q):, 0], rows[len(q):, 1:4], rows[len(q):, 4] = t, wrist, tracked
+    start = max(0, lag - len(q))  # the first frame of the block with a delayed wrist
+    xyh = np.empty((3, n))
+    lift = np.zeros(n)
+    xyh[:, :start] = np.array([[sm._xy[0]], [sm._xy[1]], [sm._heading]])
+    if start < n:
+        d = rows[len(q) + start - lag:len(q) + n - lag]
+        xyh[:, start:], lift[start:] = _root_block(sm, d[:, 0], d[:, 1:4], d[:, 4] > 0.5)
+    keep = rows[max(0, rows.shape[0] - lag):] if lag else rows[:0]
+    q.clear()
+    q.extend((float(a), float(b), float(c), float(e), bool(f > 0.5)) for a, b, c, e, f in keep.tolist())
+    return xyh, lift
 
 
 def _root_block(sm: StreamingMapper, t: F, wrist: F, tracked: NDArray[np.bool_]) -> tuple[F, F]:

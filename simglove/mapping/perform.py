@@ -13,9 +13,11 @@ Per frame, O(1) work and no look-ahead:
    the capture, as the same tracker saw it; ``MappingCurve.phase_residual``);
 3. the undriven joints and the pelvis tilt come from the base cycle at the performance's own phase (the
    index finger's progress through its half-cycles), so a faster hand advances the whole body faster;
-4. the root moves with the wrist, scaled and turned as the capture measured; it heads where the wrist
-   travels, and lifts when the wrist rises above the desk level by more than the hand's own bob while
-   it walked in the capture (``RootScale.lift_deadband``): a hop lifts the body, a walk's bob does not;
+4. the root moves with the wrist of the same moment as the joints (``DELAY_FRAMES`` back, so that a
+   hop's lift comes with the legs' push-off and not 133 ms before it), scaled and turned as the
+   capture measured; it heads where the wrist travels, and lifts when the wrist rises above the desk
+   level by more than the hand's own bob while it walked in the capture (``RootScale.lift_deadband``):
+   a hop lifts the body, a walk's bob does not;
 5. last, the capture's data residual (``Mapping.data_residual``, :mod:`~simglove.mapping.residual_lookup`):
    the corrections of the captured frames whose finger course over the last 0.4 s was nearest this
    frame's, faded out where none is near (a hop, a run), so that the mapping reproduces its capture.
@@ -31,6 +33,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from dataclasses import dataclass
 from operator import itemgetter
 from typing import TYPE_CHECKING
@@ -116,10 +119,9 @@ class StreamingMapper:
 
     # Slots: more attributes than the 30 for which CPython keeps instance-dict look-ups fast.
     __slots__ = ("_blk", "_col", "_cos_off", "_deadband", "_desk", "_dql", "_dres", "_dtab", "_frames",
-                 "_get",
-                 "_heading", "_hinges", "_hvel", "_lead", "_lost_since", "_n", "_pairs", "_ql", "_range",
-                 "_sin_off", "_t_last", "_tab", "_trk", "_vel", "_wrist", "_xy", "_zl", "delay_s", "fingers",
-                 "lift", "m", "phase", "pose")
+                 "_get", "_heading", "_hinges", "_hvel", "_lead", "_lost_since", "_n", "_pairs", "_ql",
+                 "_range", "_sin_off", "_t_last", "_tab", "_trk", "_vel", "_wdelay", "_wq", "_wrist", "_xy",
+                 "_zl", "delay_s", "fingers", "lift", "m", "phase", "pose")
 
     def __init__(self, mapping: Mapping, *, rate_hz: float = 60.0) -> None:
         self.m = mapping
@@ -129,6 +131,10 @@ class StreamingMapper:
         window, delay = tracker_frames(rate_hz)
         self._trk = [DelayedPhase(window=window, delay=delay, fs=rate_hz) for _ in self.fingers]
         self.delay_s = delay / rate_hz
+        # The root reads the wrist of the same moment as the joints (``delay`` frames back): a FIFO of
+        # the last ``delay`` frames' (t, x, y, z, tracked), kept across :meth:`reset` like the trackers.
+        self._wdelay = delay
+        self._wq: deque[tuple[float, float, float, float, bool]] = deque()
         self._pairs: list[_Pair] = []
         for (f, j), c in mapping.curves.items():
             self._pairs.append(_Pair(self.fingers.index(f), JOINT_NAMES.index(j), c, joint(j).range, dict(c),
@@ -307,7 +313,9 @@ class StreamingMapper:
             hinges[pr.hinge] = y
         if self._dres is not None:
             self._dres.apply([[trk.x_new] for trk in self._trk], hinges[None, :])
-        lift = self._root(t, float(wrist_pos[0]), float(wrist_pos[1]), float(wrist_pos[2]), bool(tracked))
+        wq = self._wq
+        wq.append((t, float(wrist_pos[0]), float(wrist_pos[1]), float(wrist_pos[2]), bool(tracked)))
+        lift = self._root(*wq.popleft()) if len(wq) > self._wdelay else 0.0
         self.lift = lift
         q0, q1, q2, q3 = (a + w * d for a, d in zip(self._ql[i], self._dql[i], strict=True))
         n = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
