@@ -103,15 +103,20 @@ def _nonneg_lsq_batch(A: F, b: F, w_inv: F, passes: int = 6) -> F:
     act = w_inv > 0
     eye = np.eye(A.shape[1])
     x = np.zeros(w_inv.shape)
+    rows = np.arange(A.shape[0])  # the frames still being solved (each frame's solve is its own)
     for _ in range(passes):
-        Wi = np.where(act, w_inv, 0.0)
-        G = (A * Wi[:, None, :]) @ A.transpose(0, 2, 1) + eye
-        y = np.linalg.solve(G, b[..., None])
-        x = Wi * (A.transpose(0, 2, 1) @ y)[..., 0]
-        neg = x < 0
-        if not neg.any():
+        Ar = A[rows]
+        Wi = np.where(act[rows], w_inv[rows], 0.0)
+        G = (Ar * Wi[:, None, :]) @ Ar.transpose(0, 2, 1) + eye
+        y = np.linalg.solve(G, b[rows][..., None])
+        xr = Wi * (Ar.transpose(0, 2, 1) @ y)[..., 0]
+        x[rows] = xr
+        neg = xr < 0
+        again = neg.any(axis=1)
+        if not again.any():
             break
-        act &= ~neg
+        act[rows] &= ~neg
+        rows = rows[again]
     return np.maximum(x, 0.0)
 
 
@@ -178,18 +183,21 @@ def inverse_dynamics(
     gxpos = np.zeros((T, m.ngeom, 3))
     gxmat = np.zeros((T, m.ngeom, 9))
     static = motion == "gravity"
-    jac_out = [[(jac[t, g, 0], jac[t, g, 1]) for g in range(G)] for t in range(T)]
-    body_ids = [int(b) for b in bodies]
+    # One Jacobian buffer per foot geom's body, copied into ``jac`` each frame (cheaper than views).
+    buf = np.zeros((G, 2, 3, nv))
+    jac_bufs = [(buf[g, 0], buf[g, 1], int(b)) for g, b in enumerate(bodies)]
     dq, dv, da = d.qpos, d.qvel, d.qacc
+    jac_body, inverse = mujoco.mj_jacBody, mujoco.mj_inverse
     for t in range(T):
         dq[:] = qpos[t]
         if not static:
             dv[:] = qv_id[t]
             da[:] = qa_id[t]
-        mujoco.mj_inverse(m, d)
+        inverse(m, d)
         qfrc[t] = d.qfrc_inverse
-        for (jpt, jrt), b in zip(jac_out[t], body_ids, strict=True):
-            mujoco.mj_jacBody(m, d, jpt, jrt, b)
+        for jpt, jrt, b in jac_bufs:
+            jac_body(m, d, jpt, jrt, b)
+        jac[t] = buf
         xpos[t] = d.xpos
         gxpos[t] = d.geom_xpos
         gxmat[t] = d.geom_xmat
@@ -243,16 +251,19 @@ def reference_kinematics(humanoid: Humanoid, qpos: F) -> tuple[F, F]:
     geoms, sizes = foot_geometry(humanoid, m)
     torso = m.body("torso").id
     T = qpos.shape[0]
-    gp = np.empty((T, geoms.shape[0], 3))
-    gm = np.empty((T, geoms.shape[0], 9))
+    g0, g1 = int(geoms.min()), int(geoms.max()) + 1  # copy a contiguous block per frame (a memcpy)
+    gp = np.empty((T, g1 - g0, 3))
+    gm = np.empty((T, g1 - g0, 9))
     cz = np.empty(T)
+    kin, qp, xp, xm, tz = mujoco.mj_kinematics, d.qpos, d.geom_xpos[g0:g1], d.geom_xmat[g0:g1], d.xmat[torso]
     for t in range(T):
-        d.qpos[:] = qpos[t]
-        mujoco.mj_kinematics(m, d)
-        gp[t] = d.geom_xpos[geoms]
-        gm[t] = d.geom_xmat[geoms]
-        cz[t] = d.xmat[torso, 8]
-    low = feet_from(gp, gm, sizes)[..., 2].min(axis=(1, 2))
+        qp[:] = qpos[t]
+        kin(m, d)
+        gp[t] = xp
+        gm[t] = xm
+        cz[t] = tz[8]
+    sel = geoms - g0
+    low = feet_from(gp[:, sel], gm[:, sel], sizes)[..., 2].min(axis=(1, 2))
     return low, np.arccos(np.clip(cz, -1.0, 1.0))
 
 
