@@ -339,3 +339,26 @@ def test_the_root_reads_the_wrist_of_the_joints_moment(walk, block: bool) -> Non
     assert 0.9 * want < lift[j + lag] <= want  # the desk level creeps up after the rise (slowly)
     assert np.all(x[:200 + lag + 1] == x[0])  # the root starts to travel with the delayed wrist
     assert x[200 + lag + 2] != x[0]
+
+
+def test_pose_times_are_the_moments_the_delay_reaches_back_to(walk) -> None:
+    """On a take with a 0.25 s gap (a glove reconnecting), the pose of frame k is of frame k - delay, so
+    its time is that frame's time, not frame k's time minus the nominal delay (which would date the
+    eight poses after the gap 0.25 s late); the same in blocks and frame by frame, and the root and the
+    joints stay of one moment."""
+    take, mapping = walk
+    lag = tracker_frames(take.rate_hz)[1]
+    n = 400
+    t = np.array(take.t[:n], dtype=np.float64)
+    t[240:] += 0.25  # the gap
+    gapped = replace(take, t=t, **{f: getattr(take, f)[:n] for f in
+                                   ("flex", "flex_raw", "wrist_pos", "wrist_quat", "tracked", "buttons")})
+    for block in (None, 240, 97):
+        perf = perform_take(mapping, gapped, block=block)
+        want = np.concatenate([t[:lag] - t[0] - lag / take.rate_hz, t[:n - lag] - t[0]])
+        assert np.array_equal(perf.t, want), block
+    sm = StreamingMapper(mapping)
+    for k in range(250):
+        sm.step(float(t[k]), take.flex[k], take.wrist_pos[k], bool(take.tracked[k]))
+    assert sm.t_pose == t[249 - lag] == sm._trk[0].t
+    assert sm._t_last == t[249 - lag]  # the root's last wrist sample is of the same moment

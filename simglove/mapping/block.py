@@ -52,12 +52,15 @@ class Block:
         lift: ``(N,)`` how far the wrist raised the root, m (``StreamingMapper.lift``).
         flex_smooth: ``(N, fingers)`` each mapped finger's newest smoothed flex after each frame
             (``DelayedPhase.x_new``, the mapper's finger order), or None (an empty block).
+        t: ``(N,)`` the moment each pose is of, s on the take's clock (``StreamingMapper.t_pose``), or
+            None (an empty block).
     """
 
     poses: F
     phase: F
     lift: F
     flex_smooth: F | None = None
+    t: F | None = None
 
 
 def _inputs(sm: StreamingMapper, t: ArrayLike, flex: ArrayLike, wrist_pos: ArrayLike, tracked: ArrayLike
@@ -95,6 +98,7 @@ def map_block(sm: StreamingMapper, t: ArrayLike, flex: ArrayLike, wrist_pos: Arr
     if not isinstance(tb, _Tables):
         tb = sm._blk = _Tables(sm)
     pbs = [trk.push_block(x, tl) for trk, x in zip(sm._trk, xs, strict=True)]
+    moment = _moments(sm, ta, pbs[sm._lead].t)
     sm._frames += n
     lead = pbs[sm._lead]
     tp = sm.m.base.tip_phase
@@ -120,8 +124,18 @@ def map_block(sm: StreamingMapper, t: ArrayLike, flex: ArrayLike, wrist_pos: Arr
     cw, sw = np.cos(h)[:, None], np.sin(h)[:, None]  # yaw(heading) * tilt, as in step
     q[:] = cw * q + sw * q[:, ::-1] * _YAW_SIGN
     sm.pose[:] = poses[-1]
-    sm.phase, sm.lift = float(phase[-1]), float(lift[-1])
-    return Block(poses, phase, lift, np.array([pb.x_new for pb in pbs]).T)
+    sm.phase, sm.lift, sm.t_pose = float(phase[-1]), float(lift[-1]), float(moment[-1])
+    return Block(poses, phase, lift, np.array([pb.x_new for pb in pbs]).T, moment)
+
+
+def _moments(sm: StreamingMapper, t: F, delayed: list[float]) -> F:
+    """``(N,)`` the moment each frame's pose is of: the trackers' delayed moment once they have seen
+    more than ``delay`` frames, before that the frame's time minus the delay (``step``'s rule); call
+    before ``sm._frames`` counts the block."""
+    out = np.array(delayed, dtype=np.float64)
+    early = max(0, min(t.shape[0], sm._wdelay - sm._frames))
+    out[:early] = t[:early] - sm.delay_s
+    return out
 
 
 class _Tables:

@@ -159,7 +159,7 @@ def learn_data_residual(mapping: Any, take: Any, base: Any, syncs: dict[str, Any
     lead = delay - (window - 1) // 2
     back = np.array([min(lead, round(o * take.rate_hz)) for o in OFFSETS_S], dtype=np.intp) - lead
     n = take.n_frames
-    tp = np.asarray(take.t) - sm.delay_s  # each pose's moment
+    tp = blk.t  # each pose's moment (the frame the mapper's delay reaches back to)
     fingers = {}
     for i, f in enumerate(sm.fingers):
         sync = syncs.get(f)

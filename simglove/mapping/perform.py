@@ -121,7 +121,7 @@ class StreamingMapper:
     __slots__ = ("_blk", "_col", "_cos_off", "_deadband", "_desk", "_dql", "_dres", "_dtab", "_frames",
                  "_get", "_heading", "_hinges", "_hvel", "_lead", "_lost_since", "_n", "_pairs", "_ql",
                  "_range", "_sin_off", "_t_last", "_tab", "_trk", "_vel", "_wdelay", "_wq", "_wrist", "_xy",
-                 "_zl", "delay_s", "fingers", "lift", "m", "phase", "pose")
+                 "_zl", "delay_s", "fingers", "lift", "m", "phase", "pose", "t_pose")
 
     def __init__(self, mapping: Mapping, *, rate_hz: float = 60.0) -> None:
         self.m = mapping
@@ -156,6 +156,10 @@ class StreamingMapper:
         self.pose = np.zeros(POSE_SIZE)
         self._hinges = self.pose[7:]
         self.lift = 0.0  # m the last pose's root was raised by the wrist
+        #: The moment (s, the take's clock) the last pose is of: the trackers' delayed frame's time
+        #: (``delay`` frames back, whatever the frames' spacing); before they have seen ``delay``
+        #: frames, the frame's time minus :attr:`delay_s`.
+        self.t_pose = 0.0
         self._frames = 0  # frames seen (the trackers keep their state across reset)
         self._deadband = mapping.root.lift_deadband  # m, step and step_block both read it here
         dr = mapping.data_residual
@@ -274,6 +278,8 @@ class StreamingMapper:
         self._frames += 1
         for trk, x in zip(self._trk, xs, strict=True):
             trk.push(float(x), t)
+        lead = self._trk[self._lead]
+        self.t_pose = lead.t if self._frames > self._wdelay else t - self.delay_s
         phi = self._phase()
         self.phase = phi
         u = phi * self._n
@@ -349,8 +355,9 @@ class Performance:
     """A take mapped to poses.
 
     Attributes:
-        t: ``(T,)`` times the poses are for, s from the take's start (each frame's time minus the
-            mapper's delay).
+        t: ``(T,)`` times the poses are for, s from the take's start: the time of the frame the
+            mapper's delay reaches back to (:attr:`StreamingMapper.t_pose`; on a take with gaps or
+            jitter that is not the frame's own time minus :attr:`StreamingMapper.delay_s`).
         poses: ``(T, POSE_SIZE)`` (layout in the module doc).
         phase: ``(T,)`` base-cycle phase used, in [0, 1].
         latency_s: ``(T,)`` compute time of each frame, s (glove frame in → pose out); amortised over
@@ -393,6 +400,7 @@ def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = N
     phase = np.empty(n)
     lat = np.empty(n)
     lift = np.empty(n)
+    moment = np.empty(n)
     t, flex, wp, tr = (np.asarray(a) for a in (take.t, take.flex, take.wrist_pos, take.tracked))
     clock = time.perf_counter
     if block is None or block == 1:
@@ -402,11 +410,12 @@ def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = N
             lat[k] = clock() - t0
             phase[k] = sm.phase
             lift[k] = sm.lift
+            moment[k] = sm.t_pose
     else:
         for a in range(0, n, block):
             b = min(n, a + int(block))
             t0 = clock()
             out = sm.step_block(t[a:b], flex[a:b], wp[a:b], tr[a:b])
             lat[a:b] = (clock() - t0) / (b - a)
-            poses[a:b], phase[a:b], lift[a:b] = out.poses, out.phase, out.lift
-    return Performance(t[:n] - t[0] - sm.delay_s, poses, phase, lat, lift)
+            poses[a:b], phase[a:b], lift[a:b], moment[a:b] = out.poses, out.phase, out.lift, out.t
+    return Performance(moment - t[0], poses, phase, lat, lift)
