@@ -86,6 +86,26 @@ def test_assist_off_logs_nothing_and_full_logs_the_applied_wrench(walk) -> None:
     assert m["assist_active_share"] == 1.0 and m["assist_force_peak_mg"] > 0.3
 
 
+def test_logged_forces_are_those_of_the_recorded_state_and_targets(walk) -> None:
+    """Every frame's logged servo torques are the servo law at that frame's state and targets (kp (target
+    - q) - kv q̇, clipped to the torque limit; MuJoCo's own actuator model as the oracle), not the
+    previous physics step's; and the first frame of an assist that has just engaged logs its force."""
+    h, ref = walk
+    rec = play_physical(h, ref, assist="full", swing_clearance=False, seconds=1.0)
+    m = physics_model(h, AssistConfig(mode="full"))
+    d = mujoco.MjData(m)
+    nh = len(h.hinge_qpos)
+    worst = 0.0
+    for j in range(0, rec.n_frames, 7):
+        d.qpos[:] = rec.qpos[j]
+        d.qvel[:] = rec.extras["qvel"][j]
+        d.act[:nh] = rec.extras["target"][j]
+        mujoco.mj_forward(m, d)
+        worst = max(worst, float(np.abs(d.actuator_force[:nh] - rec.extras["actuator_force"][j]).max()))
+    assert worst < 1e-6
+    assert np.all(np.linalg.norm(rec.extras["assist_force"][1:], axis=1) > 0.0)
+
+
 def test_fall_is_detected_with_its_time_and_the_run_stops(walk) -> None:
     h, ref = walk
     rec = play_physical(h, ref, assist="off")

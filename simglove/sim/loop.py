@@ -104,6 +104,7 @@ def simulate(
     root_z = root_q[:, 2].tolist()
     tilt_ref_l = tilt_ref.tolist()
     step1 = mujoco.mj_step1
+    fwd_act = mujoco.mj_fwdActuation
     norm = mujoco.mju_norm
     prev_k = 0
     ex_bal = np.zeros((T, nh)) if ctl is not None else None
@@ -138,6 +139,9 @@ def simulate(
             helper.apply(m, d, root_q[s], root_v[s])
         prev_tilt = tilt
         if split:
+            # The forces of this tick's targets and assist (mj_step2 computes them again, the same):
+            # without it the record would log the previous step's.
+            fwd_act(m, d)
             if not norm(qvel) < MAX_SPEED:  # NaN fails too
                 check_numerics(d, k * dt)
             out_q[j] = qpos
