@@ -362,3 +362,41 @@ def test_pose_times_are_the_moments_the_delay_reaches_back_to(walk) -> None:
         sm.step(float(t[k]), take.flex[k], take.wrist_pos[k], bool(take.tracked[k]))
     assert sm.t_pose == t[249 - lag] == sm._trk[0].t
     assert sm._t_last == t[249 - lag]  # the root's last wrist sample is of the same moment
+
+
+def test_the_heading_turns_at_a_bounded_rate_and_never_jumps(walk) -> None:
+    """A body at rest facing +x whose wrist sets off along +y turns toward +y at no more than
+    MAX_HEADING_RATE (it snapped round in one frame before), and a wrist going round in circles turns
+    the body continuously: no frame-to-frame jump of the heading (by 2π at ±π) nor a sign flip of
+    the pose's quaternion, which would break interpolating the poses."""
+    from simglove.mapping.perform import MAX_HEADING_RATE
+
+    take, mapping = walk
+    n = 600
+    t, flex, tr = np.array(take.t[:n]), np.array(take.flex[:n]), np.ones(n, bool)
+    speed = 2.0 * mapping.root.wrist_speed  # well above the heading's speed gate
+    wp = np.zeros((n, 3))
+    wp[:, 1] = speed * (t - t[0])  # straight along +y
+    sm = StreamingMapper(mapping)
+    heading = []
+    for k in range(n):
+        sm.step(float(t[k]), flex[k], wp[k], bool(tr[k]))
+        heading.append(sm._heading)
+    h = np.array(heading)
+    assert np.max(np.abs(np.diff(h))) <= MAX_HEADING_RATE / take.rate_hz + 1e-12
+    want = math.pi / 2 + mapping.root.heading_offset
+    assert abs((h[-1] - want + math.pi) % (2 * math.pi) - math.pi) < 0.05  # it got there
+    r, w = 0.3, 2 * math.pi / 3.0  # a 0.3 m circle every 3 s: four laps in 10 s
+    m2 = 600
+    tt = np.arange(m2) / take.rate_hz
+    circle = np.stack([r * np.sin(w * tt), r * (1 - np.cos(w * tt)), np.zeros(m2)], axis=1)
+    reps = int(np.ceil(m2 / take.n_frames))
+    fl = np.concatenate([take.flex] * reps)[:m2]
+    for path in ("step", "block"):
+        sm = StreamingMapper(mapping)
+        if path == "step":
+            poses = np.array([sm.step(float(tt[k]), fl[k], circle[k], True).copy() for k in range(m2)])
+        else:
+            poses = sm.step_block(tt, fl, circle, np.ones(m2, bool)).poses
+        q = poses[120:, 3:7]
+        assert np.min(np.sum(q[1:] * q[:-1], axis=1)) > 0.9, path  # no flip, no jump

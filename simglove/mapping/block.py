@@ -33,6 +33,7 @@ from simglove.mapping.perform import (
     DESK_TAU_S,
     DROPOUT_COAST_S,
     HEADING_TAU_S,
+    MAX_HEADING_RATE,
     POSE_SIZE,
     StreamingMapper,
     _Pair,
@@ -444,7 +445,8 @@ def _root_block(sm: StreamingMapper, t: F, wrist: F, tracked: NDArray[np.bool_])
     w0, w1, w2 = sm._wrist if sm._wrist is not None else (0.0, 0.0, 0.0)
     first = 0 if has_w else n  # the first frame with a wrist (the lift is 0 before it)
     ox, oy, oh, ow, od = [x] * n, [y] * n, [heading] * n, [0.0] * n, [0.0] * n
-    hypot, atan2 = math.hypot, math.atan2
+    hypot, atan2, copysign, pi, two_pi, rate_max = (math.hypot, math.atan2, math.copysign, math.pi,
+                                                     2.0 * math.pi, MAX_HEADING_RATE)
     for f in range(n):
         dt_ = dtl[f]
         if trl[f]:
@@ -472,8 +474,10 @@ def _root_block(sm: StreamingMapper, t: F, wrist: F, tracked: NDArray[np.bool_])
         a = gh[f]
         h0 += a * (v0 - h0)
         h1 += a * (v1 - h1)
-        if hypot(h0, h1) > fast:
-            heading = atan2(h1, h0) + hoff
+        if hypot(h0, h1) > fast:  # as step: the shorter way, at most MAX_HEADING_RATE
+            turn = (atan2(h1, h0) + hoff - heading + pi) % two_pi - pi
+            lim = rate_max * dt_
+            heading += turn if -lim <= turn <= lim else copysign(lim, turn)
         if desk is None or w2 < desk:
             desk = w2
         else:

@@ -70,6 +70,11 @@ _TOL = 2.5 / 63.0
 LIFT_DEADBAND_M = 0.006
 #: Time constant (s) of the wrist travel direction that sets the heading.
 HEADING_TAU_S = 0.6
+#: Fastest the root's heading turns (rad/s): the heading filter alone turns up to ~5 rad/s in the
+#: zigzag; this only spreads what would be a jump (the body at rest facing one way, the wrist setting
+#: off another: 60-75° in one frame at a take's start).
+MAX_HEADING_RATE = 6.0
+_TWO_PI = 2.0 * math.pi
 #: Time constant (s) with which the desk level follows a wrist that stays up.
 DESK_TAU_S = 3.0
 #: Where the rising and the falling curve meet (a tip or pit) they disagree: the finger is flat there
@@ -242,7 +247,12 @@ class StreamingMapper:
         hv[0] += a * (v[0] - hv[0])
         hv[1] += a * (v[1] - hv[1])
         if math.hypot(hv[0], hv[1]) > 0.3 * r.wrist_speed:
-            self._heading = math.atan2(hv[1], hv[0]) + r.heading_offset
+            # Toward the travel's heading by the shorter way, at most MAX_HEADING_RATE (a start from
+            # rest, or from a stop, would otherwise snap the body round in one frame); continuous, so
+            # the pose's quaternion never flips sign between frames.
+            turn = (math.atan2(hv[1], hv[0]) + r.heading_offset - self._heading + math.pi) % _TWO_PI - math.pi
+            lim = MAX_HEADING_RATE * dt
+            self._heading += turn if -lim <= turn <= lim else math.copysign(lim, turn)
         # The desk level follows the wrist down at once and up only slowly (a hop's flight is not a
         # new desk); the body lifts by the wrist's rise above it.
         wz = self._wrist[2]
