@@ -157,3 +157,57 @@ def test_live_assist_tracks_the_mapped_root_speed(mapped) -> None:
             sim.advance(q, float(tk.t[k] - tk.t[k - 1]))
     assert sim.d.time == pytest.approx(tk.duration, abs=0.003)
     assert np.linalg.norm(sim.d.qpos[:2] - q[:2]) < 1.0
+
+
+def test_live_targets_lead_like_playback_and_ramp_over_the_frame(mapped) -> None:
+    """A live frame's servo targets are built as playback's: the angle plus the velocity lead (kv/kp)·q̇
+    (a backward difference), reached at the end of the frame by the integrator's ramp from the last
+    frame's target (held over the frame before, the target came half a frame early and without the
+    lead the knees lagged ~30 ms more than in playback)."""
+    from simglove.canonical import JOINT_NAMES
+    from simglove.sim.live import LiveSim
+
+    base, _ = mapped
+    h = base.humanoid
+    sim = LiveSim(h, assist="off")
+    q0 = h.model.qpos0.copy()
+    sim.reset(q0)
+    knee = JOINT_NAMES.index("left_knee")
+    a = int(h.actuator_of_hinge[knee])
+    kp, kv = sim.m.actuator_gainprm[a, 0], -sim.m.actuator_biasprm[a, 2]
+    start = float(sim.d.act[a])
+    q1 = sim.d.qpos.copy()  # the reset pose (feet on the floor), the left knee bent 0.06 rad more
+    q1[h.hinge_qpos[knee]] += 0.06
+    sim.advance(q1, 1.0 / 60.0)
+    want = q1[h.hinge_qpos[knee]] + (kv / kp) * 0.06 * 60.0
+    assert float(sim.d.act[a]) == pytest.approx(want, abs=1e-9)  # reached at the frame's end
+    ramp_s = round(1.0 / 60.0 / sim.m.opt.timestep) * sim.m.opt.timestep  # the frame's whole steps
+    assert float(sim.d.ctrl[a]) == pytest.approx((want - start) / ramp_s, rel=1e-6)  # by a ramp
+
+
+def test_live_physics_advances_by_the_poses_moments_across_a_gap(mapped) -> None:
+    """After a 0.05 s gap in the glove stream the physics advances by the interval between the poses'
+    own moments (the frames the mapper's delay reaches back to), so it crosses the gap when the
+    delayed moment does, 8 frames later, not at the newest frame."""
+    from simglove.glove.source import GloveFrame
+    from simglove.mapping.perform import StreamingMapper
+    from simglove.sim.live import LiveSim, LiveStats, _frame
+
+    base, mapping = mapped
+    tk = synthesize_take("walk", duration_s=3.0).take
+    t = tk.t - tk.t[0]
+    t[100:] += 0.05
+    mapper = StreamingMapper(mapping, rate_hz=tk.rate_hz)
+    sim, stats = LiveSim(base.humanoid, assist="off"), LiveStats()
+    started, last = False, None
+    steps = []
+    for k in range(140):
+        fr = GloveFrame(t=float(t[k]), flex=tk.flex[k], wrist_pos=tk.wrist_pos[k],
+                        wrist_quat=tk.wrist_quat[k], tracked=bool(tk.tracked[k]), buttons=0,
+                        flex_raw=tk.flex_raw[k])
+        d0 = sim.d.time
+        started, last = _frame(fr, mapper, sim, stats, base.humanoid, started, last)
+        steps.append(sim.d.time - d0)
+    lag = mapper._wdelay
+    big = [k for k, s in enumerate(steps) if s > 0.04]
+    assert big == [100 + lag]

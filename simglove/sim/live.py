@@ -89,6 +89,13 @@ class LiveSim:
         self._root_v = np.zeros(6)  # the mapped root's velocity: linear (world), angular (root frame)
         self._dq = np.zeros(3)
         self._t_target = 0.0  # glove time the physics is to reach (s from the reset)
+        # The servo targets as in playback (physical.py): the angle plus the velocity lead (kv/kp)·q̇
+        # (here a backward difference: live input has no future), ramped from the last frame's to
+        # this one's over the frame by the integrator actuators.
+        act = humanoid.actuator_of_hinge
+        self._act = act
+        self._lead = -self.m.actuator_biasprm[act, 2] / self.m.actuator_gainprm[act, 0]  # kv / kp, s
+        self._prev_h: np.ndarray | None = None
         from simglove.sim.reference import foot_geometry
 
         #: Foot strikes are sub-stepped as in playback (:mod:`simglove.sim.impact`); fine steps so far.
@@ -103,7 +110,8 @@ class LiveSim:
         q[2] -= float(foot_lowest_z(self.h, q[None])[0].min())
         mujoco.mj_resetData(self.m, self.d)
         self.d.qpos[:] = q
-        self.d.act[: self.nh] = q[self.h.hinge_qpos]
+        self.d.act[self._act] = q[self.h.hinge_qpos]
+        self._prev_h = q[self.h.hinge_qpos].copy()
         mujoco.mj_forward(self.m, self.d)
         self.falls = FallDetector()
         self.impacts.reset()
@@ -123,12 +131,22 @@ class LiveSim:
         return self._root_v
 
     def advance(self, pose_qpos: np.ndarray, dt: float) -> bool:
-        """Targets from ``pose_qpos``; step ``dt`` seconds (whole physics steps: the remainder is
-        carried to the next frame, so simulated time keeps up with glove time). Returns whether the
-        humanoid fell."""
+        """Targets from ``pose_qpos``, the pose ``dt`` seconds after the last one; step ``dt`` seconds
+        (whole physics steps: the remainder is carried to the next frame, so simulated time keeps up
+        with glove time) while the servo targets ramp to it. Returns whether the humanoid fell."""
         m, d = self.m, self.d
-        d.act[: self.nh] = pose_qpos[self.h.hinge_qpos]
-        d.ctrl[: self.nh] = 0.0
+        self._t_target += dt
+        n = round((self._t_target - float(d.time)) / m.opt.timestep)
+        hinges = pose_qpos[self.h.hinge_qpos]
+        target = hinges.copy()
+        if self._prev_h is not None and dt > 1e-4:
+            target += self._lead * (hinges - self._prev_h) / dt
+        self._prev_h = hinges.copy()
+        if n > 0:  # from where the last frame's ramp ended to this frame's target, over its steps
+            d.ctrl[self._act] = (target - d.act[self._act]) / (n * m.opt.timestep)
+        else:
+            d.act[self._act] = target
+            d.ctrl[self._act] = 0.0
         tilt = tilt_from_xmat(d.xmat[self._torso])
         root_v = self._root_velocity(pose_qpos, dt)
         if self.assist.enabled:
@@ -138,8 +156,6 @@ class LiveSim:
                 self.assist.schedule(risk, dt)
             self.assist.apply(m, d, pose_qpos[:7], root_v)
         self._prev_tilt = tilt
-        self._t_target += dt
-        n = round((self._t_target - float(d.time)) / m.opt.timestep)
         if n > 0:
             self.fine_steps += self.impacts.advance(d, float(d.time), n, split=False)
         check_numerics(d, float(d.time))
@@ -166,7 +182,7 @@ def run_live(
     journal = None
     view = None
     started = False
-    last_t = None
+    last: tuple[float, float] | None = None
     t_wall0 = time.perf_counter()
     last_report = t_wall0
     with source:
@@ -200,7 +216,7 @@ def run_live(
                 else:
                     todo = [fr]
                 for f in todo:
-                    started, last_t = _frame(f, mapper, sim, stats, humanoid, started, last_t)
+                    started, last = _frame(f, mapper, sim, stats, humanoid, started, last)
                 if view is not None:
                     if not view.is_running():
                         break
@@ -213,7 +229,7 @@ def run_live(
             if mapper is None and pending:  # the source ended within the first frames
                 mapper = _start_mapper(mapping, pending, nominal, stats)
                 for f in pending:
-                    started, last_t = _frame(f, mapper, sim, stats, humanoid, started, last_t)
+                    started, last = _frame(f, mapper, sim, stats, humanoid, started, last)
         except KeyboardInterrupt:
             say("stopped (Ctrl-C)")
         finally:
@@ -243,15 +259,18 @@ def _start_mapper(mapping: Mapping, first: list[GloveFrame], nominal: float, sta
 
 
 def _frame(fr: GloveFrame, mapper: StreamingMapper, sim: LiveSim, stats: LiveStats, humanoid: Humanoid,
-           started: bool, last_t: float | None) -> tuple[bool, float | None]:
-    """Map one glove frame and advance the physics by its interval; returns ``(started, last_t)``."""
+           started: bool, last: tuple[float, float] | None) -> tuple[bool, tuple[float, float]]:
+    """Map one glove frame and advance the physics to its pose's moment; returns ``(started, last)``,
+    ``last`` the frame's arrival time and its pose's moment (s, the glove's clock)."""
     t_in = time.perf_counter()
     pose = mapper.step(fr.t, fr.flex, fr.wrist_pos, fr.tracked)
     q = poses_to_qpos(humanoid, pose[None])[0]
-    if not started:
+    if not started or last is None:
         sim.reset(q)
-        return True, fr.t
-    dt = min(max(fr.t - last_t, 0.0), MAX_GAP_S)
+        return True, (fr.t, mapper.t_pose)
+    # The physics advances by the interval between the poses' own moments (the frames the mapper's
+    # delay reaches back to), not between the newest frames: after a gap the two differ.
+    dt = min(max(mapper.t_pose - last[1], 0.0), MAX_GAP_S)
     if sim.advance(q, dt):
         stats.falls += 1
         sim.reset(q)
@@ -260,6 +279,6 @@ def _frame(fr: GloveFrame, mapper: StreamingMapper, sim: LiveSim, stats: LiveSta
     stats.assist_frames += sim.assist.weight > 0
     lat = time.perf_counter() - t_in
     stats.latency_s.append(lat)
-    if lat > dt > 0:
+    if lat > fr.t - last[0] > 0:  # processing outlasted the gap to this frame's arrival
         stats.misses += 1
-    return True, fr.t
+    return True, (fr.t, mapper.t_pose)
