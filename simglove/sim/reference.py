@@ -205,7 +205,7 @@ def inverse_dynamics(
     gpos = gxpos[:, geoms]
     gmat = gxmat[:, geoms]
     # Corner positions, candidates and point Jacobians, all frames at once.
-    pts = gpos[:, :, None, :] + np.einsum("gkj,tgij->tgki", local, gmat.reshape(T, G, 3, 3))
+    pts = gpos[:, :, None, :] + np.einsum("gkj,tgij->tgki", local, gmat.reshape(T, G, 3, 3), optimize=True)
     z = pts[..., 2]  # (T, G, 4)
     zmin = z.reshape(T, -1).min(axis=1)
     sel = z < np.minimum(band, zmin + band_above_lowest)[:, None, None]
@@ -317,7 +317,7 @@ def feet_from(gpos: F, gmat: F, sizes: F) -> F:
     T = gpos.shape[0]
     R = gmat.reshape(T, 4, 3, 3)
     local = _CORNERS[None, :, :] * sizes[:, None, :]  # (4, 8, 3)
-    pts = gpos[:, :, None, :] + np.einsum("gkj,tgij->tgki", local, R)
+    pts = gpos[:, :, None, :] + np.einsum("gkj,tgij->tgki", local, R, optimize=True)  # a matmul: ~15x faster
     return pts.reshape(T, 2, 16, 3)
 
 
