@@ -38,7 +38,9 @@ THRESHOLDS: tuple[Threshold, ...] = (
     Threshold("identity_knee_rms_deg", "<=", 12.0, "the capture take maps back onto the base (knees)"),
     Threshold("hip_rom_ratio_min", ">=", 1.2, "big moves of the hand give big moves of the body",
               ("big-strides", "hop")),
-    Threshold("mapper_p99_us", "<=", 2000.0, "the streaming mapper keeps up with a 60 Hz glove"),
+    # A frame's budget at 60 Hz (the mapper's p99 is 0.15-0.45 ms on a quiet 2-core machine, a few ms
+    # on a loaded one; 2 ms failed on a busy CI box without any change to the mapper).
+    Threshold("mapper_p99_us", "<=", 1e6 / 60.0, "the streaming mapper keeps up with a 60 Hz glove"),
     # Physical playback guards today's level, not the goal: with the assist on auto the edited motions
     # stay up 1.5-4 s before the assist is carrying the body (issues 6 and 7 track the goal).
     Threshold("physical_upright_s", ">=", 1.0, "the physical playback stays up a while (assist auto)"),

@@ -8,7 +8,11 @@ import simglove.regress as regress
 from simglove.cli import main
 
 
-def test_short_regression_passes(tmp_path, capsys) -> None:
+def test_short_regression_passes(tmp_path, capsys, monkeypatch) -> None:
+    """A short run passes its quality thresholds (the timing one is left out here: a loaded machine
+    must not fail a test; ``test_a_crossed_threshold_fails`` covers the failing path)."""
+    monkeypatch.setattr(regress, "THRESHOLDS",
+                        tuple(t for t in regress.THRESHOLDS if not t.metric.endswith("_us")))
     out = tmp_path / "r.json"
     rc = main(["regress", "--scenarios", "walk,hop", "--seconds", "4", "--no-physics", "--out", str(out)])
     assert rc == 0, capsys.readouterr().out
