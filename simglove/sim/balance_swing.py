@@ -38,6 +38,13 @@ class SwingPlacement:
         per-element access costs more than the arithmetic here."""
         c, off = self.cfg, self.off
         (sw0, sw1), (st0, st1) = sw, st
+        if sw0 + sw1 <= 0.0 and st0 + st1 <= 0.0:
+            # No foot stands, in the simulation or in the clip (a step change: push-off and heel strike
+            # both off their flat height): no stance foot to place from, so no placement, as
+            # ``simbicon`` does. The comparison below used to make the left foot the stance foot here
+            # (12 % of the ticks of a walk), which broke the layer's left/right symmetry: a mirrored
+            # clip played differently, and every left turn fell (docs/physics.md, *The stance tie*).
+            return
         k_st = 0 if sw0 + 1e-3 * st0 >= sw1 + 1e-3 * st1 else 1
         k = 1 - k_st
         stk = st1 if k else st0
