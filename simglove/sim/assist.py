@@ -179,7 +179,7 @@ class RootAssist:
         c = self.cfg
         tilt_pred = tilt + max(tilt_rate, 0.0) * c.horizon_s
         h_pred = height + min(height_rate, 0.0) * c.horizon_s
-        return bool(tilt_pred - ref_tilt > np.radians(c.engage_tilt_deg)
+        return bool(tilt_pred - ref_tilt > math.radians(c.engage_tilt_deg)
                     or h_pred < c.engage_height_frac * ref_height)
 
     def schedule(self, at_risk: bool, dt: float) -> float:

@@ -105,7 +105,7 @@ class FallDetector:
         if self.fall_time is None:
             if height < self.height_frac * ref_height:
                 self.fall_time, self.cause = t, "height"
-            elif tilt > np.radians(self.tilt_deg):
+            elif tilt > math.radians(self.tilt_deg):
                 self.fall_time, self.cause = t, "tilt"
         return self.fall_time is not None
 
