@@ -37,6 +37,7 @@ def _balance(mode: str | None) -> Any:
 
 def _cmd_play(args: argparse.Namespace) -> int:
     from simglove import playback
+    from simglove.metrics import fmt
 
     motion = playback.trim(playback.load_motion(args.motion, length_unit=args.unit), args.seconds)
     physics = {}
@@ -47,7 +48,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     m = pb.metrics
     print(f"{args.mode} playback of {motion.name or args.motion}: {m['duration_s']:.2f} s in {wall:.2f} s; "
-          f"foot skate {m['foot_skate_mm_per_frame']:.2f} mm/frame, "
+          f"foot skate {fmt(m['foot_skate_mm_per_frame'])} mm/frame, "
           f"penetration {m['penetration_max_mm']:.1f} mm; retargeting error "
           f"{m['retarget_error_mean_mm']:.1f} mm mean, {m['retarget_error_max_mm']:.1f} mm max")
     if args.metrics:

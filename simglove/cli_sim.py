@@ -14,6 +14,7 @@ from typing import Any
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from simglove import playback
+    from simglove.metrics import fmt
     from simglove.motion.probes import load_any
     from simglove.sim.compare import compare, render_side_by_side, write_report
 
@@ -24,12 +25,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     fall = f"FELL at {mp['fall_time_s']:.2f} s ({mp['fall_cause']})" if mp["fell"] else "no fall"
     print(f"compare {motion.name or args.motion}: {mp['duration_s']:.2f} s of {motion.duration:.2f} s "
           f"played in {time.perf_counter() - t0:.1f} s")
-    print(f"  kinematic: skate {mk['foot_skate_mm_per_frame']:.2f} / touching "
-          f"{mk['foot_skate_touch_mm_per_frame']:.2f} mm/frame, "
+    print(f"  kinematic: skate {fmt(mk['foot_skate_mm_per_frame'])} / touching "
+          f"{fmt(mk['foot_skate_touch_mm_per_frame'])} mm/frame, "
           f"penetration {mk['penetration_max_mm']:.1f} mm, "
           f"root residual {mk['root_residual_rms_mg']:.2f} m·g RMS")
-    print(f"  physical:  skate {mp['foot_skate_mm_per_frame']:.2f} / touching "
-          f"{mp['foot_skate_touch_mm_per_frame']:.2f} mm/frame, "
+    print(f"  physical:  skate {fmt(mp['foot_skate_mm_per_frame'])} / touching "
+          f"{fmt(mp['foot_skate_touch_mm_per_frame'])} mm/frame, "
           f"penetration {mp['penetration_max_mm']:.1f} mm, "
           f"tracking {mp['tracking_rms_deg']:.1f} deg, {fall}; assist {args.assist}: active "
           f"{100 * mp['assist_active_share']:.0f} %, force RMS {mp['assist_force_rms_mg']:.2f} m·g "

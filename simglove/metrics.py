@@ -8,7 +8,8 @@ boxes), resampled to :data:`METRIC_RATE_HZ` so clips at different frame rates co
 * ``foot_skate_mm_per_frame``: mean horizontal displacement, between adjacent 60 Hz frames, of the corners
   in contact in both frames, averaged over in-contact feet and frames. A heel or toe rocking in place does
   not count; a sliding foot does.
-* ``skate_ratio``: share of frames in which a foot in contact moves faster than :data:`SKATE_SPEED_M_S`.
+* ``skate_ratio``: share of the frames with a foot in contact in which one moves faster than
+  :data:`SKATE_SPEED_M_S`.
 * ``penetration_max_mm``: deepest point of any foot below the floor.
 * ``float_mean_mm``: over frames in which a foot is in the contact band, the mean height of the lowest foot
   point above :data:`TOUCH_HEIGHT_M` (a support foot hovering instead of touching).
@@ -45,6 +46,11 @@ SKATE_SPEED_M_S = 0.25
 METRIC_RATE_HZ = 60.0
 
 
+def fmt(value: float | None, spec: str = ".2f") -> str:
+    """``value`` formatted with ``spec``, or "–" for a figure that does not apply (``None``)."""
+    return "–" if value is None else format(value, spec)
+
+
 def resample(x: F, fps: float, rate: float = METRIC_RATE_HZ) -> F:
     """Linear resampling of ``(T, ...)`` samples at ``fps`` to ``rate`` Hz over the same time span."""
     T = x.shape[0]
@@ -66,17 +72,19 @@ def runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
 
 
-def _skate(f: F, band: float) -> tuple[float, float]:
-    """Skate (mm per 60 Hz frame) and skate ratio of resampled feet ``f (T, n_feet, K, 3)`` for corners
-    within ``band`` m of the floor in both frames of a pair."""
+def _skate(f: F, band: float) -> tuple[float | None, float | None]:
+    """Skate (mm per 60 Hz frame) and skate ratio (the share of frame pairs with a foot in contact in
+    which one skates) of resampled feet ``f (T, n_feet, K, 3)`` for corners within ``band`` m of the
+    floor in both frames of a pair; ``None`` for both where no foot is in contact (nothing to skate)."""
     if f.shape[0] < 2:
-        return 0.0, 0.0
+        return None, None
     per_foot = _skate_per_frame(f, band)
     in_contact = ~np.isnan(per_foot)
     if not in_contact.any():
-        return 0.0, 0.0
+        return None, None
     fast = in_contact & (np.nan_to_num(per_foot) * METRIC_RATE_HZ > SKATE_SPEED_M_S)
-    return float(np.nanmean(per_foot) * 1000.0), float(fast.any(axis=1).mean())
+    touching = in_contact.any(axis=1)
+    return float(np.nanmean(per_foot) * 1000.0), float(fast.any(axis=1)[touching].mean())
 
 
 def _skate_per_frame(f: F, band: float) -> F:
@@ -98,19 +106,26 @@ def foot_series(feet: F, fps: float) -> dict[str, F]:
 
 
 def foot_metrics(feet: F, fps: float) -> dict[str, Any]:
-    """Foot contact figures from ``feet (T, n_feet, K, 3)`` points (m) sampled at ``fps`` Hz."""
+    """Foot contact figures from ``feet (T, n_feet, K, 3)`` points (m) sampled at ``fps`` Hz.
+
+    Penetration, contact, float and flight are taken on the frames as sampled (resampling first would
+    invent a flight where one foot lifts as the other lands between two frames, and miss a one-frame
+    dip); skate is a displacement per 60 Hz frame, so it is resampled. Figures that do not apply are
+    ``None``: skate without a foot in contact, float without a frame in the contact band, flight times
+    without a flight.
+    """
     if feet.ndim != 4 or feet.shape[-1] != 3 or feet.shape[0] == 0:
         raise ValidationError(f"feet must be (T, n_feet, K, 3), got {feet.shape}")
     if not np.all(np.isfinite(feet)):
         raise ValidationError("feet hold NaN/inf")
-    f = resample(feet, fps)
-    z = f[..., 2]
-    low = z.min(axis=-1)  # (T, n_feet)
+    z = feet[..., 2]
+    low = z.min(axis=-1)  # (T, n_feet), the frames as sampled
     contact = low < CONTACT_HEIGHT_M
     out: dict[str, Any] = {
         "penetration_max_mm": float(max(0.0, -z.min()) * 1000.0),
         "contact_share": [float(c) for c in contact.mean(axis=0)],
     }
+    f = resample(feet, fps)
     for band, suffix in ((CONTACT_HEIGHT_M, ""), (TOUCH_HEIGHT_M, "_touch")):
         skate, ratio = _skate(f, band)
         out[f"foot_skate{suffix}_mm_per_frame"] = skate
@@ -118,24 +133,25 @@ def foot_metrics(feet: F, fps: float) -> dict[str, Any]:
     lowest = low.min(axis=1)
     band = contact.any(axis=1)
     out["float_mean_mm"] = (
-        float(np.mean(np.maximum(lowest[band] - TOUCH_HEIGHT_M, 0.0)) * 1000.0) if band.any() else 0.0
+        float(np.mean(np.maximum(lowest[band] - TOUCH_HEIGHT_M, 0.0)) * 1000.0) if band.any() else None
     )
     flight = lowest > FLIGHT_HEIGHT_M
     phases = [(a, b) for a, b in runs(flight)]
-    durs = np.array([(b - a) / METRIC_RATE_HZ for a, b in phases])
+    durs = np.array([(b - a) / fps for a, b in phases])
     out["flight_phases"] = len(phases)
-    out["flight_time_mean_ms"] = float(durs.mean() * 1000.0) if len(durs) else 0.0
-    out["flight_time_max_ms"] = float(durs.max() * 1000.0) if len(durs) else 0.0
-    out["flight_time_min_ms"] = float(durs.min() * 1000.0) if len(durs) else 0.0
+    out["flight_time_mean_ms"] = float(durs.mean() * 1000.0) if len(durs) else None
+    out["flight_time_max_ms"] = float(durs.max() * 1000.0) if len(durs) else None
+    out["flight_time_min_ms"] = float(durs.min() * 1000.0) if len(durs) else None
     out["flight_share"] = float(flight.mean())
     return out
 
 
-def jitter(qpos_hinges: F, fps: float) -> float:
-    """Mean absolute joint acceleration (rad/s²) of ``(T, n)`` hinge angles, at 60 Hz."""
+def jitter(qpos_hinges: F, fps: float) -> float | None:
+    """Mean absolute joint acceleration (rad/s²) of ``(T, n)`` hinge angles, at 60 Hz (``None`` under
+    three 60 Hz frames)."""
     q = resample(qpos_hinges, fps)
     if q.shape[0] < 3:
-        return 0.0
+        return None
     acc = (q[2:] - 2 * q[1:-1] + q[:-2]) * METRIC_RATE_HZ**2
     return float(np.mean(np.abs(acc)))
 
@@ -214,13 +230,13 @@ def lean_metrics(com: F, feet: F, fps: float) -> dict[str, Any]:
     ``lean_in_turn_deg`` and ``lean_expected_deg`` are means over the frames in a turn, signed so that
     leaning into the turn is positive, ``lean_ratio`` their quotient; ``lean_error_rms_deg`` is the RMS
     of lean minus expected there; ``turn_share`` the share of frames in a turn. Without turns the
-    figures are 0 (``lean_ratio`` None).
+    figures are ``None`` (nothing to lean into; ``turn_share`` 0).
     """
     s = lean_series(com, feet, fps)
     m = s["turning"]
     out: dict[str, Any] = {"turn_share": float(m.mean()) if m.size else 0.0}
     if not m.any():
-        out.update(lean_in_turn_deg=0.0, lean_expected_deg=0.0, lean_ratio=None, lean_error_rms_deg=0.0)
+        out.update(lean_in_turn_deg=None, lean_expected_deg=None, lean_ratio=None, lean_error_rms_deg=None)
         return out
     sign = np.sign(s["yaw_rate"][m])
     out["lean_in_turn_deg"] = float(np.degrees(np.mean(s["lean"][m] * sign)))

@@ -82,3 +82,39 @@ def test_bad_input() -> None:
     bad[3, 0, 0, 0] = np.nan
     with pytest.raises(ValidationError, match="NaN"):
         foot_metrics(bad, FPS)
+
+
+def test_contact_and_flight_are_taken_on_the_frames_as_sampled() -> None:
+    """A 30 Hz foot exchange (one foot lifts on the frame the other lands) has no flight, though a
+    60 Hz resampling would invent a frame with both feet up between them; a one-frame 5 mm dip at 120
+    Hz is 5 mm of penetration (resampled to 60 Hz it fell between samples)."""
+    feet = _box_feet(60)
+    for i in range(60):
+        up = 0 if (i // 6) % 2 else 1  # feet swap every 6 frames (0.2 s at 30 Hz)
+        feet[i, up, :, 2] += 0.05
+    m = foot_metrics(feet, 30.0)
+    assert m["flight_phases"] == 0 and m["flight_time_mean_ms"] is None and m["flight_share"] == 0.0
+    dip = _box_feet(240)
+    dip[101, 0, :, 2] -= 0.005
+    assert foot_metrics(dip, 120.0)["penetration_max_mm"] == pytest.approx(5.0)
+    hop = _box_feet(120)
+    hop[30:45, :, :, 2] += 0.1  # 15 frames at 30 Hz: 500 ms
+    assert foot_metrics(hop, 30.0)["flight_time_max_ms"] == pytest.approx(500.0)
+
+
+def test_figures_that_do_not_apply_are_none_and_skate_ratio_counts_contact_frames() -> None:
+    """Feet that never touch have no skate and no float (None, not 0); a walk without flight has no
+    flight time. The skate ratio is the share of the frames with a foot in contact: a foot that slides
+    on every ground frame of a run that is half flight skates on all of them (1.0, not 0.5)."""
+    air = foot_metrics(_box_feet(60, z=0.3), FPS)
+    assert air["foot_skate_mm_per_frame"] is None and air["skate_ratio"] is None
+    assert air["float_mean_mm"] is None and air["flight_phases"] == 1
+    assert foot_metrics(_box_feet(60), FPS)["flight_time_mean_ms"] is None
+    feet = _box_feet(241)
+    feet[..., 0] += (np.arange(241) * (0.6 / FPS))[:, None, None]  # both feet slide at 0.6 m/s
+    for a in range(0, 241, 20):
+        feet[a + 10:a + 20, :, :, 2] += 0.1  # every other 10 frames in the air
+    m = foot_metrics(feet, FPS)
+    assert 0.4 < m["flight_share"] < 0.6
+    assert m["skate_ratio"] == pytest.approx(1.0)
+    assert jitter(np.zeros((2, 3)), FPS) is None

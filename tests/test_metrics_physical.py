@@ -55,7 +55,7 @@ def test_standing_still_is_clean_and_does_not_lean() -> None:
     feet = _box_feet(T)
     com = np.repeat([[0.0, 0.0, 0.95]], T, axis=0)
     m = lean_metrics(com, feet, FPS)
-    assert m["turn_share"] == 0.0 and m["lean_in_turn_deg"] == 0.0 and m["lean_ratio"] is None
+    assert m["turn_share"] == 0.0 and m["lean_in_turn_deg"] is None and m["lean_ratio"] is None
     q = np.zeros((T, 9))
     x = np.zeros((T, 3, 3))
     t = tracking_metrics(q, x, q, x, np.arange(7, 9))
