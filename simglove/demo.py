@@ -18,7 +18,7 @@ import numpy as np
 from simglove.errors import ValidationError, unknown_choice
 from simglove.glove.take import save_take
 from simglove.mapping.model import save_mapping
-from simglove.metrics import playback_metrics
+from simglove.metrics import motion_metrics, reference_metrics
 from simglove.motion.bvh import write_bvh
 from simglove.motion.gait import builtin_walk
 from simglove.pipeline import (
@@ -132,10 +132,10 @@ def run_demo(out: str | Path = "videos/demo", scenario: str = "hop", *, progress
                                         sub / f"fig9-{name}.png", title=name))
         say(f"4/5 playback of the edited '{name}': kinematic and physical (assist {assist})")
         kin = play_kinematic(base.humanoid, ed.trajectory)
-        paper = playback_metrics(play_kinematic(base.humanoid, ed.wrist_trajectory), base.humanoid.hinge_qpos)
+        paper = _kinematic_metrics(base, ed.wrist_trajectory)
         phys = play_physical(base.humanoid, ed.trajectory, assist=assist, progress=progress, balance=balance)
         export_recording_bvh(base.humanoid, phys, sub / "physical.bvh", ed.motion.name)
-        mk = playback_metrics(kin, base.humanoid.hinge_qpos)
+        mk = _kinematic_metrics(base, ed.trajectory, kin)
         mp = _physical_metrics(base, ed, phys)
         say("5/5 rendering kinematic.mp4, physical.mp4, compare.mp4")
         render_pair(base, kin, phys, sub, assist_note=f"(mode {assist})", progress=progress)
@@ -165,6 +165,15 @@ def run_demo(out: str | Path = "videos/demo", scenario: str = "hop", *, progress
     write_report(folder, title="simglove demo", steps=steps, tables=tables, figures=figures, data=data)
     say(f"demo done in {data['wall_s']:.0f} s -> {folder}/report.md")
     return data
+
+
+def _kinematic_metrics(base: Base, traj: Any, rec: Recording | None = None) -> dict[str, Any]:
+    """A kinematic playback's figures (``rec``, played here if not given) with the lean and the clip's
+    inverse-dynamics root residual, as ``simglove compare`` reports them."""
+    rec = play_kinematic(base.humanoid, traj) if rec is None else rec
+    out = motion_metrics(rec, base.humanoid)
+    out.update(reference_metrics(base.humanoid, traj))
+    return out
 
 
 def _physical_metrics(base: Base, ed: Edit, phys: Recording) -> dict[str, Any]:

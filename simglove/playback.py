@@ -17,7 +17,7 @@ from simglove.body import Humanoid, humanoid_for
 from simglove.body.export import qpos_to_motion
 from simglove.body.retarget import QposTrajectory, fk_errors, retarget
 from simglove.errors import ValidationError, unknown_choice
-from simglove.metrics import playback_metrics
+from simglove.metrics import motion_metrics, reference_metrics
 from simglove.motion.motion import Motion
 from simglove.sim.kinematic import play_kinematic
 from simglove.sim.record import Recording
@@ -107,8 +107,9 @@ def play(motion: Motion, *, mode: str = "kinematic", mass_kg: float = 70.0, **ph
         from simglove.metrics import physical_metrics
 
         metrics = physical_metrics(rec, ref, h)
-    else:
-        metrics = playback_metrics(rec, h.hinge_qpos)
+    else:  # the figures any playback has, and how unphysical the clip is (compare's kinematic column)
+        metrics = motion_metrics(rec, h)
+        metrics.update(reference_metrics(h, ref))
     metrics["ground_offset_m"] = ref.ground_offset
     # How well the humanoid reproduces the clip's own joints (the retargeting's loss: 1-DoF knee,
     # elbow and toe, one lumbar joint), against the clip's BVH forward kinematics.

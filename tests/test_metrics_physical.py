@@ -156,3 +156,15 @@ def test_flight_time_per_phase() -> None:
     m = foot_metrics(feet, FPS)
     assert m["flight_phases"] == 3
     assert m["flight_time_min_ms"] == pytest.approx(200.0) and m["flight_time_max_ms"] == pytest.approx(200.0)
+
+
+def test_kinematic_playback_reports_lean_and_the_root_residual() -> None:
+    """A kinematic playback's figures are those ``compare`` gives its kinematic column: the lean (none to
+    report on a straight walk: None) and the clip's inverse-dynamics root residual (a procedural walk
+    is not exactly physical: above 0, and far under the 1 m·g of a body held up by nothing)."""
+    from simglove import playback
+    from simglove.motion.gait import builtin_walk
+
+    m = playback.play(builtin_walk(duration=2.0), mode="kinematic").metrics
+    assert m["turn_share"] == 0.0 and m["lean_in_turn_deg"] is None
+    assert 0.0 < m["root_residual_rms_mg"] < 1.0
