@@ -182,10 +182,12 @@ def lean_series(com: F, feet: F, fps: float) -> dict[str, F]:
     """Whole-body lean and the lean a steady turn needs, at :data:`METRIC_RATE_HZ`.
 
     The lean is the angle from vertical, in the plane across the heading, of the line from the feet's
-    mean position to the whole-body centre of mass, both averaged over a triangular window of twice
-    :data:`LEAN_WINDOW_S` (the first and last :data:`LEAN_WINDOW_S` are not counted as turns); positive
-    is leaning left. The expected lean is ``atan(v·ω/g)`` with ``v`` the horizontal COM speed and ``ω``
-    the heading's yaw rate (positive turning left), so leaning into a turn agrees in sign.
+    mean position to the whole-body centre of mass: its sideways and vertical parts, frame by frame,
+    averaged over a triangular window of twice :data:`LEAN_WINDOW_S` (the first and last
+    :data:`LEAN_WINDOW_S` are not counted as turns); positive is leaning left. The heading is the
+    direction of the COM velocity averaged the same way, the speed ``v`` its averaged magnitude; the
+    expected lean is ``atan(v·ω/g)`` with ``ω`` the heading's yaw rate (positive turning left), so
+    leaning into a turn agrees in sign.
 
     Returns:
         ``t (N,)`` s, ``lean``, ``expected`` (rad, ``(N,)``), ``speed`` (m/s), ``yaw_rate`` (rad/s),
@@ -201,20 +203,22 @@ def lean_series(com: F, feet: F, fps: float) -> dict[str, F]:
     def smooth(x: F) -> F:  # a triangular window (a box applied twice): the step sway cancels
         return uniform_filter1d(uniform_filter1d(x, n, axis=0, mode="nearest"), n, axis=0, mode="nearest")
 
-    cs = smooth(c)
-    support = smooth(f[..., :2].mean(axis=(1, 2)))
-    ground = smooth(f[..., 2].min(axis=(1, 2)))
     if N < 3:
         z = np.zeros(N)
         return {"t": np.arange(N) / METRIC_RATE_HZ, "lean": z, "expected": z, "speed": z,
                 "yaw_rate": z, "turning": np.zeros(N, dtype=bool)}
-    v = np.gradient(cs[:, :2], 1.0 / METRIC_RATE_HZ, axis=0)
-    speed = np.linalg.norm(v, axis=1)
+    # Smooth what does not shrink on a curve: the velocity's direction (the heading), the speed, and
+    # the per-frame offsets across that heading. (Smoothing the positions themselves pulled a curved
+    # path toward its centre: a 0.8 m turn's 12.2° read 9.8°, the zigzag's 2.7° 1.8°.)
+    v_raw = np.gradient(c[:, :2], 1.0 / METRIC_RATE_HZ, axis=0)
+    v = smooth(v_raw)
+    speed = smooth(np.linalg.norm(v_raw, axis=1))
     heading = np.unwrap(np.arctan2(v[:, 1], v[:, 0]))
     yaw_rate = np.gradient(heading, 1.0 / METRIC_RATE_HZ)
     left = np.stack([-np.sin(heading), np.cos(heading)], axis=1)
-    lateral = np.sum((cs[:, :2] - support) * left, axis=1)
-    lean = np.arctan2(lateral, np.maximum(cs[:, 2] - ground, 1e-3))
+    lateral = smooth(np.sum((c[:, :2] - f[..., :2].mean(axis=(1, 2))) * left, axis=1))
+    height = smooth(c[:, 2] - f[..., 2].min(axis=(1, 2)))
+    lean = np.arctan2(lateral, np.maximum(height, 1e-3))
     expected = np.arctan(speed * yaw_rate / GRAVITY)
     turning = (np.abs(yaw_rate) > TURN_RATE_RAD_S) & (speed > TURN_SPEED_M_S)
     edge = n  # the smoothing window's ends are not trusted

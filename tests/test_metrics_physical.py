@@ -91,9 +91,8 @@ def test_constant_speed_turn_lean_and_expected_lean() -> None:
     com, feet, expected = _turn(4.0)
     m = lean_metrics(com, feet, FPS)
     assert m["turn_share"] > 0.75  # all but the first and last second
-    # The 2 s smoothing window shrinks the arc toward its centre by ~1.6 % (both lean and expectation).
-    assert m["lean_in_turn_deg"] == pytest.approx(4.0, rel=0.03)
-    assert m["lean_expected_deg"] == pytest.approx(expected, rel=0.03)
+    assert m["lean_in_turn_deg"] == pytest.approx(4.0, rel=0.005)
+    assert m["lean_expected_deg"] == pytest.approx(expected, rel=0.005)
     assert m["lean_ratio"] == pytest.approx(4.0 / expected, rel=0.01)
     assert expected == pytest.approx(np.degrees(np.arctan(1.3**2 / (9.81 * 3.0))), abs=0.2)
     upright = lean_metrics(*_turn(0.0)[:2], FPS)
@@ -168,3 +167,16 @@ def test_kinematic_playback_reports_lean_and_the_root_residual() -> None:
     m = playback.play(builtin_walk(duration=2.0), mode="kinematic").metrics
     assert m["turn_share"] == 0.0 and m["lean_in_turn_deg"] is None
     assert 0.0 < m["root_residual_rms_mg"] < 1.0
+
+
+def test_tight_turn_lean_is_not_shrunk_by_the_smoothing() -> None:
+    """A 0.8 m turn at 1.3 m/s, the body leaning the 12.2° it needs: both the lean and the expected lean
+    come out at their true values (smoothing the positions had pulled the arc toward its centre: 9.8°),
+    turning left or right (mirrored: the same positive lean into the turn)."""
+    theta = float(np.degrees(np.arctan(1.3**2 / (GRAVITY * 0.8))))
+    com, feet, expected = _turn(theta, radius=0.8)
+    m = lean_metrics(com, feet, FPS)
+    assert m["lean_in_turn_deg"] == pytest.approx(theta, rel=0.01)
+    assert m["lean_expected_deg"] == pytest.approx(expected, rel=0.01)
+    mirror = lean_metrics(com * [1, -1, 1], feet * [1, -1, 1], FPS)
+    assert mirror["lean_in_turn_deg"] == pytest.approx(m["lean_in_turn_deg"], rel=1e-6)
