@@ -155,12 +155,23 @@ def cmd_take_info(args: argparse.Namespace) -> int:
 @_guard
 def cmd_take_recover(args: argparse.Namespace) -> int:
     """Turn an interrupted recording's journal into a take."""
-    from simglove.glove.recorder import read_journal, recover
+    from simglove.glove.recorder import recover, scan_journal
 
-    _, _, torn = read_journal(args.partial)
+    sc = scan_journal(args.partial)
     tk, path = recover(args.partial, args.out, keep_journal=args.keep)
-    extra = f"; dropped a torn last chunk of {torn} bytes" if torn else ""
-    print(f"recovered {tk.n_frames} frames ({tk.duration:.1f} s) to {path}{extra}")
+    notes = []
+    if sc.torn_bytes:
+        notes.append(f"dropped a torn last chunk of {sc.torn_bytes} bytes")
+    if sc.corrupt_bytes:
+        notes.append(f"skipped {sc.corrupt_chunks} damaged stretch(es) of {sc.corrupt_bytes} bytes inside "
+                     "the journal")
+    if tk.n_frames < len(sc.records):
+        notes.append(f"dropped {len(sc.records) - tk.n_frames} invalid frame(s) (NaN, out of range or "
+                     "out of time order)")
+    if sc.corrupt_bytes or tk.n_frames < len(sc.records):
+        notes.append(f"the journal {args.partial} is kept")
+    print(f"recovered {tk.n_frames} frames ({tk.duration:.1f} s) to {path}"
+          + "".join(f"; {n}" for n in notes))
     return 0
 
 

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from simglove.cli_glove import register
-from simglove.errors import GloveError, TakeFormatError
+from simglove.errors import GloveError, OutputError, TakeFormatError
 from simglove.glove.file import FileSource
 from simglove.glove.recorder import (
     JournalWriter,
@@ -199,3 +199,52 @@ def test_recover_default_name(tmp_path: Path) -> None:
     w.close()
     take, out = recover(path)
     assert out == tmp_path / "x.npz" and take.n_frames == 10 and not path.exists()
+
+
+def test_a_damaged_chunk_loses_only_its_own_frames_and_the_journal_is_kept(tmp_path: Path) -> None:
+    """One flipped byte inside the journal used to end the read there (90 of 100 frames lost, and the
+    journal then deleted). Now the scan skips the damaged chunk, keeps every chunk after it, and
+    ``recover`` keeps the journal as evidence."""
+    from simglove.glove.recorder import scan_journal
+
+    path = tmp_path / "j.partial"
+    w = JournalWriter(path, META, flush_s=1e9)
+    for i in range(100):
+        w.append(frame(i))
+        if i % 10 == 9:
+            w.flush()  # ten chunks of ten frames
+    w.close()
+    data = bytearray(path.read_bytes())
+    first = data.find(b"CK")
+    chunk = (len(data) - first) // 10
+    data[first + 2 * chunk + 40] ^= 0xFF  # one byte inside the third chunk's payload
+    path.write_bytes(bytes(data))
+    sc = scan_journal(path)
+    assert len(sc.records) == 90 and sc.corrupt_chunks == 1 and sc.corrupt_bytes == chunk
+    assert sc.torn_bytes == 0
+    take, out = recover(path)
+    assert take.n_frames == 90 and out.exists() and path.exists()  # the journal is kept
+    assert np.all(np.diff(take.t) > 0) and take.t[-1] == pytest.approx(99 * 0.02)
+
+
+def test_an_invalid_frame_is_dropped_not_fatal_and_nothing_is_overwritten(tmp_path: Path) -> None:
+    """A frame with NaN flex used to make the whole recording unsaveable (recover failed the same way);
+    it is dropped and counted, the other 99 saved. A recording or a recovery never overwrites a file."""
+    path = tmp_path / "n.partial"
+    w = JournalWriter(path, META, flush_s=0.0)
+    for i in range(100):
+        f = frame(i)
+        if i == 50:
+            f = GloveFrame(f.t, f.flex_raw, np.full(5, np.nan), f.wrist_pos, f.wrist_quat, f.tracked,
+                           f.buttons)
+        w.append(f)
+    w.close()
+    take, out = recover(path, tmp_path / "n.npz")
+    assert take.n_frames == 99 and 50 * 0.02 not in take.t.tolist() and path.exists()
+    again = tmp_path / "again.partial"
+    again.write_bytes(path.read_bytes())
+    with pytest.raises(OutputError, match="exists"):
+        recover(again, out)  # the take is there already: nothing is replaced
+    assert load_take(out).n_frames == 99 and again.exists()
+    with pytest.raises(OutputError, match="exists"):
+        record(FileSource(out), out)  # record into an existing take: refused before anything starts

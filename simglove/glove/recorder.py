@@ -7,7 +7,9 @@ every ``fsync_s`` (0.5 s). A killed process therefore loses at most the last ``f
 (none that were reported flushed); a power cut at most ``fsync_s``. At the end the journal is read
 back, saved as ``OUT`` (.npz, atomic rename) and deleted. A journal left behind by a crash is
 turned into a take by :func:`recover` (``simglove take recover OUT.partial``); a torn last chunk is
-detected by its length and CRC and dropped.
+detected by its length and CRC and dropped, a damaged chunk inside is skipped (the chunks after it are
+kept), and frames a take cannot hold (a NaN) are dropped, not fatal; a recording never overwrites a
+file.
 
 ``python -m simglove.glove.recorder --source SPEC --out PATH [--seconds S]`` records and prints
 ``flushed N`` after every chunk (used by the kill test).
@@ -30,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from simglove.errors import DeviceError, GloveError, SimgloveError, TakeFormatError
+from simglove.errors import DeviceError, GloveError, OutputError, SimgloveError, TakeFormatError
 from simglove.glove.source import GloveFrame, GloveSource
 from simglove.glove.take import FORMAT_VERSION, GloveTake, measured_rate, save_take
 
@@ -122,8 +124,41 @@ class JournalWriter:
             self._fh.close()
 
 
-def read_journal(path: str | os.PathLike[str]) -> tuple[dict, np.ndarray, int]:
-    """``(metadata, records, n_torn_bytes)`` of a journal; a torn or corrupt tail is dropped."""
+@dataclass(frozen=True)
+class JournalScan:
+    """What a journal holds (:func:`scan_journal`).
+
+    Attributes:
+        meta: the metadata line.
+        records: the frames of every intact chunk, :data:`RECORD_DTYPE`.
+        torn_bytes: bytes of a torn last chunk (a recording killed mid-write), dropped.
+        corrupt_bytes: bytes of damaged chunks *inside* the journal (a flipped bit), skipped: the
+            chunks after them are kept.
+        corrupt_chunks: how many such stretches were skipped.
+    """
+
+    meta: dict
+    records: np.ndarray
+    torn_bytes: int
+    corrupt_bytes: int
+    corrupt_chunks: int
+
+
+def _chunk_at(data: bytes, pos: int) -> np.ndarray | None:
+    """The records of an intact chunk starting at ``pos`` (tag, length and CRC check out), else None."""
+    if pos + _CHUNK.size > len(data):
+        return None
+    tag, n, crc = _CHUNK.unpack_from(data, pos)
+    size = n * RECORD_DTYPE.itemsize
+    payload = data[pos + _CHUNK.size : pos + _CHUNK.size + size]
+    if tag != b"CK" or len(payload) != size or zlib.crc32(payload) != crc:
+        return None
+    return np.frombuffer(payload, dtype=RECORD_DTYPE)
+
+
+def scan_journal(path: str | os.PathLike[str]) -> JournalScan:
+    """Read a journal: every intact chunk, also those after a damaged one (the scan resynchronises on
+    the next chunk whose header and CRC check out); a torn tail is dropped and counted."""
     path = Path(path)
     try:
         data = path.read_bytes()
@@ -134,28 +169,57 @@ def read_journal(path: str | os.PathLike[str]) -> tuple[dict, np.ndarray, int]:
     end = data.find(b"\n", len(MAGIC))
     try:
         meta = json.loads(data[len(MAGIC):end])
-    except json.JSONDecodeError as err:
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise TakeFormatError(f"{path}: journal metadata is not JSON ({err})") from None
-    pos, chunks = end + 1, []
+    if not isinstance(meta, dict):
+        raise TakeFormatError(f"{path}: journal metadata must be a JSON object, got {type(meta).__name__}")
+    pos, chunks, corrupt, stretches = end + 1, [], 0, 0
     while pos + _CHUNK.size <= len(data):
-        tag, n, crc = _CHUNK.unpack_from(data, pos)
-        size = n * RECORD_DTYPE.itemsize
-        payload = data[pos + _CHUNK.size : pos + _CHUNK.size + size]
-        if tag != b"CK" or len(payload) != size or zlib.crc32(payload) != crc:
-            break
-        chunks.append(np.frombuffer(payload, dtype=RECORD_DTYPE))
-        pos += _CHUNK.size + size
+        rec = _chunk_at(data, pos)
+        if rec is not None:
+            chunks.append(rec)
+            pos += _CHUNK.size + rec.nbytes
+            continue
+        nxt = data.find(b"CK", pos + 1)  # the next intact chunk, if any
+        while nxt != -1 and _chunk_at(data, nxt) is None:
+            nxt = data.find(b"CK", nxt + 1)
+        if nxt == -1:
+            break  # nothing intact follows: a torn (or damaged) tail
+        corrupt += nxt - pos
+        stretches += 1
+        pos = nxt
     records = np.concatenate(chunks) if chunks else np.zeros(0, dtype=RECORD_DTYPE)
-    return meta, records, len(data) - pos
+    return JournalScan(meta, records, len(data) - pos, corrupt, stretches)
+
+
+def read_journal(path: str | os.PathLike[str]) -> tuple[dict, np.ndarray, int]:
+    """``(metadata, records, n_lost_bytes)`` of a journal (:func:`scan_journal`; the lost bytes are a
+    torn tail's and any damaged chunks')."""
+    sc = scan_journal(path)
+    return sc.meta, sc.records, sc.torn_bytes + sc.corrupt_bytes
+
+
+def valid_frames(rec: np.ndarray) -> np.ndarray:
+    """``(N,)`` bool: the records a take can hold (finite, flex in [0, 1], unit wrist quaternion, time
+    after every earlier kept frame's)."""
+    ok = np.isfinite(rec["t"]) & np.isfinite(rec["flex"]).all(axis=1)
+    ok &= np.isfinite(rec["wrist_pos"]).all(axis=1) & np.isfinite(rec["wrist_quat"]).all(axis=1)
+    ok &= ((rec["flex"] >= 0.0) & (rec["flex"] <= 1.0)).all(axis=1)
+    ok &= np.abs(np.linalg.norm(np.nan_to_num(rec["wrist_quat"]), axis=1) - 1.0) <= 1e-6
+    t = np.where(ok, rec["t"], -np.inf)
+    before = np.concatenate([[-np.inf], np.maximum.accumulate(t)[:-1]])
+    return ok & (rec["t"] > before)
 
 
 def journal_take(path: str | os.PathLike[str]) -> GloveTake:
-    """The take held by a journal (frames out of time order, if any, are dropped)."""
+    """The take held by a journal: frames a take cannot hold (NaN, flex outside [0, 1], a non-unit
+    quaternion, time not after the last kept frame's) are dropped, not fatal (:func:`valid_frames`)."""
     meta, rec, _ = read_journal(path)
     if len(rec) == 0:
         raise TakeFormatError(f"{path}: the journal holds no frames")
-    keep = np.concatenate([[True], rec["t"][1:] > np.maximum.accumulate(rec["t"])[:-1]])
-    rec = rec[keep]
+    rec = rec[valid_frames(rec)]
+    if len(rec) == 0:
+        raise TakeFormatError(f"{path}: none of the journal's frames is valid (NaN or out of range)")
     try:
         return GloveTake(
             t=rec["t"], flex=rec["flex"], flex_raw=rec["flex_raw"], wrist_pos=rec["wrist_pos"],
@@ -170,14 +234,20 @@ def journal_take(path: str | os.PathLike[str]) -> GloveTake:
 
 def recover(partial: str | os.PathLike[str], out: str | os.PathLike[str] | None = None, *,
             keep_journal: bool = False) -> tuple[GloveTake, Path]:
-    """Turn a journal into a take at ``out`` (default: the journal path minus ``.partial``)."""
+    """Turn a journal into a take at ``out`` (default: the journal path minus ``.partial``). Never
+    overwrites an existing file; the journal is deleted only when nothing but a torn tail was lost
+    (damaged chunks or invalid frames: it is kept, as the evidence)."""
     partial = Path(partial)
     if out is None:
         name = str(partial)
         out = Path(name[: -len(".partial")] if name.endswith(".partial") else name + ".npz")
+    if Path(out).exists():
+        raise OutputError(f"{out} exists: recover into another path (--out) or move it away first")
+    sc = scan_journal(partial)
     take = journal_take(partial)
     path = save_take(take, out)
-    if not keep_journal:
+    lost = sc.corrupt_bytes > 0 or take.n_frames < len(sc.records)
+    if not keep_journal and not lost:
         partial.unlink()
     return take, path
 
@@ -207,6 +277,8 @@ def record(
     """Record ``source`` into ``out`` until ``seconds`` pass, ``stop`` is set, Ctrl-C, or the
     source ends or fails; every frame received is in the take (see module docstring)."""
     out = Path(out)
+    if out.exists():
+        raise OutputError(f"{out} exists: record into another path or move it away first")
     stop = stop or threading.Event()
     stopped_by, error = "end", ""
     with source:
