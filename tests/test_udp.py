@@ -101,3 +101,15 @@ def test_reader_never_blocks_consumer() -> None:
         t0 = time.monotonic()
         assert src.read(timeout=0.05) is None
         assert time.monotonic() - t0 < 0.5
+
+
+def test_datagrams_that_break_the_parser_are_malformed_not_fatal() -> None:
+    """An integer too large for a float (OverflowError in math.isfinite) and JSON nested 1000 deep
+    (RecursionError) used to kill the reader thread, ending the recording; both are malformed
+    datagrams like any other."""
+    huge = b'{"t": 1' + b"0" * 400 + b', "flex": [0, 0, 0, 0, 0]}'
+    deep = b'{"t": 0, "flex": ' + b"[" * 100000 + b"]" * 100000 + b"}"
+    flex_huge = b'{"t": 0, "flex": [1' + b"0" * 400 + b', 0, 0, 0, 0]}'
+    for bad in (huge, deep, flex_huge):
+        with pytest.raises(DatagramError):
+            parse_datagram(bad)

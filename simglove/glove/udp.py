@@ -36,13 +36,23 @@ class DatagramError(ValueError):
     """Internal: one malformed datagram (counted, never raised to the consumer)."""
 
 
+def _finite_number(x: object) -> bool:
+    """Whether ``x`` is a finite int or float (an integer too large for a float is not)."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return False
+    try:
+        return math.isfinite(x)
+    except OverflowError:
+        return False
+
+
 def _floats(obj: dict, key: str, n: int) -> list[float]:
     v = obj.get(key)
     if not isinstance(v, list) or len(v) != n:
         raise DatagramError(f"{key} must be a list of {n} numbers")
     out = []
     for x in v:
-        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+        if not _finite_number(x):
             raise DatagramError(f"{key} must hold finite numbers")
         out.append(float(x))
     return out
@@ -54,10 +64,12 @@ def parse_datagram(data: bytes) -> dict:
         obj = json.loads(data.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise DatagramError(f"not JSON: {err}") from None
+    except RecursionError:
+        raise DatagramError("JSON nested too deeply") from None
     if not isinstance(obj, dict):
         raise DatagramError("not a JSON object")
     t = obj.get("t")
-    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
+    if not _finite_number(t):
         raise DatagramError("t must be a finite number")
     flex = _floats(obj, "flex", 5)
     if any(not 0.0 <= f <= 1.0 for f in flex):
