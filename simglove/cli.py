@@ -149,6 +149,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SimgloveError as exc:
         print(f"simglove: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a path the command could not write or read (read-only, missing folder...)
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"simglove: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("simglove: interrupted", file=sys.stderr)
         return 130

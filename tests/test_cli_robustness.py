@@ -181,3 +181,19 @@ def test_probe_specs_are_validated() -> None:
             probe_motion("turn", **kw)
     assert frame_time_text(np.float64(59.94)) == frame_time_text(59.94)
     assert float(frame_time_text(np.float64(120.0))) == pytest.approx(1 / 120)
+
+
+def test_every_command_writing_to_an_unwritable_path_says_so_in_one_line(tmp_path, capsys) -> None:
+    """Outputs whose writers raise a plain OSError (takes, mappings, CSV exports) end in one error line
+    naming the path and code 2, not a traceback."""
+    blocker = tmp_path / "file"
+    blocker.write_text("x")  # a file where a folder is needed
+    assert main(["hand", "--scenario", "walk", "--duration", "1", "--out", str(tmp_path / "t.npz")]) == 0
+    cases = (
+        ["hand", "--scenario", "walk", "--duration", "1", "--out", str(blocker / "h.npz")],
+        ["take", "export-csv", str(tmp_path / "t.npz"), "--out", str(blocker / "t.csv")],
+    )
+    for argv in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.startswith("simglove: error:") and str(blocker) in err and "Traceback" not in err
