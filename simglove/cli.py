@@ -11,7 +11,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from simglove import __version__
 from simglove.errors import SimgloveError
@@ -82,9 +82,16 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the CLI's one-line errors (``simglove: error: ...``, code 2), pointing to --help."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"simglove: error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser (all subcommands)."""
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="simglove",
         description="Edit captured human motion with a data glove; play it back with MuJoCo physics. "
         "Start with `simglove demo`.",
@@ -106,7 +113,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--balance", nargs="?", const="wrench", choices=_BALANCE_MODES, metavar="MODE",
                       help="add the (experimental) balance layer to the physical playback: wrench (the "
                            "default when MODE is left out: contact forces) or simbicon")
-    demo.add_argument("--seconds", type=float, help="length of the performance (default: the scenario's)")
+    demo.add_argument("--seconds", type=seconds_arg,
+                      help="length of the performance (default: the scenario's)")
     demo.set_defaults(func=_cmd_demo)
 
     play = sub.add_parser("play", help="play a motion on the humanoid (kinematic or physical)",
@@ -118,7 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--balance", nargs="?", const="wrench", choices=_BALANCE_MODES, metavar="MODE",
                       help="physical playback: add the balance layer (experimental; docs/physics.md): "
                            "wrench (the default when MODE is left out: contact forces) or simbicon")
-    play.add_argument("--seconds", type=float, help="play only the first S seconds")
+    play.add_argument("--seconds", type=seconds_arg, help="play only the first S seconds")
     play.add_argument("--unit", help="BVH length unit (m, cm, mm, inch, cmu or metres per unit); "
                       "inferred from the skeleton's height when omitted")
     play.add_argument("--render", metavar="OUT.mp4", help="render a video")
@@ -137,10 +145,35 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: Longest duration a command accepts (s): a week; beyond it a typo, and ``seconds · fps`` overflows.
+MAX_SECONDS = 7 * 24 * 3600.0
+
+
+def seconds_arg(text: str, *, zero: bool = False) -> float:
+    """argparse type of a duration option: a number of seconds, positive (or 0 with ``zero``), finite,
+    at most a week (``--seconds nan`` made ``live`` run forever, ``1e308`` overflowed a frame count)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not ((value >= 0.0 if zero else value > 0.0) and value <= MAX_SECONDS):  # false for nan too
+        raise argparse.ArgumentTypeError(f"{text!r}: seconds must be {'>= 0' if zero else 'positive'} "
+                                         f"and at most {MAX_SECONDS:g} (a week)")
+    return value
+
+
+def seconds_or_zero_arg(text: str) -> float:
+    """:func:`seconds_arg` that accepts 0."""
+    return seconds_arg(text, zero=True)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``simglove`` console script."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2, its line printed)
+        return int(exc.code or 0)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

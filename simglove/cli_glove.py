@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from simglove.cli import seconds_arg, seconds_or_zero_arg
 from simglove.errors import SimgloveError
 from simglove.glove.source import FINGERS, GloveSource, SourceStatus, open_source, source_prefixes
 
@@ -209,7 +210,7 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser("record", help="record a glove take (every frame goes to disk)")
     p.add_argument("--glove", required=True, help=f"p5 or udp:PORT (registered: {specs})")
     p.add_argument("--out", required=True, help="take file to write (.npz)")
-    p.add_argument("--seconds", type=float, default=None, help="stop after S seconds")
+    p.add_argument("--seconds", type=seconds_arg, default=None, help="stop after S seconds")
     p.add_argument("--no-reconnect", action="store_true",
                    help="stop (and save) when the glove unplugs instead of waiting for it")
     p.set_defaults(func=cmd_record)
@@ -234,6 +235,6 @@ def register(subparsers: Any) -> None:
 
     p = subparsers.add_parser("calibrate", help="guided bend calibration: open hand, then fist")
     p.add_argument("--glove", default="p5", help="glove source spec (default p5)")
-    p.add_argument("--seconds", type=float, default=3.0, help="seconds recorded per pose")
-    p.add_argument("--settle", type=float, default=1.0, help="seconds to get into each pose")
+    p.add_argument("--seconds", type=seconds_arg, default=3.0, help="seconds recorded per pose")
+    p.add_argument("--settle", type=seconds_or_zero_arg, default=1.0, help="seconds to get into each pose")
     p.set_defaults(func=cmd_calibrate)

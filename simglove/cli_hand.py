@@ -14,6 +14,7 @@ import sys
 import time
 from typing import Any
 
+from simglove.cli import seconds_arg
 from simglove.errors import SimgloveError
 
 
@@ -82,9 +83,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--motion", help="mimic this motion (a BVH file, or builtin:walk)")
     p.add_argument("--out", required=True, metavar="TAKE.npz", help="output take")
     p.add_argument("--render", metavar="HAND.mp4", help="also render the hand to a video")
-    p.add_argument("--render-seconds", type=float, default=None,
+    p.add_argument("--render-seconds", type=seconds_arg, default=None,
                    help="render only the first S seconds (default: all)")
     p.add_argument("--seed", type=int, help="override the scenario's seed")
-    p.add_argument("--duration", type=float, help="take length in seconds")
+    p.add_argument("--duration", type=seconds_arg, help="take length in seconds")
     p.add_argument("--rate", type=float, help="glove frame rate in Hz (default 60)")
     p.set_defaults(func=run_hand)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from simglove.cli import seconds_arg
 from simglove.errors import MappingError, ValidationError
 
 
@@ -138,9 +139,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     c.add_argument("--plots", metavar="DIR", help="write the Fig. 5/6-style figures here")
     c.add_argument("--topology", metavar="FILE", help="finger → joint table (JSON/TOML); default the paper's")
     c.add_argument("--seed", type=int, help="seed of the virtual hand")
-    c.add_argument("--loop", type=float, default=20.0, metavar="S",
+    c.add_argument("--loop", type=seconds_arg, default=20.0, metavar="S",
                    help="play a shorter base clip in a loop to S seconds while mimicking (default 20)")
-    c.add_argument("--seconds", type=float, metavar="S",
+    c.add_argument("--seconds", type=seconds_arg, metavar="S",
                    help="how long the mimic take runs (a live glove: default the --loop length; the "
                    "virtual hand: its scenario's length; a take file: its first S seconds)")
     c.add_argument("--take-out", metavar="take.npz",
@@ -154,7 +155,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--mapping", required=True, metavar="mapping.json")
     p.add_argument("--glove", required=True, help="take.npz, virtual:SCENARIO, p5 or udp:PORT")
     p.add_argument("--out", required=True, metavar="edited.bvh")
-    p.add_argument("--seconds", type=float, help="perform only (or, live, for) S seconds")
+    p.add_argument("--seconds", type=seconds_arg, help="perform only (or, live, for) S seconds")
     p.add_argument("--motion", help="base motion (default: the one the mapping was captured with)")
     p.add_argument("--take-out", metavar="take.npz",
                    help="also save the performed take (a live glove's is always kept, journalled as it "
@@ -202,7 +203,7 @@ def register_regress(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
                        "physically, and fail (exit 1) when a metric crosses its documented threshold.")
     r.add_argument("--seeds", type=int, default=1, help="seeds per scenario (default 1)")
     r.add_argument("--scenarios", help="comma-separated subset (default: all)")
-    r.add_argument("--seconds", type=float, help="shorten each performance to S seconds")
+    r.add_argument("--seconds", type=seconds_arg, help="shorten each performance to S seconds")
     r.add_argument("--no-physics", action="store_true", help="skip the physical playback")
     r.add_argument("--out", metavar="OUT.json", help="write all figures as JSON")
     r.set_defaults(func=cmd_regress)
@@ -248,7 +249,7 @@ def register_live(sub: argparse._SubParsersAction) -> None:  # type: ignore[type
                     help="p5, udp:PORT, or take.npz / virtual:SCENARIO (paced in real time)")
     lv.add_argument("--viewer", action="store_true", help="show MuJoCo's viewer (needs a display)")
     lv.add_argument("--record", metavar="take.npz", help="keep the take (crash-safe journal)")
-    lv.add_argument("--seconds", type=float, help="stop after S seconds")
+    lv.add_argument("--seconds", type=seconds_arg, help="stop after S seconds")
     lv.add_argument("--assist", choices=("off", "auto", "full"), default="auto")
     lv.add_argument("--motion", help="base motion (default: the mapping's)")
     lv.add_argument("--stats", metavar="OUT.json", help="write the final statistics as JSON")

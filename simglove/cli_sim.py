@@ -11,6 +11,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from simglove.cli import seconds_arg
+
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from simglove import playback
@@ -68,7 +70,7 @@ def register(subparsers: Any) -> None:
                    help="a BVH file, builtin:walk[?speed=..&cadence=..], or probe:walk|turn|zigzag|hop|run")
     p.add_argument("--assist", choices=("off", "auto", "full"), default="auto",
                    help="root assist of the physical playback (default: auto)")
-    p.add_argument("--seconds", type=float, help="play only the first S seconds")
+    p.add_argument("--seconds", type=seconds_arg, help="play only the first S seconds")
     p.add_argument("--unit", help="BVH length unit (inferred when omitted)")
     p.add_argument("--mass", type=float, default=70.0, help="body mass, kg (default 70)")
     p.add_argument("--render", metavar="SIDE_BY_SIDE.mp4", help="render both playbacks side by side")

@@ -54,9 +54,7 @@ def test_broken_bvh_is_a_clean_error(tmp_path, capsys) -> None:
 
 
 def test_help_is_friendly(capsys) -> None:
-    with pytest.raises(SystemExit) as e:
-        main(["--help"])
-    assert e.value.code == 0
+    assert main(["--help"]) == 0  # main returns argparse's exit code (it does not raise SystemExit)
     out = capsys.readouterr().out
     assert "demo" in out and "play" in out
     assert main([]) == 2
@@ -91,8 +89,7 @@ def test_play_physical_balance_modes(tmp_path, capsys) -> None:
     assert main(["play", "--motion", "builtin:walk", "--mode", "physical", "--assist", "off", "--balance",
                  "wrench", "--seconds", "1", "--metrics", str(metrics)]) == 0
     assert json.loads(metrics.read_text())["fell"] is False
-    with pytest.raises(SystemExit) as exc:
-        main(["play", "--motion", "builtin:walk", "--mode", "physical", "--balance", "qp"])
-    assert exc.value.code == 2 and "simbicon" in capsys.readouterr().err
+    assert main(["play", "--motion", "builtin:walk", "--mode", "physical", "--balance", "qp"]) == 2
+    assert "simbicon" in capsys.readouterr().err
     assert main(["play", "--motion", "builtin:walk", "--mode", "physical", "--assist", "off", "--balance",
                  "simbicon", "--seconds", "1"]) == 0

@@ -49,8 +49,7 @@ def test_perform_rejects_a_bad_cut_off_and_a_too_short_take(mapping_file, tmp_pa
 
 
 def test_perform_help_names_the_low_pass(capsys) -> None:
-    with pytest.raises(SystemExit):
-        main(["perform", "--help"])
+    assert main(["perform", "--help"]) == 0
     assert "--smooth-hz" in capsys.readouterr().out
 
 

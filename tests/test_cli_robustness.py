@@ -197,3 +197,16 @@ def test_every_command_writing_to_an_unwritable_path_says_so_in_one_line(tmp_pat
         assert main(argv) == 2, argv
         err = capsys.readouterr().err
         assert err.startswith("simglove: error:") and str(blocker) in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("bad", ["nan", "inf", "-1", "0", "1e308", "soon"])
+def test_durations_must_be_positive_and_sane(bad, capsys) -> None:
+    """``--seconds nan`` made ``live`` run forever and ``1e308`` overflowed a frame count in ``play``;
+    every duration option now says what it needs, in one line, before anything runs."""
+    for argv in (["play", "--motion", "builtin:walk", "--seconds", bad],
+                 ["live", "--mapping", "m.json", "--glove", "virtual:walk", "--seconds", bad],
+                 ["capture", "--motion", "builtin:walk", "--glove", "virtual:mimic-walk", "--loop", bad,
+                  "--out", "m.json"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("simglove: error:") and "\n" not in err and "seconds" in err and bad in err
