@@ -68,6 +68,9 @@ def _mapping_and_base(args: argparse.Namespace):
 
     mapping = load_mapping(args.mapping)
     spec = args.motion or mapping.provenance.get("base_motion_spec")
+    if spec is not None and not isinstance(spec, str):
+        raise MappingError(f"the mapping's provenance.base_motion_spec must be a motion spec (text), got "
+                           f"{spec!r}; pass --motion")
     if not spec:
         raise MappingError("the mapping does not name its base motion; pass --motion")
     return mapping, _base(spec)

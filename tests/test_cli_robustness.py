@@ -3,6 +3,8 @@ clear error line (found by a review of the CLI; each test fails on the code befo
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -210,3 +212,41 @@ def test_durations_must_be_positive_and_sane(bad, capsys) -> None:
         assert main(argv) == 2
         err = capsys.readouterr().err.strip()
         assert err.startswith("simglove: error:") and "\n" not in err and "seconds" in err and bad in err
+
+
+def test_bad_files_are_named_errors_not_tracebacks(tmp_path, mapping_file) -> None:
+    """Files that used to escape as TypeError / UnicodeDecodeError / AttributeError: an .npy saved as a
+    take, a CSV take or a scenario with a byte that is not UTF-8, a mapping whose finger domains are a
+    list or whose provenance names its motion with a number."""
+    import json as _json
+
+    from simglove.errors import MappingError, ScenarioError, TakeFormatError
+    from simglove.glove.take import load_take
+    from simglove.glove.take_csv import take_from_csv
+    from simglove.hand.scenario import load_scenario
+    from simglove.mapping.model import load_mapping
+
+    npy = tmp_path / "t.npz"
+    with open(npy, "wb") as fh:
+        np.save(fh, np.zeros(3))
+    with pytest.raises(TakeFormatError, match="single NumPy array"):
+        load_take(npy)
+    csv = tmp_path / "t.csv"
+    csv.write_bytes(b"# simglove take\n\xff\xfe")
+    with pytest.raises(TakeFormatError, match="UTF-8"):
+        take_from_csv(csv)
+    toml = tmp_path / "s.toml"
+    toml.write_bytes(b"name = \"x\"\n\xff")
+    with pytest.raises(ScenarioError, match="UTF-8"):
+        load_scenario(str(toml))
+    d = _json.loads(Path(mapping_file).read_text())
+    d["finger_domains"] = [0.1, 0.9]
+    bad = tmp_path / "m.json"
+    bad.write_text(_json.dumps(d))
+    with pytest.raises(MappingError, match="malformed mapping"):
+        load_mapping(bad)
+    d = _json.loads(Path(mapping_file).read_text())
+    d.setdefault("provenance", {})["base_motion_spec"] = 5
+    bad.write_text(_json.dumps(d))
+    assert main(["perform", "--mapping", str(bad), "--glove", "virtual:walk", "--seconds", "2",
+                 "--out", str(tmp_path / "e.bvh")]) == 2

@@ -294,7 +294,10 @@ def load_take(path: str | os.PathLike[str]) -> GloveTake:
     if not path.is_file():
         raise TakeFormatError(f"{path}: no such take file")
     try:
-        with np.load(path, allow_pickle=False) as npz:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):  # an .npy array saved under the take's name
+            raise TakeFormatError(f"{path}: a single NumPy array, not a .npz take (several named arrays)")
+        with loaded as npz:
             data = {k: npz[k] for k in npz.files}
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as err:
         raise TakeFormatError(f"{path}: not a readable .npz take ({err})") from None

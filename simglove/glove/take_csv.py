@@ -54,6 +54,8 @@ def take_from_csv(path: str | os.PathLike[str]) -> GloveTake:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise TakeFormatError(f"{path}: cannot read ({err.strerror})") from None
+    except UnicodeDecodeError as err:
+        raise TakeFormatError(f"{path}: not a text CSV take (byte {err.start} is not UTF-8)") from None
     first, _, body = text.partition("\n")
     if not first.startswith("# "):
         raise TakeFormatError(f"{path}: first line must be '# {{json metadata}}'")

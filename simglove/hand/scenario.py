@@ -327,6 +327,8 @@ def load_scenario(spec: str | os.PathLike[str]) -> Scenario:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except OSError as err:
         raise ScenarioError(f"{p}: cannot read ({err.strerror})") from None
+    except UnicodeDecodeError as err:
+        raise ScenarioError(f"{p}: not a text TOML file (byte {err.start} is not UTF-8)") from None
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{p}: invalid TOML ({err})") from None
     try:

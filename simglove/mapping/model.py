@@ -221,7 +221,7 @@ class Mapping:
                 provenance=dict(d.get("provenance", {})),
                 data_residual=DataResidual.from_dict(d["data_residual"]) if "data_residual" in d else None,
             )
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
             raise MappingError(f"malformed mapping: {type(exc).__name__}: {exc}") from None
 
 

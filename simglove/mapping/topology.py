@@ -112,6 +112,8 @@ class Topology:
             data = json.loads(text) if suffix == ".json" else tomllib.loads(text)
         except OSError as e:
             raise MappingError(f"topology file {p}: cannot read: {e}") from None
+        except UnicodeDecodeError as e:
+            raise MappingError(f"topology file {p}: not a text file (byte {e.start} is not UTF-8)") from None
         except (json.JSONDecodeError, tomllib.TOMLDecodeError) as e:
             raise MappingError(f"topology file {p}: not valid {suffix[1:].upper()}: {e}") from None
         try:
