@@ -20,7 +20,7 @@ def _base(spec: str, loop_seconds: float | None = None):
 
 
 def _is_live(spec: str) -> bool:
-    return not (spec.startswith(("virtual:", "file:")) or spec.endswith(".npz"))
+    return not (spec.startswith(("virtual:", "file:")) or spec.lower().endswith((".npz", ".csv")))
 
 
 def _take(args: argparse.Namespace, base, seconds: float | None):

@@ -93,7 +93,7 @@ def mimic_reference(base: Base):
 
 def glove_take(spec: str, *, base: Base | None = None, seed: int | None = None,
                duration_s: float | None = None) -> GloveTake:
-    """A take from ``PATH.npz`` or ``virtual:SCENARIO`` (a mimic scenario mimics ``base``);
+    """A take from ``PATH.npz``, ``PATH.csv`` or ``virtual:SCENARIO`` (a mimic scenario mimics ``base``);
     ``duration_s``: the virtual hand performs that long, a file's take is cut to its first
     ``duration_s`` seconds."""
     if spec.startswith("virtual:"):
@@ -102,7 +102,13 @@ def glove_take(spec: str, *, base: Base | None = None, seed: int | None = None,
         sc = load_scenario(spec.split(":", 1)[1])
         ref = mimic_reference(base) if (base is not None and sc.mode == "mimic") else None
         return synthesize_take(sc, reference=ref, seed=seed, duration_s=duration_s).take
-    take = load_take(spec.removeprefix("file:"))
+    path = spec.removeprefix("file:")
+    if path.lower().endswith(".csv"):
+        from simglove.glove.take_csv import take_from_csv
+
+        take = take_from_csv(path)
+    else:
+        take = load_take(path)
     return take if duration_s is None else take.first_seconds(duration_s)
 
 

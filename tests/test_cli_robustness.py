@@ -250,3 +250,23 @@ def test_bad_files_are_named_errors_not_tracebacks(tmp_path, mapping_file) -> No
     bad.write_text(_json.dumps(d))
     assert main(["perform", "--mapping", str(bad), "--glove", "virtual:walk", "--seconds", "2",
                  "--out", str(tmp_path / "e.bvh")]) == 2
+
+
+def test_raw_counts_beyond_int32_are_refused_and_csv_takes_perform(tmp_path, mapping_file) -> None:
+    """A raw count of 1e20 in a take loaded as -2147483648 (silently wrapped); it is an error naming
+    the field. A CSV take given to ``perform`` is a take file, not a live glove."""
+    from simglove.errors import InvalidTakeError
+    from simglove.glove.take import GloveTake
+    from simglove.glove.take_csv import take_to_csv
+    from simglove.pipeline import glove_take
+
+    take = glove_take("virtual:walk", duration_s=3.0)
+    raw = np.array(take.flex_raw, dtype=np.float64)
+    raw[5, 1] = 1e20
+    with pytest.raises(InvalidTakeError, match="flex_raw holds values beyond a 32-bit integer"):
+        GloveTake(**{**{k: getattr(take, k) for k in take.__dataclass_fields__}, "flex_raw": raw})
+    csv = tmp_path / "w.csv"
+    take_to_csv(take, csv)
+    assert glove_take(str(csv)).n_frames == take.n_frames
+    assert main(["perform", "--mapping", mapping_file, "--glove", str(csv), "--out",
+                 str(tmp_path / "w.bvh")]) == 0

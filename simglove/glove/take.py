@@ -57,6 +57,10 @@ def _array(name: str, value: ArrayLike, dtype: type, shape: tuple[int, ...]) -> 
         raise InvalidTakeError(f"{name} must hold integers, got non-integer values")
     if dtype is np.bool_ and np.any((a != 0) & (a != 1)):
         raise InvalidTakeError(f"{name} must hold booleans (0/1)")
+    lim = np.iinfo(np.int32)
+    if dtype is np.int32 and a.size and (np.max(a) > lim.max or np.min(a) < lim.min):  # would wrap
+        raise InvalidTakeError(f"{name} holds values beyond a 32-bit integer (largest {np.max(a)!r}, "
+                               f"smallest {np.min(a)!r})")
     out = np.array(a, dtype=dtype)
     out.setflags(write=False)
     return out
