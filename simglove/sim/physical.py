@@ -166,8 +166,11 @@ def play_physical(
     fps = float(reference.fps)
     dt = float(m.opt.timestep)
     qref = np.array(reference.qpos, dtype=np.float64)
-    if qref.ndim != 2 or qref.shape[1] != m.nq or qref.shape[0] < 2:
+    if qref.ndim != 2 or qref.shape[1] != m.nq:
         raise ValidationError(f"reference must be (T >= 2, {m.nq}), got {qref.shape}")
+    if qref.shape[0] < 2:
+        raise ValidationError(f"physical playback needs a motion of at least 2 frames; this one has "
+                              f"{qref.shape[0]}")
     if not np.all(np.isfinite(qref)):
         raise ValidationError("reference holds NaN/inf")
     if not 0 < fps <= 1.0 / dt + 1e-9:
