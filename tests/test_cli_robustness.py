@@ -270,3 +270,22 @@ def test_raw_counts_beyond_int32_are_refused_and_csv_takes_perform(tmp_path, map
     assert glove_take(str(csv)).n_frames == take.n_frames
     assert main(["perform", "--mapping", mapping_file, "--glove", str(csv), "--out",
                  str(tmp_path / "w.bvh")]) == 0
+
+
+def test_a_numeric_unit_and_a_ragged_csv_row(tmp_path) -> None:
+    """``--unit 0.0564`` (metres per unit, as the help says) is a unit, not an unknown name; a CSV take
+    with a short row names the line."""
+    from simglove.errors import TakeFormatError
+    from simglove.glove.take_csv import take_from_csv, take_to_csv
+    from simglove.motion.bvh_common import resolve_unit
+    from simglove.pipeline import glove_take
+
+    assert resolve_unit("0.0564")[0] == pytest.approx(0.0564)
+    take = glove_take("virtual:walk", duration_s=1.0)
+    csv = tmp_path / "w.csv"
+    take_to_csv(take, csv)
+    lines = csv.read_text().splitlines()
+    lines[4] = ",".join(lines[4].split(",")[:5])
+    csv.write_text("\n".join(lines) + "\n")
+    with pytest.raises(TakeFormatError, match="line 5 has 5 cells"):
+        take_from_csv(csv)

@@ -92,8 +92,12 @@ def resolve_unit(unit: float | str) -> tuple[float, str]:
     if isinstance(unit, str):
         key = unit.strip().lower()
         if key not in LENGTH_UNITS:
-            raise ValidationError(unknown_choice("length unit", unit, LENGTH_UNITS))
-        return LENGTH_UNITS[key], key
+            try:  # a number given as text (the command line): metres per unit
+                unit = float(key)
+            except ValueError:
+                raise ValidationError(unknown_choice("length unit", unit, LENGTH_UNITS)) from None
+        else:
+            return LENGTH_UNITS[key], key
     if isinstance(unit, bool) or not isinstance(unit, (int, float, np.floating, np.integer)):
         raise ValidationError(f"length unit must be a name or metres per unit, got {unit!r}")
     u = float(unit)
