@@ -93,6 +93,11 @@ def cmd_record(args: argparse.Namespace) -> int:
     if res.n_dropped:
         print(f"warning: {res.n_dropped} frames were dropped because the recorder fell behind",
               file=sys.stderr)
+    bad, late = getattr(src, "n_malformed", 0), getattr(src, "n_out_of_order", 0)
+    if bad or late:  # a UDP stream's datagrams that were skipped
+        why = f" (last: {src.last_error})" if bad and getattr(src, "last_error", "") else ""
+        print(f"warning: skipped {bad} malformed and {late} out-of-order datagram(s){why}",
+              file=sys.stderr)
     if res.stopped_by == "unplug":
         _err(f"the glove failed ({res.error}); everything received before that is saved")
         return 1

@@ -172,6 +172,8 @@ def test_cli_record_udp_info_export(tmp_path: Path, capsys: pytest.CaptureFixtur
         time.sleep(0.2)
         for i in range(40):
             send_frame(s, ("127.0.0.1", port), i / 100, [0.5] * 5, [0.0, 0.0, 0.1], [1, 0, 0, 0])
+            if i == 20:
+                s.sendto(b"garbage", ("127.0.0.1", port))  # skipped, and said so at the end
             time.sleep(0.005)
         s.close()
 
@@ -179,6 +181,7 @@ def test_cli_record_udp_info_export(tmp_path: Path, capsys: pytest.CaptureFixtur
     th.start()
     assert cli("record", "--glove", f"udp:{port}", "--out", str(out), "--seconds", "1.0") == 0
     th.join()
+    assert "skipped 1 malformed and 0 out-of-order datagram(s)" in capsys.readouterr().err
     take = load_take(out)
     assert 10 <= take.n_frames <= 40 and take.device == f"udp:{port}"
     assert cli("take", "info", str(out)) == 0
