@@ -366,14 +366,31 @@ def physical_metrics(rec: Any, reference: Any, humanoid: Any) -> dict[str, Any]:
     return out
 
 
+def _at_metric_rate(qpos: F, fps: float) -> tuple[F, float]:
+    """``qpos (T, nq)`` (free joint first) resampled to :data:`METRIC_RATE_HZ`: positions and hinges
+    linearly, the root quaternion on one hemisphere, interpolated and normalised. (The inverse
+    dynamics' accelerations are differences over the frame time under a fixed smoothing, so the same
+    motion at 30 and 120 Hz gave 0.45 and 0.70 m·g of residual.)"""
+    if fps == METRIC_RATE_HZ or qpos.shape[0] < 2:
+        return qpos, fps
+    q = qpos.copy()
+    flip = np.cumprod(np.where(np.sum(q[1:, 3:7] * q[:-1, 3:7], axis=1) < 0.0, -1.0, 1.0))
+    q[1:, 3:7] *= flip[:, None]
+    out = resample(q, fps)
+    out[:, 3:7] /= np.linalg.norm(out[:, 3:7], axis=1, keepdims=True)
+    return out, METRIC_RATE_HZ
+
+
 def reference_metrics(humanoid: Any, reference: Any) -> dict[str, Any]:
     """How unphysical a kinematic reference is: its inverse-dynamics root residual
-    (:func:`simglove.sim.physical.inverse_dynamics`, floor at z = 0 as played kinematically), the force
+    (:func:`simglove.sim.physical.inverse_dynamics` at :data:`METRIC_RATE_HZ`, floor at z = 0 as played
+    kinematically), the force
     no feasible foot contact supplies, as a fraction of m·g (RMS, peak, share of frames over 10 %), and
     the residual torque (N·m, RMS)."""
     from simglove.sim.reference import inverse_dynamics
 
-    idyn = inverse_dynamics(humanoid, np.asarray(reference.qpos), float(reference.fps))
+    q, fps = _at_metric_rate(np.asarray(reference.qpos, dtype=np.float64), float(reference.fps))
+    idyn = inverse_dynamics(humanoid, q, fps)
     mg = humanoid.total_mass * GRAVITY
     fr = np.linalg.norm(idyn.residual[:, :3], axis=1) / mg
     tr = np.linalg.norm(idyn.residual[:, 3:], axis=1)

@@ -180,3 +180,20 @@ def test_tight_turn_lean_is_not_shrunk_by_the_smoothing() -> None:
     assert m["lean_expected_deg"] == pytest.approx(expected, rel=0.01)
     mirror = lean_metrics(com * [1, -1, 1], feet * [1, -1, 1], FPS)
     assert mirror["lean_in_turn_deg"] == pytest.approx(m["lean_in_turn_deg"], rel=1e-6)
+
+
+def test_root_residual_does_not_depend_on_the_clip_rate() -> None:
+    """The same analytic walk sampled at 60 and 120 Hz has the same inverse-dynamics root residual
+    (evaluated at 60 Hz: at the clip's own rate the accelerations' differences under a fixed
+    smoothing gave 0.63 and 0.70 m·g)."""
+    from simglove.body import humanoid_for
+    from simglove.body.retarget import retarget
+    from simglove.metrics import reference_metrics
+    from simglove.motion.probes import probe_motion
+
+    rms = []
+    for fps in (60.0, 120.0):
+        mo = probe_motion("walk", duration=3.0, fps=fps)
+        h, roles = humanoid_for(mo)
+        rms.append(reference_metrics(h, retarget(mo, h, roles))["root_residual_rms_mg"])
+    assert rms[1] == pytest.approx(rms[0], rel=0.05) and rms[0] > 0.1
