@@ -373,9 +373,10 @@ def _at_metric_rate(qpos: F, fps: float) -> tuple[F, float]:
     motion at 30 and 120 Hz gave 0.45 and 0.70 m·g of residual.)"""
     if fps == METRIC_RATE_HZ or qpos.shape[0] < 2:
         return qpos, fps
+    from simglove.motion.rotations import quat_continuous
+
     q = qpos.copy()
-    flip = np.cumprod(np.where(np.sum(q[1:, 3:7] * q[:-1, 3:7], axis=1) < 0.0, -1.0, 1.0))
-    q[1:, 3:7] *= flip[:, None]
+    q[:, 3:7] = quat_continuous(q[:, 3:7])
     out = resample(q, fps)
     out[:, 3:7] /= np.linalg.norm(out[:, 3:7], axis=1, keepdims=True)
     return out, METRIC_RATE_HZ

@@ -197,3 +197,15 @@ def test_root_residual_does_not_depend_on_the_clip_rate() -> None:
         h, roles = humanoid_for(mo)
         rms.append(reference_metrics(h, retarget(mo, h, roles))["root_residual_rms_mg"])
     assert rms[1] == pytest.approx(rms[0], rel=0.05) and rms[0] > 0.1
+
+
+def test_quat_continuous_keeps_the_rotations_on_one_hemisphere() -> None:
+    """Flipped signs (q and -q, the same rotation) are undone, so interpolating componentwise never
+    passes through zero; every rotation is unchanged."""
+    from simglove.motion.rotations import axis_angle_quat, quat_continuous
+
+    q = axis_angle_quat(np.array([0.0, 0.0, 1.0]), np.linspace(0.0, 3.0, 20))  # (20, 4)
+    flipped = q * np.where(np.arange(20) % 3 == 1, -1.0, 1.0)[:, None]
+    out = quat_continuous(flipped)
+    assert np.all(np.sum(out[1:] * out[:-1], axis=1) > 0.0)
+    assert np.allclose(np.abs(np.sum(out * flipped, axis=1)), 1.0) and np.allclose(out, q)

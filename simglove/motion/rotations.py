@@ -87,6 +87,15 @@ def quat_normalize(q: ArrayLike) -> FloatArray:
     return q / n
 
 
+def quat_continuous(q: ArrayLike) -> FloatArray:
+    """``(T, 4)`` quaternions (wxyz) with signs flipped so consecutive ones lie on one hemisphere
+    (a non-negative dot product): the same rotations, safe to interpolate or smooth componentwise."""
+    out = np.array(q, dtype=np.float64)
+    if out.shape[0] > 1:
+        out[1:] *= np.cumprod(np.where(np.sum(out[1:] * out[:-1], axis=1) < 0.0, -1.0, 1.0))[:, None]
+    return out
+
+
 def axis_angle_quat(axis: ArrayLike, angle: ArrayLike) -> FloatArray:
     """wxyz quaternions of rotations by ``angle`` (rad) about unit ``axis`` (broadcasting)."""
     axis = np.asarray(axis, dtype=np.float64)

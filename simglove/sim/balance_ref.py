@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from simglove.body.builder import Humanoid
 from simglove.canonical import SIDES
+from simglove.motion.rotations import quat_continuous
 
 F = NDArray[np.float64]
 
@@ -96,10 +97,7 @@ def smooth_reference(qtgt: F, fps: float, smooth_s: float) -> F:
         return qtgt.copy()
     sig = smooth_s * fps
     q = gaussian_filter1d(qtgt, sig, axis=0, mode="nearest")
-    qq = qtgt[:, 3:7].copy()
-    sign = np.cumprod(np.where(np.sum(qq[1:] * qq[:-1], axis=1) < 0, -1.0, 1.0))
-    qq[1:] *= sign[:, None]
-    qq = gaussian_filter1d(qq, sig, axis=0, mode="nearest")
+    qq = gaussian_filter1d(quat_continuous(qtgt[:, 3:7]), sig, axis=0, mode="nearest")
     q[:, 3:7] = qq / np.linalg.norm(qq, axis=1, keepdims=True)
     return q
 
