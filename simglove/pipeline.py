@@ -102,13 +102,7 @@ def glove_take(spec: str, *, base: Base | None = None, seed: int | None = None,
         sc = load_scenario(spec.split(":", 1)[1])
         ref = mimic_reference(base) if (base is not None and sc.mode == "mimic") else None
         return synthesize_take(sc, reference=ref, seed=seed, duration_s=duration_s).take
-    path = spec.removeprefix("file:")
-    if path.lower().endswith(".csv"):
-        from simglove.glove.take_csv import take_from_csv
-
-        take = take_from_csv(path)
-    else:
-        take = load_take(path)
+    take = load_take(spec.removeprefix("file:"))
     return take if duration_s is None else take.first_seconds(duration_s)
 
 

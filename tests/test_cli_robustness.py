@@ -289,3 +289,19 @@ def test_a_numeric_unit_and_a_ragged_csv_row(tmp_path) -> None:
     csv.write_text("\n".join(lines) + "\n")
     with pytest.raises(TakeFormatError, match="line 5 has 5 cells"):
         take_from_csv(csv)
+
+
+def test_every_take_reader_takes_a_csv(tmp_path) -> None:
+    """``load_take`` reads a ``.csv`` take as ``take_to_csv`` wrote it, so every command that takes a
+    take file (info, export, a file glove replayed live, perform, capture) does."""
+    from simglove.glove.file import FileSource
+    from simglove.glove.take import load_take
+    from simglove.glove.take_csv import take_to_csv
+    from simglove.pipeline import glove_take
+
+    take = glove_take("virtual:walk", duration_s=1.0)
+    csv = tmp_path / "w.csv"
+    take_to_csv(take, csv)
+    back = load_take(csv)
+    assert back.n_frames == take.n_frames and np.allclose(back.flex, take.flex, atol=1e-6)
+    assert FileSource(csv).take.n_frames == take.n_frames

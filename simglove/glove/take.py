@@ -293,10 +293,15 @@ def _scalar(data: dict[str, NDArray], key: str, kinds: str, path: Path) -> objec
 
 
 def load_take(path: str | os.PathLike[str]) -> GloveTake:
-    """Read and validate a take written by :func:`save_take` (or following docs/glove.md)."""
+    """Read and validate a take written by :func:`save_take` (or following docs/glove.md); a ``.csv``
+    path is read as :func:`~simglove.glove.take_csv.take_to_csv` wrote it."""
     path = Path(path)
     if not path.is_file():
         raise TakeFormatError(f"{path}: no such take file")
+    if path.suffix.lower() == ".csv":
+        from simglove.glove.take_csv import take_from_csv
+
+        return take_from_csv(path)
     try:
         loaded = np.load(path, allow_pickle=False)
         if not isinstance(loaded, np.lib.npyio.NpzFile):  # an .npy array saved under the take's name

@@ -69,15 +69,20 @@ def take_from_csv(path: str | os.PathLike[str]) -> GloveTake:
     if not rows or rows[0] != csv_columns():
         raise TakeFormatError(f"{path}: header must be {','.join(csv_columns())}")
     n_col = len(csv_columns())
+    values: list[list[float]] = []
     for i, r in enumerate(rows[1:], start=3):  # line numbers: the metadata line, the header, then rows
-        if r and len(r) != n_col:
+        if not r:
+            continue
+        if len(r) != n_col:
             raise TakeFormatError(f"{path}: line {i} has {len(r)} cells, the header {n_col}")
+        row = []
         for v in r:
             try:
-                float(v)
+                row.append(float(v))
             except ValueError:
                 raise TakeFormatError(f"{path}: line {i}: non-numeric cell {v!r}") from None
-    table = np.array([[float(v) for v in r] for r in rows[1:] if r], dtype=np.float64)
+        values.append(row)
+    table = np.array(values, dtype=np.float64)
     if table.ndim != 2 or table.shape[1] != len(csv_columns()):
         raise TakeFormatError(f"{path}: every row needs {len(csv_columns())} cells")
     try:
