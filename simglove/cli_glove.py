@@ -164,7 +164,7 @@ def cmd_take_recover(args: argparse.Namespace) -> int:
     from simglove.glove.recorder import recover, scan_journal
 
     sc = scan_journal(args.partial)
-    tk, path = recover(args.partial, args.out, keep_journal=args.keep)
+    tk, path = recover(args.partial, args.out, keep_journal=args.keep, scan=sc)
     notes = []
     if sc.torn_bytes:
         notes.append(f"dropped a torn last chunk of {sc.torn_bytes} bytes")

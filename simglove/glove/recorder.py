@@ -211,10 +211,12 @@ def valid_frames(rec: np.ndarray) -> np.ndarray:
     return ok & (rec["t"] > before)
 
 
-def journal_take(path: str | os.PathLike[str]) -> GloveTake:
-    """The take held by a journal: frames a take cannot hold (NaN, flex outside [0, 1], a non-unit
-    quaternion, time not after the last kept frame's) are dropped, not fatal (:func:`valid_frames`)."""
-    meta, rec, _ = read_journal(path)
+def journal_take(path: str | os.PathLike[str], scan: JournalScan | None = None) -> GloveTake:
+    """The take held by a journal (``scan``: its :func:`scan_journal`, when already read): frames a
+    take cannot hold (NaN, flex outside [0, 1], a non-unit quaternion, time not after the last kept
+    frame's) are dropped, not fatal (:func:`valid_frames`)."""
+    sc = scan_journal(path) if scan is None else scan
+    meta, rec = sc.meta, sc.records
     if len(rec) == 0:
         raise TakeFormatError(f"{path}: the journal holds no frames")
     rec = rec[valid_frames(rec)]
@@ -233,18 +235,19 @@ def journal_take(path: str | os.PathLike[str]) -> GloveTake:
 
 
 def recover(partial: str | os.PathLike[str], out: str | os.PathLike[str] | None = None, *,
-            keep_journal: bool = False) -> tuple[GloveTake, Path]:
-    """Turn a journal into a take at ``out`` (default: the journal path minus ``.partial``). Never
-    overwrites an existing file; the journal is deleted only when nothing but a torn tail was lost
-    (damaged chunks or invalid frames: it is kept, as the evidence)."""
+            keep_journal: bool = False, scan: JournalScan | None = None) -> tuple[GloveTake, Path]:
+    """Turn a journal into a take at ``out`` (default: the journal path minus ``.partial``; ``scan``:
+    its :func:`scan_journal`, when already read). Never overwrites an existing file; the journal is
+    deleted only when nothing but a torn tail was lost (damaged chunks or invalid frames: it is kept,
+    as the evidence)."""
     partial = Path(partial)
     if out is None:
         name = str(partial)
         out = Path(name[: -len(".partial")] if name.endswith(".partial") else name + ".npz")
     if Path(out).exists():
         raise OutputError(f"{out} exists: recover into another path (--out) or move it away first")
-    sc = scan_journal(partial)
-    take = journal_take(partial)
+    sc = scan_journal(partial) if scan is None else scan
+    take = journal_take(partial, sc)
     path = save_take(take, out)
     lost = sc.corrupt_bytes > 0 or take.n_frames < len(sc.records)
     if not keep_journal and not lost:
