@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 SIDES = ("left", "right")
+#: Gravity (m/s², MuJoCo's default, along −z): the one value every module uses.
+GRAVITY = 9.81
 
 #: Skeleton roles that naming conventions resolve to (see :mod:`simglove.motion.aliases`).
 #: Required roles must be present in a clip; optional ones improve the fit when they are.

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from simglove.canonical import GRAVITY
 from simglove.errors import ValidationError
 
 F = NDArray[np.float64]
@@ -175,7 +176,6 @@ LEAN_WINDOW_S = 1.0
 TURN_RATE_RAD_S = 0.15
 #: ... while the body moves faster than this (m/s).
 TURN_SPEED_M_S = 0.3
-GRAVITY = 9.81
 
 
 def lean_series(com: F, feet: F, fps: float) -> dict[str, F]:

@@ -9,7 +9,6 @@ from hypothesis import strategies as st
 
 from simglove.body import humanoid_for
 from simglove.body.footlock import (
-    GRAVITY_M_S2,
     ballistic_flights,
     foot_lock,
     free_fall_arcs,
@@ -17,6 +16,7 @@ from simglove.body.footlock import (
     smooth_envelope,
 )
 from simglove.body.retarget import QposTrajectory, retarget
+from simglove.canonical import GRAVITY
 from simglove.errors import ValidationError
 from simglove.metrics import foot_metrics
 from simglove.motion.gait import builtin_walk
@@ -177,7 +177,7 @@ def test_free_fall_arcs_fall_at_gravity_and_never_below_the_input() -> None:
     assert air.sum() > 0.3 * fps  # 2 m/s at take-off: ~0.4 s in the air before meeting z = 0.9 m
     inner = np.flatnonzero(air[1:-1] & air[:-2] & air[2:]) + 1
     acc = (arc[inner + 1] - 2 * arc[inner] + arc[inner - 1]) * fps**2
-    assert acc == pytest.approx(-GRAVITY_M_S2, abs=1e-6)
+    assert acc == pytest.approx(-GRAVITY, abs=1e-6)
     assert np.array_equal(arc[~air], z[~air])
     # A root that only descends (or stands) never takes off.
     _, air2 = free_fall_arcs(np.linspace(1.0, 0.5, 60), fps)

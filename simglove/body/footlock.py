@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simglove.body.builder import Humanoid
-from simglove.canonical import JOINT_NAMES, SIDES, joint
+from simglove.canonical import GRAVITY, JOINT_NAMES, SIDES, joint
 from simglove.errors import ValidationError
 from simglove.metrics import runs
 from simglove.sim.record import foot_corners
@@ -52,8 +52,6 @@ CLEARANCE_M = 0.015
 #: clearance fix leaves it alone. A stiff-kneed swing foot sits up to ~9 cm below the stance foot; the
 #: edited big strides had "swing" feet 12-62 cm below, and folding them by up to 120° knelt the body.
 MAX_SCUFF_M = 0.12
-#: Gravity (m/s²) of the ballistic flights.
-GRAVITY_M_S2 = 9.81
 #: Wrist-lifted time (s) a free-fall arc must contain to be kept as a flight (:func:`ballistic_flights`):
 #: a run's or a long stride's arcs hold at most 4 lifted frames at 60 Hz, the hop's 5-17.
 BALLISTIC_MIN_LIFT_S = 0.1
@@ -109,7 +107,7 @@ def _swing_ramp(swing: NDArray[np.bool_], n: int) -> F:
     return out
 
 
-def free_fall_arcs(z: F, fps: float, g: float = GRAVITY_M_S2) -> tuple[F, NDArray[np.bool_]]:
+def free_fall_arcs(z: F, fps: float, g: float = GRAVITY) -> tuple[F, NDArray[np.bool_]]:
     """The root height ``z (T,)`` (m) where it would not fall faster than ``g`` (m/s²): a forward pass
     that, from a frame on the floor, takes off when the next frame's ``z`` is under the free-fall
     continuation of the current vertical speed (frame differences), and lands where ``z`` meets the

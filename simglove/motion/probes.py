@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from simglove.canonical import GRAVITY
 from simglove.errors import ValidationError, unknown_choice
 from simglove.motion.motion import Motion
 from simglove.motion.rotations import axis_angle_quat, quat_mul
@@ -34,7 +35,6 @@ F = NDArray[np.float64]
 PROBES = ("walk", "turn", "zigzag", "hop", "run")
 #: Hop: how far the feet tuck up at mid-flight, as a fraction of body height.
 TUCK = 0.05
-GRAVITY = 9.81
 
 _X = np.array([1.0, 0.0, 0.0])
 _Y = np.array([0.0, 1.0, 0.0])

@@ -26,13 +26,13 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from simglove.canonical import GRAVITY
 from simglove.errors import ValidationError, check_nonnegative, unknown_choice
 
 F = NDArray[np.float64]
 
 ASSIST_MODES = ("off", "auto", "full")
 ASSIST_PARTS = ("position", "orientation")
-GRAVITY = 9.81
 
 
 @dataclass(frozen=True)

@@ -33,9 +33,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import nnls
 
+from simglove.canonical import GRAVITY
+
 F = NDArray[np.float64]
 
-GRAVITY = 9.81
 #: A reference foot body this far (m) above its flat height starts to count as swinging for
 #: ``BalanceConfig.w_swing_reg`` (fully at twice this).
 SWING_LIFT_M = 0.02
