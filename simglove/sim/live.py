@@ -137,11 +137,10 @@ class LiveSim:
         m, d = self.m, self.d
         self._t_target += dt
         n = round((self._t_target - float(d.time)) / m.opt.timestep)
-        hinges = pose_qpos[self.h.hinge_qpos]
-        target = hinges.copy()
-        if self._prev_h is not None and dt > 1e-4:
-            target += self._lead * (hinges - self._prev_h) / dt
-        self._prev_h = hinges.copy()
+        hinges = pose_qpos[self.h.hinge_qpos]  # a new array (fancy indexing)
+        lead = self._prev_h is not None and dt > 1e-4
+        target = hinges + self._lead * (hinges - self._prev_h) / dt if lead else hinges
+        self._prev_h = hinges
         if n > 0:  # from where the last frame's ramp ended to this frame's target, over its steps
             d.ctrl[self._act] = (target - d.act[self._act]) / (n * m.opt.timestep)
         else:
