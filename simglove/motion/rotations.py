@@ -96,6 +96,19 @@ def quat_continuous(q: ArrayLike) -> FloatArray:
     return out
 
 
+def quat_sub(qa: ArrayLike, qb: ArrayLike) -> FloatArray:
+    """``(..., 3)`` rotation vectors (axis · angle, rad) ``r`` with ``qb · exp(r) = qa``: the rotation
+    from ``qb`` to ``qa`` in ``qb``'s frame, the shorter way (angle <= π). MuJoCo's ``mju_subQuat``
+    (and so ``mj_differentiatePos`` for a free or ball joint), broadcasting over leading axes."""
+    dq = quat_mul(quat_conj(qb), qa)
+    v = dq[..., 1:]
+    s = np.linalg.norm(v, axis=-1)
+    angle = 2.0 * np.arctan2(s, dq[..., 0])
+    angle = np.where(angle > np.pi, angle - 2.0 * np.pi, angle)
+    scale = np.where(s > 1e-14, angle / np.where(s > 1e-14, s, 1.0), 2.0)  # 2·v for a tiny rotation
+    return v * scale[..., None]
+
+
 def axis_angle_quat(axis: ArrayLike, angle: ArrayLike) -> FloatArray:
     """wxyz quaternions of rotations by ``angle`` (rad) about unit ``axis`` (broadcasting)."""
     axis = np.asarray(axis, dtype=np.float64)

@@ -24,6 +24,7 @@ from simglove.body.builder import Humanoid
 from simglove.canonical import SIDES
 from simglove.errors import ValidationError, unknown_choice
 from simglove.metrics import CONTACT_HEIGHT_M
+from simglove.motion.rotations import quat_sub
 
 F = NDArray[np.float64]
 
@@ -50,15 +51,24 @@ _CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1
 
 
 def reference_velocities(model: mujoco.MjModel, qpos: F, fps: float, smooth_s: float = SMOOTH_S) -> F:
-    """``(T, nv)`` generalised velocities of ``qpos (T, nq)`` at ``fps``: central differences through
-    ``mj_differentiatePos`` (free-joint angular velocity in the local frame), Gaussian-smoothed."""
+    """``(T, nv)`` generalised velocities of ``qpos (T, nq)`` at ``fps``: central differences (one-sided
+    at the ends) as ``mj_differentiatePos`` takes them (free-joint angular velocity in the local frame),
+    Gaussian-smoothed. A free root followed by hinges (the humanoid) is differenced in one vectorised
+    pass; any other model frame by frame through MuJoCo."""
     T = qpos.shape[0]
     qv = np.zeros((T, model.nv))
     if T < 2:
         return qv
-    for i in range(T):
-        a, b = max(i - 1, 0), min(i + 1, T - 1)
-        mujoco.mj_differentiatePos(model, qv[i], (b - a) / fps, qpos[a], qpos[b])
+    a = np.maximum(np.arange(T) - 1, 0)
+    b = np.minimum(np.arange(T) + 1, T - 1)
+    if _free_root_then_hinges(model):
+        inv = (fps / (b - a))[:, None]
+        qv[:, 0:3] = (qpos[b, 0:3] - qpos[a, 0:3]) * inv
+        qv[:, 3:6] = quat_sub(qpos[b, 3:7], qpos[a, 3:7]) * inv
+        qv[:, 6:] = (qpos[b, 7:] - qpos[a, 7:]) * inv
+    else:
+        for i in range(T):
+            mujoco.mj_differentiatePos(model, qv[i], (b[i] - a[i]) / fps, qpos[a[i]], qpos[b[i]])
     if smooth_s > 0:
         qv = gaussian_filter1d(qv, smooth_s * fps, axis=0, mode="nearest")
     return qv
@@ -90,6 +100,14 @@ def _nonneg_lsq(A: F, b: F, reg: F) -> F:
     n = A.shape[1]
     M = np.vstack([A, np.diag(reg)])
     return nnls(M, np.concatenate([b, np.zeros(n)]), maxiter=10 * n)[0]
+
+
+def _free_root_then_hinges(model: mujoco.MjModel) -> bool:
+    """Whether the model's joints are one free joint at qpos 0 followed by hinges or slides only."""
+    jt = mujoco.mjtJoint
+    t = model.jnt_type
+    one_dof = np.isin(t[1:], (int(jt.mjJNT_HINGE), int(jt.mjJNT_SLIDE)))
+    return model.njnt >= 1 and int(t[0]) == int(jt.mjJNT_FREE) and bool(np.all(one_dof))
 
 
 def _nonneg_lsq_batch(A: F, b: F, w_inv: F, passes: int = 6) -> F:
