@@ -66,9 +66,10 @@ def bare_loop_s(model: mujoco.MjModel, rec: Recording, nh: int) -> tuple[float, 
     return total, n_total
 
 
-#: Repeats of each side; the best of each is compared (the machines are shared and noisy: the best of
-#: several is the cost without interference). The two sides alternate so that drift hits both alike.
-REPEATS = 5
+#: Repeats of each side. The machines are shared and noisy, so two figures: the best of each side (the
+#: cost without interference) and the median of the ratios of adjacent pairs (each playback run and the
+#: bare loop right after it share the machine's state, so slow drift cancels within a pair).
+REPEATS = 7
 
 
 def run() -> list[dict]:
@@ -76,18 +77,22 @@ def run() -> list[dict]:
     rows: list[dict] = []
     for assist in ("auto", "off"):
         model = physics_model(h, AssistConfig(mode=assist))
-        wall = bare = float("inf")
+        walls, bares = [], []
         for _ in range(REPEATS):
             t0 = time.perf_counter()
             rec = play_physical(h, ref, assist=assist, stop_on_fall=False)
-            wall = min(wall, time.perf_counter() - t0)
-            bare = min(bare, bare_loop_s(model, rec, len(h.hinge_qpos))[0])
+            walls.append(time.perf_counter() - t0)
+            bares.append(bare_loop_s(model, rec, len(h.hinge_qpos))[0])
+        wall, bare = min(walls), min(bares)
+        paired = float(np.median(np.array(walls) / np.array(bares)))
         sim_s = (rec.n_frames - 1) / rec.fps
         rows += [
             {"name": f"physical playback, assist {assist}: real-time factor", "value": sim_s / wall,
              "unit": "x", "target": ">= 30"},
             {"name": f"physical playback, assist {assist}: cost / bare mj_step loop", "value": wall / bare,
              "unit": "x", "target": "<= 1.3"},
+            {"name": "  the same, median of adjacent pairs' ratios", "value": paired, "unit": "x",
+             "target": "<= 1.3"},
             {"name": "  bare mj_step loop on the same trajectory: real-time factor",
              "value": sim_s / bare, "unit": "x", "target": "-"},
         ]
