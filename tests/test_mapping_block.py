@@ -71,8 +71,9 @@ def _mixed(sm: StreamingMapper, arrays, edges: list[int], blocks: list[bool]):
 
 def _dp_state(d: DelayedPhase):
     tr = d.tracker
-    return copy.deepcopy((d._raw, d._traw, d._sum, d._xs, d._ts, d._k, d._flips, d.extrema, d._typical,
-                          d.x, d.x_new, d.t, d.direction, d.progress, d.elapsed, d.ready, tr._n, tr._t,
+    return copy.deepcopy((d._raw, d._traw, d._sum, d._xs, d._ts, d._k, d._flips, d._dur_new,
+                          d.extrema, d._typical, d.x, d.x_new, d.t, d.direction, d.progress, d.elapsed,
+                          d.ready, tr._n, tr._t,
                           tr._ext,
                           tr._start, tr._dur, tr.phase, tr.primed, tr.flipped, tr.n_flips, tr.period,
                           tr.last_tip, tr.last_pit, tr.previous_range))
@@ -188,6 +189,33 @@ def test_delayed_phase_blocks(window: int, delay: int) -> None:
             assert _dp_state(b) == states[hi - 1], hi
     assert got == ref
     assert _dp_state(b) == _dp_state(a)
+
+
+def test_a_twitch_does_not_shorten_the_next_half_cycle() -> None:
+    # A 1 Hz finger (half-cycles of 0.5 s) with a 4-frame twitch in the rising half-cycle around t = 2 s:
+    # the tracker sees a short tip-pit pair there. The falling half-cycle after it (t = 2.25-2.75 s) must
+    # be timed by the earlier falling half-cycles (0.5 s), not by the twitch's 0.03-0.07 s, which made
+    # ``elapsed`` hit its 1.5 stop a few frames in (and the phase residual popped the knees).
+    t = np.arange(165) / 60.0
+    x = 0.4 + 0.15 * np.sin(2 * np.pi * t)
+    x[(t >= 1.97) & (t < 2.05)] -= 0.25
+    x = np.round(x * 63) / 63
+    for path in ("push", "block"):
+        d = DelayedPhase()
+        got = []
+        if path == "block":
+            pb = d.push_block(x, t)
+            got = list(zip(pb.t, pb.elapsed, pb.rising, strict=True))
+        else:
+            for k in range(t.size):
+                d.push(float(x[k]), float(t[k]))
+                got.append((d.t, d.elapsed, d.direction == "rising"))
+        flips = [a for a, _ in d._flips]
+        assert any(1.9 < a < 2.1 for a in flips), flips  # the twitch was seen
+        fall = [(tt, e) for tt, e, up in got if 2.35 <= tt <= 2.65 and not up]
+        assert len(fall) > 10
+        for tt, e in fall:
+            assert abs(e - (tt - 2.25) / 0.5) < 0.2, (path, tt, e)
 
 
 def test_an_empty_block_is_a_no_op_and_bad_shapes_say_so(walk) -> None:

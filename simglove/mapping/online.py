@@ -35,10 +35,27 @@ def _put(ring: list[float], vals: list[float], slot: int) -> None:
         ring[:e - n] = vals[n - slot:]
 
 
-def _duration(ft: list[float], half_period: float) -> float:
-    """What :meth:`DelayedPhase._phase_at` divides by, for the newest of flip times ``ft``."""
-    dd = ft[-2] - ft[-3] if len(ft) >= 3 else 0.0
-    return half_period if dd <= 0.0 else dd
+def _duration(ft: list[float], fr: list[bool], half_period: float) -> float:
+    """What :meth:`DelayedPhase._phase_at` divides by for the half-cycle that starts at the newest of the
+    flip times ``ft`` (``fr``: rising after each): the median of the last two earlier half-cycles of its
+    direction among the kept flips, twitches left out, else ``half_period``.
+
+    A twitch is a pair of flips closer than a third of the median spacing of the kept ones (as
+    :meth:`DelayedPhase.typical_range` drops them): its two flips are removed, so the half-cycle it
+    interrupted counts whole. Dividing by the twitch's own 0.03-0.1 s instead (the previous half-cycle
+    of that direction, taken as it came) ran ``elapsed`` through the phase residual in a few frames and
+    popped the knees by up to 36° in one frame (docs/mapping.md)."""
+    n = len(ft) - 1  # the flips before the newest
+    if n < 2:
+        return half_period
+    g3 = _median([b - a for a, b in itertools.pairwise(ft)]) / 3
+    keep = [i for i in range(n) if (i == 0 or ft[i] - ft[i - 1] > g3) and ft[i + 1] - ft[i] > g3]
+    up = fr[-1]
+    dd = [ft[keep[j + 1]] - ft[keep[j]] for j in range(len(keep) - 1)
+          if fr[keep[j]] == up and fr[keep[j + 1]] != up]
+    if not dd:
+        return half_period
+    return dd[-1] if len(dd) == 1 else 0.5 * (dd[-1] + dd[-2])
 
 
 #: The streaming mapper's tracker settings at 60 Hz: frames between a glove frame and the pose it
@@ -118,6 +135,7 @@ class DelayedPhase:
         self._ts = [0.0] * n
         self._k = 0
         self._flips: list[tuple[float, Direction]] = []  # (extremum time, direction after it)
+        self._dur_new = 0.5  # the newest flip's half-cycle duration (_duration), s
         #: Recent extrema of the smoothed signal, ``(t, x, kind)`` with kind +1 tip / -1 pit, oldest first.
         self.extrema: list[tuple[float, float, int]] = []
         self._typical: tuple[float, float] | None = None
@@ -175,6 +193,7 @@ class DelayedPhase:
                 self.extrema.append((ext[0], ext[1], 1 if tr.phase == "falling" else -1))
                 if len(self._flips) > _N_FLIPS:
                     del self._flips[0]
+                self._dur_new = self._duration_of(len(self._flips))
                 if len(self.extrema) > 12:
                     del self.extrema[0]
                 self._typical = self._typical_range()
@@ -189,24 +208,25 @@ class DelayedPhase:
         self.x, self.t = self._xs[d], self._ts[d]
         self._phase_at(self.t)
 
+    def _duration_of(self, n: int) -> float:
+        """:func:`_duration` of the half-cycle starting at the ``n``-th kept flip (1-based)."""
+        f = self._flips[:n]
+        p = self.tracker.period
+        return _duration([a for a, _ in f], [b == "rising" for _, b in f], 0.5 * p if p else 0.5)
+
     def _phase_at(self, ti: float) -> None:
-        start, direction, last_same = None, self.direction, None
+        start, direction, i = None, self.direction, len(self._flips) - 1
         flips = self._flips
-        for i in range(len(flips) - 1, -1, -1):
+        while i >= 0:
             if flips[i][0] <= ti:
                 start, direction = flips[i]
-                if i >= 2:  # the previous half-cycle of this direction: flips[i-2] -> flips[i-1]
-                    last_same = flips[i - 1][0] - flips[i - 2][0]
                 break
+            i -= 1
         self.direction = direction
         if start is None:
             self.progress = self.elapsed = 0.0
             return
-        dur = last_same
-        if dur is None or dur <= 0:
-            p = self.tracker.period
-            dur = 0.5 * p if p else 0.5
-        q = (ti - start) / dur
+        q = (ti - start) / (self._dur_new if i == len(flips) - 1 else self._duration_of(i + 1))
         self.progress = min(1.0, max(0.0, q))
         self.elapsed = min(ELAPSED_MAX, max(0.0, q))
 
@@ -265,7 +285,7 @@ class DelayedPhase:
         newest = len(ft) - 1
         hp = 0.5 * period if period else 0.5
         # The newest flip's time, direction and half-cycle duration: what most frames need.
-        t_new, r_new, dd_new = (ft[-1], fr[-1], _duration(ft, hp)) if ft else (math.inf, False, 0.0)
+        t_new, r_new, dd_new = (ft[-1], fr[-1], _duration(ft, fr, hp)) if ft else (math.inf, False, 0.0)
         d_rise, prog, el = self.direction == "rising", self.progress, self.elapsed
         emax = ELAPSED_MAX
         ssum = self._sum
@@ -303,7 +323,7 @@ class DelayedPhase:
                     if len(ft) > _N_FLIPS:
                         del ft[0], fr[0]
                     newest = len(ft) - 1
-                    t_new, r_new, dd_new = ext[0], rising, _duration(ft, hp)
+                    t_new, r_new, dd_new = ext[0], rising, _duration(ft, fr, hp)
                     extrema.append((ext[0], ext[1], -1 if rising else 1))
                     if len(extrema) > 12:
                         del extrema[0]
@@ -328,7 +348,7 @@ class DelayedPhase:
                     i -= 1
                 if i >= 0:
                     d_rise = fr[i]
-                    p = (ti - ft[i]) / _duration(ft[:i + 1], hp)
+                    p = (ti - ft[i]) / _duration(ft[:i + 1], fr[:i + 1], hp)
                     prog = (p if p < 1.0 else 1.0) if p > 0.0 else 0.0
                     el = (p if p < emax else emax) if p > 0.0 else 0.0
                 else:
@@ -353,6 +373,8 @@ class DelayedPhase:
         tr.n_flips, tr.flipped = n_flips, bool(flip_frames) and flip_frames[-1] == n - 1
         self._typical = ranges[-1]
         self._flips = [(a, "rising" if b else "falling") for a, b in zip(ft, fr, strict=True)]
+        if ft:
+            self._dur_new = dd_new
         self.ready = k > delay
         self.x, self.t, self.x_new = out_x[-1], out_t[-1], xo[-1]
         self.direction, self.progress, self.elapsed = ("rising" if d_rise else "falling"), prog, el
