@@ -12,7 +12,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from simglove.canonical import JOINT_NAMES
 from simglove.errors import MappingError
+from simglove.glove.source import FINGERS
 from simglove.glove.take import GloveTake
 from simglove.mapping.curves import RescaledCurve
 from simglove.mapping.online import DelayedPhase, tracker_frames
@@ -428,3 +430,36 @@ def test_the_heading_turns_at_a_bounded_rate_and_never_jumps(walk) -> None:
             poses = sm.step_block(tt, fl, circle, np.ones(m2, bool)).poses
         q = poses[120:, 3:7]
         assert np.min(np.sum(q[1:] * q[:-1], axis=1)) > 0.9, path  # no flip, no jump
+
+
+def test_a_rescaled_curve_takes_over_without_a_jump(walk) -> None:
+    # The index finger's excursion grows 1.7-fold from 8 s on: Eq. (1) starts rescaling its curves when
+    # the typical range leaves the captured one, which happens inside a half-cycle. The new curve takes
+    # over through the switch offset, as at a direction switch; it used to replace the old one outright
+    # (a review measured a 28° hip step in the big strides).
+    take, mapping = walk
+    flex = np.array(take.flex)
+    i = FINGERS.index("index")
+    late = take.t >= 8.0
+    mid = float(np.mean(flex[:, i]))
+    flex[late, i] = np.clip(mid + 1.7 * (flex[late, i] - mid), 0.0, 1.0)
+    big = replace(take, flex=flex)
+    sm_a, sm_b = StreamingMapper(mapping), StreamingMapper(mapping)
+    t, fx, wp, tr = _arrays(big)
+    pairs = [p for p in sm_a._pairs if JOINT_NAMES[p.hinge] in ("left_hip_flex", "left_knee")]
+    rows, used = [], []
+    for k in range(len(t)):
+        rows.append(sm_a.step(float(t[k]), fx[k], wp[k], bool(tr[k])).copy())
+        dirs = [sm_a._trk[p.finger].direction for p in pairs]
+        used.append([(d, p.live[d]) for d, p in zip(dirs, pairs, strict=True)])  # the curve of the frame
+    a = np.array(rows)
+    np.testing.assert_allclose(sm_b.step_block(t, fx, wp, tr).poses, a, rtol=0, atol=1e-9)
+    takeovers = 0
+    for j, p in enumerate(pairs):
+        col = 7 + p.hinge
+        for k in range(1, len(t)):
+            (d0, c0), (d1, c1) = used[k - 1][j], used[k][j]
+            if d0 == d1 and c0 is not c1:  # a new curve in the same direction
+                takeovers += 1
+                assert abs(np.degrees(a[k, col] - a[k - 1, col])) < 10.0, (JOINT_NAMES[p.hinge], k)
+    assert takeovers >= 2  # Eq. (1) did act, inside half-cycles

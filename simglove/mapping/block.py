@@ -297,11 +297,15 @@ def _curves(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], poses: F) -
         return
     xf = np.array([pb.x for pb in pbs], dtype=np.float64)
     oks = [[sm._in_range(f, r[3]) for r in pb.runs] for f, pb in enumerate(pbs)]
+    used: list[list[object]] = []  # per pair, the curve of each of its finger's runs
     if all(map(all, oks)):  # every finger in its captured range: the captured curves, by direction
         for pr in sm._pairs:
+            cs = []
             for _, _, up, _ in pbs[pr.finger].runs:
                 d = "rising" if up else "falling"
-                pr.live[d] = pr.curves[d]
+                c = pr.live[d] = pr.curves[d]
+                cs.append(c)
+            used.append(cs)
         both = bank(bank.cap_off, bank.cap_x, xf[tb.two_finger])  # each pair's falling and rising curve
         up = np.array([pb.rising for pb in pbs], dtype=bool)[tb.pair_finger]
         y = np.where(up, both[1::2], both[::2])
@@ -312,15 +316,18 @@ def _curves(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], poses: F) -
         first: list[int] = []  # each pair's first row
         for pr in sm._pairs:
             first.append(len(prm))
+            cs = []
             for (_, _, up, rng), ok in zip(pbs[pr.finger].runs, oks[pr.finger], strict=True):
                 d = "rising" if up else "falling"
                 if ok:  # _curve's common case, inlined
                     c = pr.live[d] = pr.curves[d]
                 else:
                     c = sm._curve(pr, d, rng)
+                cs.append(c)
                 o, e = bank.params(c)
                 offs.append(o)
                 prm.append(e)
+            used.append(cs)
         # Row of each (pair, frame): the pair's first row plus the frame's run within its finger.
         rix = np.array([np.repeat(np.arange(len(pb.runs)), [b - a for a, b, *_ in pb.runs]) for pb in pbs])
         rows = np.array(first)[:, None] + rix[tb.pair_finger]
@@ -332,67 +339,62 @@ def _curves(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], poses: F) -
         if up is None:
             up = np.array([pb.rising for pb in pbs], dtype=bool)[tb.pair_finger]
         tb.res.add(y, up, np.array([pb.elapsed for pb in pbs], dtype=np.float64)[tb.pair_finger], scale)
-    _switch_offsets(sm, tb, pbs, y)
+    _switch_offsets(sm, tb, pbs, y, used)
     poses[:, tb.pair_col] = y.T
 
 
-def _switch_offsets(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], y: F) -> None:
+def _switch_offsets(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], y: F,
+                    used: list[list[object]]) -> None:
     """``step``'s switch offsets (:data:`~simglove.mapping.perform.SWITCH_BLEND_S`) on the curve values
-    ``y (pairs, N)``, in place and with ``step``'s arithmetic; writes the switch state back.
+    ``y (pairs, N)``, in place and with ``step``'s arithmetic; writes the switch state back. ``used``:
+    per pair, the curve of each run of its finger (:func:`_curves`).
 
-    A switch can only come at the start of a run where the finger's direction changes: those frames
-    are found once per finger. Each of its pairs then takes its own offset (from its output just
-    before the switch, earlier offsets applied) and its own decay time through the frames from each
-    switch to the next, stopping where the offset has decayed."""
+    A switch can only come at the start of a run: where the finger's direction changes, or where the
+    pair's curve changes in the same direction (Eq. 1 began, moved or ended). Each pair takes its own
+    offset at each of its switches (from its output just before, earlier offsets applied; none at the
+    first frame ever) and decays it through the frames to its next switch, stopping where it has
+    decayed."""
     pairs = sm._pairs
     n = y.shape[1]
-    for _, rows, _, _ in tb.finger_rows:
-        pr0 = pairs[rows[0]]
-        pb = pbs[pr0.finger]
+    for p, pr in enumerate(pairs):
+        pb = pbs[pr.finger]
         tl = pb.t
-        prev, t_sw = pr0.dir, pr0.t_sw  # the same for every pair of a finger
-        switches: list[int] = []  # frames where the direction changes from a known one
-        t_first = t_sw
-        for a, _, up, _ in pb.runs:
+        events: list[tuple[int, bool]] = []  # (frame, takes an offset)
+        pd, pc = pr.dir, pr.c
+        for (a, _, up, _), c in zip(pb.runs, used[p], strict=True):
             d = "rising" if up else "falling"
-            if d != prev:
-                if prev is not None:
-                    switches.append(a)
-                elif not switches:
-                    t_first = tl[a]  # the first direction ever: its time, no offset
-                prev, t_sw = d, tl[a]
-        bounds = [*switches, n]
-        for p in rows:
-            pr = pairs[p]
-            delta, inv, ts = pr.delta, pr.inv, (pr.t_sw if pr.dir is not None else t_first)
-            if not delta and not switches:
-                pr.dir, pr.t_sw = prev, t_sw
-                pr.y = float(y[p, -1])
-                continue
-            yp = y[p]
-            yl = yp.tolist()
-            lo, hi = pr.hard
-            starts = [0, *switches]
-            for s_i, a in enumerate(starts):
-                b = bounds[s_i]
-                if s_i:  # a switch at frame a
+            if d != pd or c is not pc:
+                events.append((a, pd is not None))
+            pd, pc = d, c
+        delta, inv, ts = pr.delta, pr.inv, pr.t_sw
+        if not delta and not events:
+            pr.y = float(y[p, -1])
+            continue
+        yp = y[p]
+        yl = yp.tolist()
+        lo, hi = pr.hard
+        bounds = [a for a, _ in events] + [n]
+        for e_i, (a, offset) in enumerate([(0, False), *events]):
+            b = bounds[e_i]
+            if e_i:  # an event at frame a
+                if offset:
                     delta = (yl[a - 1] if a else pr.y) - yl[a]
                     inv = _switch_inv(delta)
-                    ts = tl[a]
-                if not delta:
-                    continue
-                k = a
-                while k < b:
-                    om = 1.0 - (tl[k] - ts) * inv
-                    if om <= 0.0:
-                        delta = 0.0
-                        break
-                    v = yl[k] + delta * om * om
-                    yl[k] = lo if v < lo else hi if v > hi else v
-                    k += 1
-                yp[a:k] = yl[a:k]
-            pr.dir, pr.t_sw, pr.delta, pr.inv = prev, t_sw, delta, inv
-            pr.y = yl[-1]
+                ts = tl[a]
+            if not delta:
+                continue
+            k = a
+            while k < b:
+                om = 1.0 - (tl[k] - ts) * inv
+                if om <= 0.0:
+                    delta = 0.0
+                    break
+                v = yl[k] + delta * om * om
+                yl[k] = lo if v < lo else hi if v > hi else v
+                k += 1
+            yp[a:k] = yl[a:k]
+        pr.dir, pr.c, pr.t_sw, pr.delta, pr.inv = pd, pc, ts, delta, inv
+        pr.y = yl[-1]
 
 
 _TAUS = np.array([[0.15], [HEADING_TAU_S], [DESK_TAU_S]])

@@ -112,6 +112,7 @@ class _Pair:
     delta: float = 0.0  # switch offset still decaying, rad
     t_sw: float = 0.0  # delayed-moment time of the last switch, s
     inv: float = _INV_BLEND  # 1 / the decay time of that offset, 1/s
+    c: object = None  # the curve of the last frame (a new one in the same direction is a switch too)
 
 
 class StreamingMapper:
@@ -312,11 +313,12 @@ class StreamingMapper:
                 y += r
                 lo, hi = pr.hard
                 y = lo if y < lo else hi if y > hi else y
-            if trk.direction != pr.dir:
+            if trk.direction != pr.dir or c is not pr.c:  # a switch, or Eq. 1 began, moved or ended
                 if pr.dir is not None:
                     d = pr.delta = pr.y - y
                     pr.inv = _switch_inv(d)
                 pr.dir, pr.t_sw = trk.direction, trk.t
+            pr.c = c
             if pr.delta:
                 om = 1.0 - (trk.t - pr.t_sw) * pr.inv
                 if om > 0.0:
