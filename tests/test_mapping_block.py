@@ -86,7 +86,7 @@ def _state(sm: StreamingMapper):
     for d in sm._trk:
         trk.append(_dp_state(d))
     root = (sm._xy, sm._heading, sm._wrist, sm._vel, sm._hvel, sm._desk, sm._t_last, sm._lost_since,
-            sm.phase, sm.lift, sm._frames, sm.pose.tolist(), list(sm._wq))
+            sm.phase, sm.lift, sm._frames, sm.pose.tolist(), list(sm._wq), list(sm._ph))
     live = [(d, type(c).__name__, c.domain) for pr in sm._pairs for d, c in sorted(pr.live.items())]
     switch = [(pr.dir, pr.y, pr.delta, pr.t_sw, pr.inv) for pr in sm._pairs]
     assert sm._dres is not None  # the capture's data residual is exercised too
@@ -463,3 +463,37 @@ def test_a_rescaled_curve_takes_over_without_a_jump(walk) -> None:
                 takeovers += 1
                 assert abs(np.degrees(a[k, col] - a[k - 1, col])) < 10.0, (JOINT_NAMES[p.hinge], k)
     assert takeovers >= 2  # Eq. (1) did act, inside half-cycles
+
+
+def test_blend_phases_hand_computed() -> None:
+    from simglove.mapping.perform import PHASE_SHED_RATE, SWITCH_BLEND_S, _blend_phases
+
+    t = (np.arange(40) / 60.0).tolist()
+    ramp = [(0.9 + k / 60.0) % 1.0 for k in range(40)]  # 1 cycle/s through the wrap at 1: no jump
+    st = [math.nan, 0.0, 0.0, 0.0, 0.0, 1.0 / SWITCH_BLEND_S]
+    assert _blend_phases(st, ramp, t) == ramp  # bit for bit
+    # A jump of +0.3 cycles at frame 20: held there, then the offset decays quadratically over
+    # 0.3 / PHASE_SHED_RATE s (longer than SWITCH_BLEND_S), and the output is the raw phase again after.
+    raw = [(0.2 + k / 60.0 + (0.3 if k >= 20 else 0.0)) % 1.0 for k in range(40)]
+    st = [math.nan, 0.0, 0.0, 0.0, 0.0, 1.0 / SWITCH_BLEND_S]
+    out = _blend_phases(st, raw, t)
+    assert out[:20] == raw[:20]
+    assert out[20] == pytest.approx(out[19], abs=1e-12)  # the last output held
+    off = -(0.3 + 1.0 / 60.0)  # from the last output to the new raw phase
+    dur = abs(off) / PHASE_SHED_RATE
+    for k in range(21, 40):
+        om = max(0.0, 1.0 - (t[k] - t[20]) / dur)
+        assert (out[k] - (raw[k] + off * om * om) + 0.5) % 1.0 - 0.5 == pytest.approx(0.0, abs=1e-12)
+    # 1/60 of motion plus the quadratic shedding at most twice PHASE_SHED_RATE (1/30 of a cycle a frame).
+    assert max((np.diff(out) + 0.5) % 1.0 - 0.5) < 1 / 60 + 2 * PHASE_SHED_RATE / 60 + 1e-9
+    # The state carries over: a second call continues the decay where the first stopped.
+    st = [math.nan, 0.0, 0.0, 0.0, 0.0, 1.0 / SWITCH_BLEND_S]
+    assert _blend_phases(st, raw[:25], t[:25]) + _blend_phases(st, raw[25:], t[25:]) == out
+
+
+def test_the_base_cycle_phase_does_not_jump(walk) -> None:
+    # Big strides end many of the lead finger's half-cycles early, and the raw phase jumped by up to 0.4
+    # cycles in one frame there (the toes by 31°, the pelvis height by 3 cm).
+    perf = perform_take(walk[1], glove_take("virtual:big-strides", duration_s=12.0))
+    step = np.abs((np.diff(perf.phase) + 0.5) % 1.0 - 0.5)
+    assert step.max() < 0.1, step.max()  # a 3 cycles/s step plus an offset's shed (0.38 before)

@@ -36,6 +36,7 @@ from simglove.mapping.perform import (
     MAX_HEADING_RATE,
     POSE_SIZE,
     StreamingMapper,
+    _blend_phases,
     _Pair,
     _switch_inv,
 )
@@ -103,8 +104,8 @@ def map_block(sm: StreamingMapper, t: ArrayLike, flex: ArrayLike, wrist_pos: Arr
     sm._frames += n
     lead = pbs[sm._lead]
     tp = sm.m.base.tip_phase
-    phase = np.array([p * tp if up else tp + p * (1.0 - tp) for p, up in zip(lead.progress, lead.rising,
-                                                                               strict=True)])
+    raw = [p * tp if up else tp + p * (1.0 - tp) for p, up in zip(lead.progress, lead.rising, strict=True)]
+    phase = np.array(_blend_phases(sm._ph, raw, lead.t))
     u = phase * sm._n
     i = u.astype(np.intp)  # u >= 0; u = n (phase 1) finds row n, a copy of row 0, as step's i % n
     w = (u - i)[:, None]

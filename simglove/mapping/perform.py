@@ -88,6 +88,41 @@ _INV_BLEND = 1.0 / SWITCH_BLEND_S
 #: larger offset decays over ``|offset| / SWITCH_SHED_RAD_S`` instead of SWITCH_BLEND_S (a 40 deg
 #: disagreement at a spurious early flip over 0.23 s, 5.7 deg a frame at 60 Hz, not 13).
 SWITCH_SHED_RAD_S = 3.0
+#: The base-cycle phase (cycles) of the undriven joints jumps where a half-cycle ends before its
+#: expected duration or a twitch turns the finger: a step faster than this (cycles/s; a 180 steps/min
+#: run advances 1.5) is a jump, not motion, and is taken over by an offset that decays as the switch
+#: offsets do, over SWITCH_BLEND_S or ``|offset| /`` PHASE_SHED_RATE where that is longer (so that the
+#: first frame sheds little of it). Without it the toes stepped up to 31° and the pelvis height 3 cm in
+#: one frame (docs/mapping.md).
+PHASE_JUMP_RATE = 4.0
+PHASE_SHED_RATE = 1.0
+
+
+def _blend_phases(st: list[float], phases: list[float], times: list[float]) -> list[float]:
+    """The phases (cycles, [0, 1]) the base cycle is read at, for raw ``phases`` at the delayed moments
+    ``times`` (s), in order; ``st`` the blend's state ``[raw, time, output, offset, start, 1 / decay]`` of
+    the last frame (``raw`` NaN before the first), updated in place. A raw phase is passed through
+    unchanged (bit for bit) where no offset is decaying."""
+    raw0, t0, out0, off, ts, inv = st
+    out = list(phases)
+    for k, (ph, t) in enumerate(zip(phases, times, strict=True)):
+        if raw0 == raw0:  # not NaN: a frame before
+            j = (ph - raw0 + 0.5) % 1.0 - 0.5
+            if abs(j) > PHASE_JUMP_RATE * max(t - t0, 0.005):
+                off = (out0 - ph + 0.5) % 1.0 - 0.5  # start from the last output
+                ts, a = t, abs(off)
+                inv = _INV_BLEND if a * _INV_BLEND <= PHASE_SHED_RATE else PHASE_SHED_RATE / a
+        if off:
+            om = 1.0 - (t - ts) * inv
+            if om > 0.0:
+                out[k] = (ph + off * om * om) % 1.0
+            else:
+                off = 0.0
+        raw0, t0, out0 = ph, t, out[k]
+    st[:] = (raw0, t0, out0, off, ts, inv)
+    return out
+
+
 #: How long (s) a lost wrist keeps its last velocity before the root stops.
 DROPOUT_COAST_S = 0.5
 
@@ -124,10 +159,45 @@ class StreamingMapper:
     """
 
     # Slots: more attributes than the 30 for which CPython keeps instance-dict look-ups fast.
-    __slots__ = ("_blk", "_col", "_cos_off", "_deadband", "_desk", "_dql", "_dres", "_dtab", "_frames",
-                 "_get", "_heading", "_hinges", "_hvel", "_lead", "_lost_since", "_n", "_pairs", "_ql",
-                 "_range", "_sin_off", "_t_last", "_tab", "_trk", "_vel", "_wdelay", "_wq", "_wrist", "_xy",
-                 "_zl", "delay_s", "fingers", "lift", "m", "phase", "pose", "t_pose")
+    __slots__ = (
+        "_blk",
+        "_col",
+        "_cos_off",
+        "_deadband",
+        "_desk",
+        "_dql",
+        "_dres",
+        "_dtab",
+        "_frames",
+        "_get",
+        "_heading",
+        "_hinges",
+        "_hvel",
+        "_lead",
+        "_lost_since",
+        "_n",
+        "_pairs",
+        "_ph",
+        "_ql",
+        "_range",
+        "_sin_off",
+        "_t_last",
+        "_tab",
+        "_trk",
+        "_vel",
+        "_wdelay",
+        "_wq",
+        "_wrist",
+        "_xy",
+        "_zl",
+        "delay_s",
+        "fingers",
+        "lift",
+        "m",
+        "phase",
+        "pose",
+        "t_pose",
+    )
 
     def __init__(self, mapping: Mapping, *, rate_hz: float = 60.0) -> None:
         self.m = mapping
@@ -167,6 +237,7 @@ class StreamingMapper:
         #: frames, the frame's time minus :attr:`delay_s`.
         self.t_pose = 0.0
         self._frames = 0  # frames seen (the trackers keep their state across reset)
+        self._ph = [math.nan, 0.0, 0.0, 0.0, 0.0, _INV_BLEND]  # _blend_phases' state (kept across reset)
         self._deadband = mapping.root.lift_deadband  # m, step and step_block both read it here
         dr = mapping.data_residual
         self._dres = None if dr is None else ResidualLookup(
@@ -291,7 +362,7 @@ class StreamingMapper:
             trk.push(float(x), t)
         lead = self._trk[self._lead]
         self.t_pose = lead.t if self._frames > self._wdelay else t - self.delay_s
-        phi = self._phase()
+        phi = _blend_phases(self._ph, [self._phase()], [lead.t])[0]
         self.phase = phi
         u = phi * self._n
         i = int(u) % self._n
