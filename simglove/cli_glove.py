@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from simglove.cli import seconds_arg, seconds_or_zero_arg
-from simglove.errors import SimgloveError
+from simglove.errors import CalibrationError, DeviceError, SimgloveError
 from simglove.glove.source import FINGERS, GloveSource, SourceStatus, open_source, source_prefixes
 
 
@@ -38,11 +38,28 @@ def _guard(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namesp
 
 
 def _status(st: SourceStatus) -> None:
+    """Print a live source's status event on stderr (kinds: see :class:`~simglove.glove.live.LiveSource`)."""
     if st.kind == "disconnected":
-        print(f"\nglove unplugged: {st.message}\nwaiting for it to come back "
-              "(Ctrl-C stops and saves what was recorded)...", file=sys.stderr, flush=True)
-    else:
-        print(f"\nglove reconnected: {st.message}; recording goes on", file=sys.stderr, flush=True)
+        text = (f"glove unplugged: {st.message}\nwaiting for it to come back "
+                "(Ctrl-C stops and saves what was recorded)...")
+    elif st.kind == "reconnected":
+        text = f"glove reconnected: {st.message}; recording goes on"
+    elif st.kind == "resumed":
+        text = f"glove: {st.message}"
+    else:  # "stalled", "warning" and any kind added later
+        text = f"warning: {st.message}"
+    print(f"\n{text}", file=sys.stderr, flush=True)
+
+
+def _driver_note(src: GloveSource) -> str:
+    """What a driver with :meth:`diagnostics` (the P5) received and skipped; "" for other sources."""
+    diagnostics = getattr(src, "diagnostics", None)
+    if diagnostics is None:
+        return ""
+    note = f"the {src.device} driver: {diagnostics()}"
+    if not getattr(src, "n_reports", 0) and not getattr(src, "n_skipped", 0):
+        note += "; nothing at all came from the glove: is it switched on (button D)?"
+    return note
 
 
 def open_glove(spec: str, *, reconnect: bool = True, **extra: Any) -> GloveSource:
@@ -84,6 +101,11 @@ def cmd_record(args: argparse.Namespace) -> int:
     try:
         res = record(src, args.out, seconds=args.seconds, stop=stop, on_progress=progress)
         progress(res.take.n_frames, args.seconds if res.stopped_by == "seconds" else shown[0])
+    except DeviceError as err:  # e.g. "no frames arrived": say what the driver saw and skipped
+        note = _driver_note(src)
+        if note:
+            raise DeviceError(f"{err}; {note}") from None
+        raise
     finally:
         bar.close()
         signal.signal(signal.SIGTERM, old)
@@ -98,6 +120,12 @@ def cmd_record(args: argparse.Namespace) -> int:
         why = f" (last: {src.last_error})" if bad and getattr(src, "last_error", "") else ""
         print(f"warning: skipped {bad} malformed and {late} out-of-order datagram(s){why}",
               file=sys.stderr)
+    if getattr(src, "n_skipped", 0):  # a P5's reads that formed no usable report
+        print(f"warning: {_driver_note(src)}", file=sys.stderr)
+    shown_msgs = {st.message for st in getattr(src, "status_log", [])}
+    for w in getattr(src, "warnings", []):  # driver warnings raised after the last status was shown
+        if w not in shown_msgs:
+            print(f"warning: {w}", file=sys.stderr)
     if res.stopped_by == "unplug":
         _err(f"the glove failed ({res.error}); everything received before that is saved")
         return 1
@@ -199,8 +227,21 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     if not args.seconds > 0:
         raise SimgloveError(f"--seconds must be positive, got {args.seconds}")
-    with open_glove(args.glove, reconnect=False) as src:
-        cal = run_calibration(src, seconds=args.seconds, settle_s=args.settle)
+    if args.glove.partition(":")[0] == "udp":
+        raise CalibrationError(
+            f"cannot calibrate {args.glove}: a UDP sender sends flex already scaled to [0, 1], and UDP "
+            "takes use the fixed calibration [0, 1000]; calibrate in the sender, or use --glove p5 "
+            "(or p5:HIDPATH)"
+        )
+    src = open_glove(args.glove, reconnect=False)
+    with src:
+        try:
+            cal = run_calibration(src, seconds=args.seconds, settle_s=args.settle)
+        except (CalibrationError, DeviceError) as err:
+            note = _driver_note(src)
+            if note:
+                raise type(err)(f"{err}; {note}") from None
+            raise
         device = src.device
     path = save_calibration(cal, device)
     for name, (lo, hi) in zip(FINGERS, cal.tolist(), strict=True):

@@ -9,6 +9,9 @@ import time
 import numpy as np
 import pytest
 
+from simglove.errors import GloveError
+from simglove.glove.live import LiveSource
+from simglove.glove.source import GloveFrame, SourceStatus
 from simglove.glove.take import load_take
 from simglove.glove.udp import UdpSource, send_frame
 from simglove.hand import VirtualSource, synthesize_take
@@ -198,7 +201,9 @@ def test_live_physics_advances_by_the_poses_moments_across_a_gap(mapped) -> None
     t = tk.t - tk.t[0]
     t[100:] += 0.05
     mapper = StreamingMapper(mapping, rate_hz=tk.rate_hz)
-    sim, stats = LiveSim(base.humanoid, assist="off"), LiveStats()
+    # Held up (assist full): a fall would restart the simulation and its clock, which is not what
+    # this test is about (with the assist off the body fell at 1.7 s after a mapper change).
+    sim, stats = LiveSim(base.humanoid, assist="full"), LiveStats()
     started, last = False, None
     steps = []
     for k in range(140):
@@ -209,5 +214,63 @@ def test_live_physics_advances_by_the_poses_moments_across_a_gap(mapped) -> None
         started, last = _frame(fr, mapper, sim, stats, base.humanoid, started, last)
         steps.append(sim.d.time - d0)
     lag = mapper._wdelay
+    assert min(steps) >= 0.0  # no restart
     big = [k for k, s in enumerate(steps) if s > 0.04]
     assert big == [100 + lag]
+
+
+
+class Counter(LiveSource):
+    """A LiveSource whose device counts up, one frame per ``_produce``, silent on scripted calls."""
+
+    def __init__(self, silent: set[int], **kw) -> None:
+        super().__init__(**kw)
+        self.device = "counter"
+        self.silent = silent
+        self.calls: list[tuple[str, str]] = []
+        self.k = 0
+
+    def _begin_session(self) -> None:
+        self.k = 0
+
+    def _connect(self) -> None:
+        self.calls.append(("connect", threading.current_thread().name))
+
+    def _disconnect(self) -> None:
+        self.calls.append(("disconnect", threading.current_thread().name))
+
+    def _produce(self) -> GloveFrame | None:
+        time.sleep(0.005)
+        self.k += 1
+        if self.k in self.silent:
+            return None
+        return GloveFrame(self._now(), np.full(5, self.k % 1000), np.zeros(5), np.zeros(3),
+                          np.array([1.0, 0, 0, 0]), False, 0)
+
+
+def test_live_source_reader_owns_the_device_reports_stalls_and_reopens() -> None:
+    """The generic reader: only the reader thread disconnects; a silence of stall_s is reported once
+    and cleared by the next frame; a closed source opens again as a new session."""
+    events: list[SourceStatus] = []
+    src = Counter(set(range(5, 120)), stall_s=0.2, on_status=events.append)
+    with src:
+        got: list[int] = []
+        end = time.monotonic() + 3.0
+        while time.monotonic() < end and len(got) < 10:
+            f = src.read(timeout=0.1)
+            if f is not None:
+                got.append(int(f.flex_raw[0]))
+    assert got == [1, 2, 3, 4, *range(120, 126)]
+    assert [e.kind for e in events] == ["stalled", "resumed"] and "0.2 s" in events[0].message
+    assert src.calls[0] == ("connect", "MainThread")
+    assert src.calls[-1] == ("disconnect", "Counter-reader")  # the reader closed its own device
+    assert src.calls.count(("disconnect", "Counter-reader")) == 1
+    while src.read(timeout=0.0) is not None:  # frames queued before close stay readable
+        pass
+    assert src.ended
+    with src:  # a new session: not ended, time from 0, counting again, no old frames or events
+        assert not src.ended and src.status_log == []
+        f = src.read(timeout=1.0)
+        assert f is not None and int(f.flex_raw[0]) == 1 and f.t < 0.05
+    with pytest.raises(GloveError, match="stall_s"):
+        Counter(set(), stall_s=-1.0)

@@ -136,6 +136,60 @@ def test_project_triangulate_inverse() -> None:
     np.testing.assert_allclose(back, pts, atol=1e-12)
 
 
+def _notes_triangulation(v2: float, v1: float, h: float, D: float, theta_lo: float,
+                         theta_up: float) -> tuple[float, float, float] | None:
+    """Protocol notes 4.2, libp5glove 0.3, written out independently: the point in libp5glove's
+    frame (metres), then the take frame ``(-z, -x, y)`` (glossary; p5_geometry's docstring)."""
+    a_lo = math.atan(v1 / 512.0) + theta_lo
+    a_up = math.atan(v2 / 512.0) + theta_up
+    a_h = math.atan(h / 512.0)
+    if not (abs(a_lo) < math.pi / 2 and abs(a_up) < math.pi / 2):
+        return None
+    den = math.tan(a_lo) - math.tan(a_up)
+    if den <= 1e-9:
+        return None
+    R = D / den
+    x = -R * math.sin(a_h)
+    y = R * math.tan(a_lo) - D / 2.0
+    z = R * math.cos(a_h) - 2.0 * D
+    return (-z, -x, y)
+
+
+@pytest.mark.parametrize("feature6", [DEFAULT_FEATURE6, bytes.fromhex("06 00 00 00 00 50"),
+                                      bytes.fromhex("06 40 c0 7f 80 60")])
+def test_triangulation_matches_the_notes_formula(feature6: bytes) -> None:
+    """The decoder's triangulation (vectorised and per report) against an independent transcription
+    of the notes' section 4.2 formula, over the whole 10-bit range and several towers."""
+    g = P5Geometry.from_features(feature6, DEFAULT_FEATURE12)
+    cal = parse_feature6(feature6)
+    D = cal.separation_m
+    theta_lo = math.radians(17.0 + cal.lower_v_deg)  # 4.1: type-0 base angles + feature 6
+    theta_up = math.radians(-10.0 + cal.upper_v_deg)
+    assert g.separation == pytest.approx(D) and g.theta_lo == pytest.approx(theta_lo)
+    rng = np.random.default_rng(2)
+    readings = np.concatenate([rng.integers(-512, 512, (3000, 3)),
+                               np.array([[0, 0, 0], [511, -512, 511], [-512, 511, -512], [100, -50, 511]])])
+    pts, ok = g.triangulate(readings)
+    n_valid = 0
+    for r, p, valid in zip(readings.tolist(), pts, ok, strict=True):
+        want = _notes_triangulation(*r, D, theta_lo, theta_up)
+        assert valid == (want is not None), r
+        if want is not None:
+            n_valid += 1
+            np.testing.assert_allclose(p, want, rtol=1e-9, atol=1e-9, err_msg=str(r))
+    assert n_valid > 2000
+    # the per-report decoder path gives the same points (one LED per slot)
+    dec = P5Decoder(g)
+    for r in readings[:200].tolist():
+        want = _notes_triangulation(*r, D, theta_lo, theta_up)
+        leds, got = dec.led_points(decode_report(pack_report([0] * 5, 0, [0], [r])))
+        if want is None:
+            assert leds == []
+        else:
+            np.testing.assert_allclose(got[0], want, rtol=1e-9, atol=1e-9)
+        dec.forget_readings()
+
+
 def test_fit_pose_scalar_matches_eigensolver() -> None:
     rng = np.random.default_rng(1)
     g = P5Geometry.default()

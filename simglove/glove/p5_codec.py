@@ -214,6 +214,19 @@ class P5Decoder:
         self.n_reports = 0
         self.n_tracked = 0
 
+    def forget_readings(self) -> None:
+        """Forget the reading history (overflow correction) but keep the last pose and counters:
+        after a gap (a reconnect) old readings say nothing about new ones."""
+        self.prev = [None] * N_LEDS
+
+    def with_geometry(self, geometry: P5Geometry) -> P5Decoder:
+        """A decoder for ``geometry`` (another glove or tower) that carries this one's calibration,
+        tolerance, last pose and counters over; the reading history is not carried."""
+        new = P5Decoder(geometry, self.calibration, distance_tol=self.distance_tol)
+        new._pos, new._quat = self._pos, self._quat
+        new.n_reports, new.n_tracked = self.n_reports, self.n_tracked
+        return new
+
     def correct(self, led: int, reading: tuple[int, int, int]) -> list[int]:
         """Section 3 overflow correction of one LED's readings against its previous ones."""
         prev = self.prev[led]

@@ -145,6 +145,16 @@ class P5Geometry:
         object.__setattr__(self, "tan_up", math.tan(self.theta_up))
         object.__setattr__(self, "leds_list", leds.tolist())
 
+    def same_as(self, other: P5Geometry) -> bool:
+        """Whether ``other`` describes the same tower and glove (equal values, not identity)."""
+        return (
+            self.separation == other.separation
+            and self.theta_lo == other.theta_lo
+            and self.theta_up == other.theta_up
+            and self.glove_type == other.glove_type
+            and bool(np.array_equal(self.leds, other.leds))
+        )
+
     @classmethod
     def from_features(cls, feature6: ArrayLike, feature12: ArrayLike) -> P5Geometry:
         """Geometry from the bytes of GET 6 and GET 0x0C (report ID in byte 0)."""
