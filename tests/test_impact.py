@@ -102,9 +102,12 @@ def test_a_hard_strike_sinks_less_in_the_same_time() -> None:
 
 
 def test_a_gentle_touch_down_and_a_resting_box_take_normal_steps() -> None:
-    # From 1 cm at 0.3 m/s the box lands at ~0.5 m/s, under the trigger speed.
-    gentle, _, n = _drop(IMPACT_SUBSTEPS, 0.3, height=0.01, seconds=0.2)
-    assert n == 0 and gentle > -0.002
+    # From 2 mm at 0.1 m/s the box lands at ~0.22 m/s, under the trigger speed (IMPACT_SPEED_M_S).
+    gentle, _, n = _drop(IMPACT_SUBSTEPS, 0.1, height=0.002, seconds=0.2)
+    assert n == 0 and gentle > -0.001
+    # From 1 cm at 0.3 m/s it lands at ~0.5 m/s: over it, so fine steps, and it sinks under 1 mm.
+    faster, _, n = _drop(IMPACT_SUBSTEPS, 0.3, height=0.01, seconds=0.2)
+    assert n > 0 and faster > -0.001
     resting, _, n_rest = _drop(IMPACT_SUBSTEPS, 0.0, height=-0.0005, seconds=0.5)
     assert n_rest == 0 and resting > -0.002
 

@@ -11,10 +11,11 @@ while the forefoot slaps down counts), whether a corner descending faster than
 segment runs normal steps up to one step before the predicted strike and :data:`IMPACT_SUBSTEPS` times
 finer steps from there to its end (more for a strike faster than :data:`IMPACT_FAST_M_S`), with the
 contact time constant shortened as much (still two steps), and the model is restored after. A gentler
-touch-down sinks about 2 mm at the normal step and is left alone. The same time passes either way; the
-recording logs how many fine steps each frame took (``extras["fine_steps"]``) and how many normal
-steps they replaced (``extras["fine_covered"]``): about 15 % more steps on the built-in walk. Measured
-in ``docs/physics.md`` (*Smoother edited references and impact sub-steps*).
+touch-down sinks under a millimetre at the normal step and is left alone. The same time passes either
+way; the recording logs how many fine steps each frame took (``extras["fine_steps"]``) and how many
+normal steps they replaced (``extras["fine_covered"]``): about a third more steps on the built-in walk.
+Measured in ``docs/physics.md`` (*Smoother edited references and impact sub-steps*; *The impact
+trigger speed*).
 """
 
 from __future__ import annotations
@@ -35,8 +36,10 @@ IMPACT_SUBSTEPS = 3
 #: 12 m/s sinks 6 mm even at 3x), up to :data:`IMPACT_MAX_SUBSTEPS`.
 IMPACT_FAST_M_S = 4.0
 IMPACT_MAX_SUBSTEPS = 8
-#: A foot corner descending faster than this (m/s) toward the floor triggers the fine steps.
-IMPACT_SPEED_M_S = 1.0
+#: A foot corner descending faster than this (m/s) toward the floor triggers the fine steps. 1 m/s let
+#: the edited walk's forefoot, slapping down after its heel strike, sink 5-7 mm; 0.3 halves the probe
+#: walks' penetration for about twice the fine steps (docs/physics.md).
+IMPACT_SPEED_M_S = 0.3
 #: ... when its predicted height at the segment's end is under this (m).
 IMPACT_GATE_M = 0.003
 #: The predicted travel is the corner's speed times this times the time to the segment's end: margin
