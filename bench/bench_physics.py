@@ -91,8 +91,8 @@ def run() -> list[dict]:
              "unit": "x", "target": ">= 30"},
             {"name": f"physical playback, assist {assist}: cost / bare mj_step loop", "value": wall / bare,
              "unit": "x", "target": "<= 1.3"},
-            {"name": "  the same, median of adjacent pairs' ratios", "value": paired, "unit": "x",
-             "target": "<= 1.3"},
+            {"name": f"  assist {assist}: the same, median of adjacent pairs' ratios", "value": paired,
+             "unit": "x", "target": "<= 1.3"},
             {"name": "  bare mj_step loop on the same trajectory: real-time factor",
              "value": sim_s / bare, "unit": "x", "target": "-"},
         ]

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from simglove.cli import seconds_arg, seconds_or_zero_arg
-from simglove.errors import CalibrationError, DeviceError, SimgloveError
+from simglove.errors import CalibrationError, DeviceError, DeviceNotFoundError, SimgloveError
 from simglove.glove.source import FINGERS, GloveSource, SourceStatus, open_source, source_prefixes
 
 
@@ -102,7 +102,7 @@ def cmd_record(args: argparse.Namespace) -> int:
         res = record(src, args.out, seconds=args.seconds, stop=stop, on_progress=progress)
         progress(res.take.n_frames, args.seconds if res.stopped_by == "seconds" else shown[0])
     except DeviceError as err:  # e.g. "no frames arrived": say what the driver saw and skipped
-        note = _driver_note(src)
+        note = "" if isinstance(err, DeviceNotFoundError) else _driver_note(src)
         if note:
             raise DeviceError(f"{err}; {note}") from None
         raise
@@ -238,7 +238,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         try:
             cal = run_calibration(src, seconds=args.seconds, settle_s=args.settle)
         except (CalibrationError, DeviceError) as err:
-            note = _driver_note(src)
+            note = "" if isinstance(err, DeviceNotFoundError) else _driver_note(src)
             if note:
                 raise type(err)(f"{err}; {note}") from None
             raise

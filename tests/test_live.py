@@ -201,8 +201,9 @@ def test_live_physics_advances_by_the_poses_moments_across_a_gap(mapped) -> None
     t = tk.t - tk.t[0]
     t[100:] += 0.05
     mapper = StreamingMapper(mapping, rate_hz=tk.rate_hz)
-    # Held up (assist full): a fall would restart the simulation and its clock, which is not what
-    # this test is about (with the assist off the body fell at 1.7 s after a mapper change).
+    # Held up (assist full): a fall restarts the simulation and its clock, which is not what this
+    # test is about (with the assist off the body fell and restarted here, once at the very frame
+    # that crosses the gap).
     sim, stats = LiveSim(base.humanoid, assist="full"), LiveStats()
     started, last = False, None
     steps = []

@@ -88,7 +88,8 @@ def _state(sm: StreamingMapper):
     root = (sm._xy, sm._heading, sm._wrist, sm._vel, sm._hvel, sm._desk, sm._t_last, sm._lost_since,
             sm.phase, sm.lift, sm._frames, sm.pose.tolist(), list(sm._wq), list(sm._ph))
     live = [(d, type(c).__name__, c.domain) for pr in sm._pairs for d, c in sorted(pr.live.items())]
-    switch = [(pr.dir, pr.y, pr.delta, pr.t_sw, pr.inv) for pr in sm._pairs]
+    switch = [(pr.dir, pr.y, pr.delta, pr.t_sw, pr.inv, pr.c is (pr.live.get(pr.dir) if pr.dir else None))
+              for pr in sm._pairs]
     assert sm._dres is not None  # the capture's data residual is exercised too
     d = sm._dres
     dres = (d.hist, d.count, None if d.anchor is None else [a.tolist() for a in d.anchor],
@@ -497,3 +498,26 @@ def test_the_base_cycle_phase_does_not_jump(walk) -> None:
     perf = perform_take(walk[1], glove_take("virtual:big-strides", duration_s=12.0))
     step = np.abs((np.diff(perf.phase) + 0.5) % 1.0 - 0.5)
     assert step.max() < 0.1, step.max()  # a 3 cycles/s step plus an offset's shed (0.38 before)
+
+
+def test_duration_stays_positive_on_a_clock_that_stalls_or_steps_back() -> None:
+    from simglove.mapping.online import _duration
+
+    # Kept flips at equal or decreasing times (a review's case: the mapper divided by zero there).
+    assert _duration([1.05, 1.05, 1.1, 1.0667, 0.9833], [True, False, True, False, True], -0.015) == 0.5
+    assert _duration([1.0, 1.0, 1.0, 1.0], [True, False, True, False], 0.3) == 0.3
+    # A threefold rise in tempo is not a row of twitches: the two last falling half-cycles, averaged.
+    assert _duration([0.0, 0.9, 1.8, 2.7, 2.95, 3.2], [True, False, True, False, True, False], 0.45) == (
+        pytest.approx(0.5 * (0.9 + 0.25)))
+
+
+def test_blend_phases_holds_the_offset_when_the_clock_steps_back() -> None:
+    from simglove.mapping.perform import SWITCH_BLEND_S, _blend_phases
+
+    t = [k / 60.0 for k in range(30)]
+    t[20:] = [x - 0.5 for x in t[20:]]  # the clock steps back 0.5 s at frame 20
+    raw = [(0.2 + k / 60.0 + (0.3 if k >= 15 else 0.0)) % 1.0 for k in range(30)]
+    st = [math.nan, 0.0, 0.0, 0.0, 0.0, 1.0 / SWITCH_BLEND_S]
+    out = _blend_phases(st, raw, t)
+    off = [(o - r + 0.5) % 1.0 - 0.5 for o, r in zip(out, raw, strict=True)]
+    assert max(abs(x) for x in off) <= 0.3 + 1.0 / 60.0 + 1e-12  # never beyond the jump it took over

@@ -383,12 +383,18 @@ def test_rejected_reports_explain_the_stall() -> None:
 
 
 def test_stall_can_be_switched_off_and_is_validated() -> None:
-    fake = FakeP5([Stall(0.5)])
-    glove = P5Glove(hid_module=FakeHidModule(fake), stall_s=None)
-    with glove:
-        time.sleep(0.6)
-        glove.read(timeout=0.0)
-    assert glove.status_log == []
+    # The same silence with a 0.2 s stall time reports a stall, and with stall_s=None nothing (the
+    # first half shows the second could fail: a silence well past the stall time).
+    kinds = {}
+    for stall_s in (0.2, None):
+        fake = FakeP5([Stall(0.6)])
+        glove = P5Glove(hid_module=FakeHidModule(fake), stall_s=stall_s)
+        with glove:
+            time.sleep(0.5)
+            glove.read(timeout=0.0)
+        kinds[stall_s] = [st.kind for st in glove.status_log]
+    assert "stalled" in kinds[0.2]
+    assert kinds[None] == []
     with pytest.raises(GloveError, match="stall_s"):
         P5Glove(hid_module=FakeHidModule(fake), stall_s=0.0)
     with pytest.raises(GloveError, match="read_timeout_ms"):
@@ -561,3 +567,17 @@ def test_cli_record_explains_what_the_driver_skipped(
     # calibrating a UDP stream is refused: its flex is already scaled
     assert cli("calibrate", "--glove", "udp:9000") == 2
     assert "calibrate in the sender" in capsys.readouterr().err
+
+
+def test_a_failed_open_during_a_reconnect_does_not_switch_the_mouse_on() -> None:
+    # The glove drops out; the first reconnect attempt fails at GET 6 (after our mouse-off went out on
+    # the first open), the next succeeds. The failed attempt used to restore the mouse mode (05 01) in
+    # the middle of the session; only the close restores it, once.
+    fake = FakeP5([*numbered(3), Unplug(0.2), *numbered(3, 3)], rate_hz=200)
+    glove = P5Glove(hid_module=FakeHidModule(fake), reconnect=True, retry_s=0.05)
+    with glove:
+        fake.feature_failures[6] = 1  # the next open's GET 6 fails once
+        frames = drain(glove, fake)
+        assert MOUSE_ON not in fake.sent
+    assert len(frames) == 6
+    assert fake.sent.count(MOUSE_ON) == 1 and fake.sent[-1] == MOUSE_ON and fake.mouse_mode == 0x01

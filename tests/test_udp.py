@@ -113,3 +113,22 @@ def test_datagrams_that_break_the_parser_are_malformed_not_fatal() -> None:
     for bad in (huge, deep, flex_huge):
         with pytest.raises(DatagramError):
             parse_datagram(bad)
+
+
+def test_a_reopened_source_is_a_new_session() -> None:
+    # A sender that restarts its clock after the source was closed and opened again: its frames are a
+    # new session (time from 0, counters reset), not out-of-order leftovers of the old one.
+    src = UdpSource(0)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        for start in (50.0, 0.0):  # the second session's clock is behind the first's
+            with src:
+                addr = src.address
+                for i in range(5):
+                    send_frame(sock, addr, start + i * 0.01, [0.2] * 5)
+                frames = collect(src, 5)
+            assert len(frames) == 5, start
+            np.testing.assert_allclose([f.t for f in frames], np.arange(5) * 0.01, atol=1e-9)
+            assert src.n_received == 5 and src.n_out_of_order == 0
+    finally:
+        sock.close()

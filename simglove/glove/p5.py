@@ -45,8 +45,9 @@ P5_NOMINAL_HZ = 60.0
 P5_STALL_S = 1.0
 #: A reader that did not call hidapi for longer than this may have let hidapi's libusb backend drop
 #: packets (its queue keeps the newest 30); a report half-read before such a gap is dropped. At the
-#: P5's rate (<= 60 reports/s, <= 3 packets each) 50 ms is at most 9 packets.
-READ_GAP_S = 0.05
+#: P5's rate (<= 60 reports/s, <= 3 packets each: <= 180 packets/s) the queue holds ~167 ms; 0.15 s
+#: leaves a margin and does not drop reports over a reader merely slowed by a busy machine.
+READ_GAP_S = 0.15
 
 
 def _hid_module(hid_module: Any = None) -> Any:
@@ -217,7 +218,10 @@ class P5Glove(LiveSource):
                 return
             except (OSError, ValueError, DeviceError) as err:
                 errors.append(f"{path!r}: {err}")
-                self._disconnect()
+                if self.stopping:  # closing: the end of the session, so the mouse mode is restored
+                    self._disconnect()
+                else:  # mid-session (a reconnect): the mouse stays off, not on and off again
+                    self._close_quietly()
             if self.stopping:
                 break
         raise DeviceNotFoundError("could not open the P5 glove: " + "; ".join(errors))
@@ -302,11 +306,11 @@ class P5Glove(LiveSource):
 
     def _disconnect(self) -> None:
         """End of the session (or a failed open): restore the user's mouse mode, close the device."""
-        if self._dev is not None and self._mouse_touched and self._mouse_was == MOUSE_ON[1]:
+        if self._dev is not None and self._mouse_touched and self._mouse_was is not None:
             try:
-                self._dev.send_feature_report(MOUSE_ON)
+                self._dev.send_feature_report(bytes([MOUSE_OFF[0], self._mouse_was]))  # the user's mode
             except Exception as err:
-                self.warnings.append(f"could not restore mouse mode on: {err}")
+                self.warnings.append(f"could not restore mouse mode 0x{self._mouse_was:02x}: {err}")
         self._close_quietly()
 
     def _release_after_error(self) -> None:

@@ -120,11 +120,16 @@ class UdpSource(LiveSource):
         self.device = f"udp:{port}"
         self.rate_hz = float(rate_hz)
         self.calibration = UDP_CALIBRATION
+        self._sock: socket.socket | None = None
+        self._begin_session()
+
+    def _begin_session(self) -> None:
+        """A new session (each :meth:`open`): counters, the sender's clock and the last pose start over,
+        so a sender that restarted its clock is not dropped as out of order."""
         self.n_received = 0
         self.n_malformed = 0
         self.n_out_of_order = 0
         self.last_error = ""
-        self._sock: socket.socket | None = None
         self._t_first: float | None = None
         self._t_last = -math.inf
         self._pos = np.zeros(3)

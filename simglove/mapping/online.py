@@ -35,27 +35,35 @@ def _put(ring: list[float], vals: list[float], slot: int) -> None:
         ring[:e - n] = vals[n - slot:]
 
 
+#: A half-cycle shorter than this (s) and than a third of the median of the kept ones is a twitch
+#: (:func:`_duration`): the mimic's twitches last 0.03-0.1 s, a 180 steps/min run's half-cycles ~0.17 s,
+#: and without the absolute bound a threefold rise in tempo read as a row of twitches.
+TWITCH_MAX_S = 0.15
+
+
 def _duration(ft: list[float], fr: list[bool], half_period: float) -> float:
     """What :meth:`DelayedPhase._phase_at` divides by for the half-cycle that starts at the newest of the
-    flip times ``ft`` (``fr``: rising after each): the median of the last two earlier half-cycles of its
-    direction among the kept flips, twitches left out, else ``half_period``.
+    flip times ``ft`` (``fr``: rising after each): the mean of the last two earlier half-cycles of its
+    direction among the kept flips, twitches left out, else ``half_period``; always positive (a clock
+    that stalls or steps back can make the flips' spacing zero or negative: then ``half_period``, or
+    0.5 s where that is not positive either).
 
-    A twitch is a pair of flips closer than a third of the median spacing of the kept ones (as
-    :meth:`DelayedPhase.typical_range` drops them): its two flips are removed, so the half-cycle it
-    interrupted counts whole. Dividing by the twitch's own 0.03-0.1 s instead (the previous half-cycle
-    of that direction, taken as it came) ran ``elapsed`` through the phase residual in a few frames and
-    popped the knees by up to 36° in one frame (docs/mapping.md)."""
+    A twitch is a pair of flips closer than :data:`TWITCH_MAX_S` and a third of the median spacing of
+    the kept ones (as :meth:`DelayedPhase.typical_range` drops them): its two flips are removed, so the
+    half-cycle it interrupted counts whole. Dividing by the twitch's own 0.03-0.1 s instead (the
+    previous half-cycle of that direction, taken as it came) ran ``elapsed`` through the phase residual
+    in a few frames and popped the knees by up to 36° in one frame (docs/mapping.md)."""
+    fallback = half_period if half_period > 0.0 else 0.5
     n = len(ft) - 1  # the flips before the newest
     if n < 2:
-        return half_period
-    g3 = _median([b - a for a, b in itertools.pairwise(ft)]) / 3
+        return fallback
+    g3 = min(_median([b - a for a, b in itertools.pairwise(ft)]) / 3, TWITCH_MAX_S)
     keep = [i for i in range(n) if (i == 0 or ft[i] - ft[i - 1] > g3) and ft[i + 1] - ft[i] > g3]
     up = fr[-1]
     dd = [ft[keep[j + 1]] - ft[keep[j]] for j in range(len(keep) - 1)
           if fr[keep[j]] == up and fr[keep[j + 1]] != up]
-    if not dd:
-        return half_period
-    return dd[-1] if len(dd) == 1 else 0.5 * (dd[-1] + dd[-2])
+    d = (dd[-1] if len(dd) == 1 else 0.5 * (dd[-1] + dd[-2])) if dd else 0.0
+    return d if d > 0.0 else fallback
 
 
 #: The streaming mapper's tracker settings at 60 Hz: frames between a glove frame and the pose it

@@ -113,7 +113,7 @@ def _blend_phases(st: list[float], phases: list[float], times: list[float]) -> l
                 ts, a = t, abs(off)
                 inv = _INV_BLEND if a * _INV_BLEND <= PHASE_SHED_RATE else PHASE_SHED_RATE / a
         if off:
-            om = 1.0 - (t - ts) * inv
+            om = 1.0 - (t - ts) * inv if t > ts else 1.0  # a clock stepping back holds the offset
             if om > 0.0:
                 out[k] = (ph + off * om * om) % 1.0
             else:
