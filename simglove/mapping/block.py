@@ -357,16 +357,18 @@ def _switch_offsets(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], y: 
     decayed."""
     pairs = sm._pairs
     n = y.shape[1]
+    runs = [([a for a, *_ in pb.runs], ["rising" if up else "falling" for _, _, up, _ in pb.runs])
+            for pb in pbs]  # per finger: each run's first frame and direction
     for p, pr in enumerate(pairs):
         pb = pbs[pr.finger]
         tl = pb.t
         events: list[tuple[int, bool]] = []  # (frame, takes an offset)
         pd, pc = pr.dir, pr.c
-        for (a, _, up, _), c in zip(pb.runs, used[p], strict=True):
-            d = "rising" if up else "falling"
+        starts, dirs = runs[pr.finger]
+        for a, d, c in zip(starts, dirs, used[p], strict=True):
             if d != pd or c is not pc:
                 events.append((a, pd is not None))
-            pd, pc = d, c
+                pd, pc = d, c
         delta, inv, ts = pr.delta, pr.inv, pr.t_sw
         if not delta and not events:
             pr.y = float(y[p, -1])

@@ -57,11 +57,11 @@ def _duration(ft: list[float], fr: list[bool], half_period: float) -> float:
     n = len(ft) - 1  # the flips before the newest
     if n < 2:
         return fallback
-    g3 = min(_median([b - a for a, b in itertools.pairwise(ft)]) / 3, TWITCH_MAX_S)
-    keep = [i for i in range(n) if (i == 0 or ft[i] - ft[i - 1] > g3) and ft[i + 1] - ft[i] > g3]
+    gaps = [ft[i + 1] - ft[i] for i in range(n)]
+    g3 = min(_median(gaps) / 3, TWITCH_MAX_S)
+    keep = [i for i in range(n) if (i == 0 or gaps[i - 1] > g3) and gaps[i] > g3]
     up = fr[-1]
-    dd = [ft[keep[j + 1]] - ft[keep[j]] for j in range(len(keep) - 1)
-          if fr[keep[j]] == up and fr[keep[j + 1]] != up]
+    dd = [ft[b] - ft[a] for a, b in itertools.pairwise(keep) if fr[a] == up and fr[b] != up]
     d = (dd[-1] if len(dd) == 1 else 0.5 * (dd[-1] + dd[-2])) if dd else 0.0
     return d if d > 0.0 else fallback
 
@@ -144,6 +144,7 @@ class DelayedPhase:
         self._k = 0
         self._flips: list[tuple[float, Direction]] = []  # (extremum time, direction after it)
         self._dur_new = 0.5  # the newest flip's half-cycle duration (_duration), s
+        self._dur_old: dict[int, float] = {}  # _duration of older flips, by prefix length (a memo)
         #: Recent extrema of the smoothed signal, ``(t, x, kind)`` with kind +1 tip / -1 pit, oldest first.
         self.extrema: list[tuple[float, float, int]] = []
         self._typical: tuple[float, float] | None = None
@@ -201,6 +202,7 @@ class DelayedPhase:
                 self.extrema.append((ext[0], ext[1], 1 if tr.phase == "falling" else -1))
                 if len(self._flips) > _N_FLIPS:
                     del self._flips[0]
+                self._dur_old.clear()
                 self._dur_new = self._duration_of(len(self._flips))
                 if len(self.extrema) > 12:
                     del self.extrema[0]
@@ -234,7 +236,13 @@ class DelayedPhase:
         if start is None:
             self.progress = self.elapsed = 0.0
             return
-        q = (ti - start) / (self._dur_new if i == len(flips) - 1 else self._duration_of(i + 1))
+        if i == len(flips) - 1:
+            dur = self._dur_new
+        else:
+            dur = self._dur_old.get(i + 1)
+            if dur is None:
+                dur = self._dur_old[i + 1] = self._duration_of(i + 1)
+        q = (ti - start) / dur
         self.progress = min(1.0, max(0.0, q))
         self.elapsed = min(ELAPSED_MAX, max(0.0, q))
 
@@ -293,7 +301,8 @@ class DelayedPhase:
         newest = len(ft) - 1
         hp = 0.5 * period if period else 0.5
         # The newest flip's time, direction and half-cycle duration: what most frames need.
-        t_new, r_new, dd_new = (ft[-1], fr[-1], _duration(ft, fr, hp)) if ft else (math.inf, False, 0.0)
+        t_new, r_new, dd_new = (ft[-1], fr[-1], self._dur_new) if ft else (math.inf, False, 0.0)
+        dur_old = self._dur_old  # valid for the kept flips as they are; cleared at each new one
         d_rise, prog, el = self.direction == "rising", self.progress, self.elapsed
         emax = ELAPSED_MAX
         ssum = self._sum
@@ -332,6 +341,7 @@ class DelayedPhase:
                         del ft[0], fr[0]
                     newest = len(ft) - 1
                     t_new, r_new, dd_new = ext[0], rising, _duration(ft, fr, hp)
+                    dur_old.clear()
                     extrema.append((ext[0], ext[1], -1 if rising else 1))
                     if len(extrema) > 12:
                         del extrema[0]
@@ -356,7 +366,10 @@ class DelayedPhase:
                     i -= 1
                 if i >= 0:
                     d_rise = fr[i]
-                    p = (ti - ft[i]) / _duration(ft[:i + 1], fr[:i + 1], hp)
+                    dd = dur_old.get(i + 1)
+                    if dd is None:
+                        dd = dur_old[i + 1] = _duration(ft[:i + 1], fr[:i + 1], hp)
+                    p = (ti - ft[i]) / dd
                     prog = (p if p < 1.0 else 1.0) if p > 0.0 else 0.0
                     el = (p if p < emax else emax) if p > 0.0 else 0.0
                 else:

@@ -102,24 +102,45 @@ def _blend_phases(st: list[float], phases: list[float], times: list[float]) -> l
     """The phases (cycles, [0, 1]) the base cycle is read at, for raw ``phases`` at the delayed moments
     ``times`` (s), in order; ``st`` the blend's state ``[raw, time, output, offset, start, 1 / decay]`` of
     the last frame (``raw`` NaN before the first), updated in place. A raw phase is passed through
-    unchanged (bit for bit) where no offset is decaying."""
+    unchanged (bit for bit) where no offset is decaying.
+
+    Frame by frame (the arithmetic ``step`` and blocks share): a raw step faster than
+    :data:`PHASE_JUMP_RATE` starts an offset from the last output; while an offset decays the output is
+    ``raw + offset·(1 - (t - start) / decay)²`` (mod 1; held where the clock steps back). For a block the
+    jumps are found at once and only the frames of a decaying offset are visited one by one."""
+    n = len(phases)
+    if n == 0:
+        return []
     raw0, t0, out0, off, ts, inv = st
+    if n == 1:
+        jumps = [0] if raw0 == raw0 and abs((phases[0] - raw0 + 0.5) % 1.0 - 0.5) > (
+            PHASE_JUMP_RATE * max(times[0] - t0, 0.005)) else []
+    else:
+        ph, tt = np.asarray(phases), np.asarray(times)
+        dph = (np.diff(ph, prepend=raw0) + 0.5) % 1.0 - 0.5  # NaN at a first frame: no jump
+        jumps = np.flatnonzero(np.abs(dph) > PHASE_JUMP_RATE * np.maximum(np.diff(tt, prepend=t0), 0.005)
+                               ).tolist()
     out = list(phases)
-    for k, (ph, t) in enumerate(zip(phases, times, strict=True)):
-        if raw0 == raw0:  # not NaN: a frame before
-            j = (ph - raw0 + 0.5) % 1.0 - 0.5
-            if abs(j) > PHASE_JUMP_RATE * max(t - t0, 0.005):
-                off = (out0 - ph + 0.5) % 1.0 - 0.5  # start from the last output
-                ts, a = t, abs(off)
-                inv = _INV_BLEND if a * _INV_BLEND <= PHASE_SHED_RATE else PHASE_SHED_RATE / a
+    nxt = iter([*jumps, n])
+    j = next(nxt)
+    k = 0 if off else j
+    while k < n:
+        if k == j:  # a jump: an offset from the last output
+            prev = out0 if k == 0 else out[k - 1]
+            off = (prev - out[k] + 0.5) % 1.0 - 0.5
+            ts, a = times[k], abs(off)
+            inv = _INV_BLEND if a * _INV_BLEND <= PHASE_SHED_RATE else PHASE_SHED_RATE / a
+            j = next(nxt)
         if off:
+            t = times[k]
             om = 1.0 - (t - ts) * inv if t > ts else 1.0  # a clock stepping back holds the offset
             if om > 0.0:
-                out[k] = (ph + off * om * om) % 1.0
-            else:
-                off = 0.0
-        raw0, t0, out0 = ph, t, out[k]
-    st[:] = (raw0, t0, out0, off, ts, inv)
+                out[k] = (phases[k] + off * om * om) % 1.0
+                k += 1
+                continue
+            off = 0.0
+        k = j  # raw up to the next jump
+    st[:] = (phases[-1], times[-1], out[-1], off, ts, inv)
     return out
 
 
