@@ -105,7 +105,10 @@ def normalise_flex(flex_raw: NDArray[Any], calibration: NDArray[Any]) -> NDArray
 
 @dataclass(frozen=True)
 class SourceStatus:
-    """A connection event of a live source: ``kind`` is ``"disconnected"`` or ``"reconnected"``."""
+    """An event of a live source, delivered in stream order: ``kind`` is ``"disconnected"`` or
+    ``"reconnected"`` (the connection), ``"stalled"`` (no frame for the source's stall time; the
+    recording goes on) and ``"resumed"`` (frames again), or ``"warning"`` (a problem that does not
+    stop the stream, e.g. a mouse mode that could not be read). ``t``: ``time.monotonic()``, s."""
 
     kind: str
     message: str
