@@ -41,6 +41,16 @@ def _put(ring: list[float], vals: list[float], slot: int) -> None:
 TWITCH_MAX_S = 0.15
 
 
+def _untwitched(ts: list[float], cap: float = math.inf) -> list[int]:
+    """Indices into the increasing times ``ts`` (tips and pits, or flips) outside twitches: an element
+    goes when the gap to either neighbour is at most a third of the median gap (and at most ``cap``
+    s), so a twitch's tip-pit pair goes together and the half-cycle it interrupted counts whole."""
+    gaps = [b - a for a, b in itertools.pairwise(ts)]
+    g3 = min(_median(gaps) / 3, cap)
+    last = len(ts) - 1
+    return [i for i in range(len(ts)) if (i == 0 or gaps[i - 1] > g3) and (i == last or gaps[i] > g3)]
+
+
 def _duration(ft: list[float], fr: list[bool], half_period: float) -> float:
     """What :meth:`DelayedPhase._phase_at` divides by for the half-cycle that starts at the newest of the
     flip times ``ft`` (``fr``: rising after each): the mean of the last two earlier half-cycles of its
@@ -57,9 +67,7 @@ def _duration(ft: list[float], fr: list[bool], half_period: float) -> float:
     n = len(ft) - 1  # the flips before the newest
     if n < 2:
         return fallback
-    gaps = [ft[i + 1] - ft[i] for i in range(n)]
-    g3 = min(_median(gaps) / 3, TWITCH_MAX_S)
-    keep = [i for i in range(n) if (i == 0 or gaps[i - 1] > g3) and gaps[i] > g3]
+    keep = [i for i in _untwitched(ft, TWITCH_MAX_S) if i < n]
     up = fr[-1]
     dd = [ft[b] - ft[a] for a, b in itertools.pairwise(keep) if fr[a] == up and fr[b] != up]
     d = (dd[-1] if len(dd) == 1 else 0.5 * (dd[-1] + dd[-2])) if dd else 0.0
@@ -172,10 +180,7 @@ class DelayedPhase:
         ex = self.extrema
         if len(ex) < 4:
             return None
-        gaps = [b[0] - a[0] for a, b in itertools.pairwise(ex)]
-        g3 = _median(gaps) / 3
-        keep = [e for i, e in enumerate(ex)
-                if (i == 0 or gaps[i - 1] > g3) and (i == len(ex) - 1 or gaps[i] > g3)]
+        keep = [ex[i] for i in _untwitched([e[0] for e in ex])]
         tips = [x for _, x, k in keep if k > 0][-n:]
         pits = [x for _, x, k in keep if k < 0][-n:]
         if len(tips) < 2 or len(pits) < 2:

@@ -128,8 +128,7 @@ def _blend_phases(st: list[float], phases: list[float], times: list[float]) -> l
         if k == j:  # a jump: an offset from the last output
             prev = out0 if k == 0 else out[k - 1]
             off = (prev - out[k] + 0.5) % 1.0 - 0.5
-            ts, a = times[k], abs(off)
-            inv = _INV_BLEND if a * _INV_BLEND <= PHASE_SHED_RATE else PHASE_SHED_RATE / a
+            ts, inv = times[k], _switch_inv(off, PHASE_SHED_RATE)
             j = next(nxt)
         if off:
             t = times[k]
@@ -148,11 +147,13 @@ def _blend_phases(st: list[float], phases: list[float], times: list[float]) -> l
 DROPOUT_COAST_S = 0.5
 
 
-def _switch_inv(delta: float) -> float:
-    """1 / the decay time (s) of switch offset ``delta`` (rad): SWITCH_BLEND_S, or ``|delta| /
-    SWITCH_SHED_RAD_S`` where that is longer."""
+def _switch_inv(delta: float, shed: float | None = None) -> float:
+    """1 / the decay time (s) of switch offset ``delta`` (rad, or cycles for the phase blend):
+    SWITCH_BLEND_S, or ``|delta| / shed`` (default SWITCH_SHED_RAD_S) where that is longer."""
     a = abs(delta)
-    return _INV_BLEND if a * _INV_BLEND <= SWITCH_SHED_RAD_S else SWITCH_SHED_RAD_S / a
+    if shed is None:
+        shed = SWITCH_SHED_RAD_S
+    return _INV_BLEND if a * _INV_BLEND <= shed else shed / a
 
 
 @dataclass
