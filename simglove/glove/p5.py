@@ -33,8 +33,10 @@ from simglove.glove.source import GloveFrame, SourceStatus
 P5_VENDOR_ID = 0x0D7F
 P5_PRODUCT_ID = 0x0100
 P5_DATA_INTERFACE = 1
-MOUSE_OFF = bytes([0x05, 0xFF])
-MOUSE_ON = bytes([0x05, 0x01])
+#: Feature report 5 is the mouse mode, ``05 mm``: 0x01 on, 0xFF off.
+MOUSE_FEATURE = 0x05
+MOUSE_OFF = bytes([MOUSE_FEATURE, 0xFF])
+MOUSE_ON = bytes([MOUSE_FEATURE, 0x01])
 #: Buffer size for feature reads: larger than any answer (0x0C is 62 bytes; report 5 is 2 or 5).
 FEATURE_BUF = 255
 #: Tries of GET 5 (mouse mode) before giving up on switching the mouse off.
@@ -271,11 +273,11 @@ class P5Glove(LiveSource):
         why = ""
         for _ in range(MOUSE_READ_TRIES):
             try:
-                mode = _bytes(dev.get_feature_report(5, FEATURE_BUF))
+                mode = _bytes(dev.get_feature_report(MOUSE_FEATURE, FEATURE_BUF))
             except OSError as err:
                 why = f"GET 5 failed: {err}"
                 continue
-            if len(mode) >= 2 and mode[0] == 5:
+            if len(mode) >= 2 and mode[0] == MOUSE_FEATURE:
                 return mode[1], ""
             why = f"GET 5 answered {mode.hex(' ') or 'nothing'}"
         return None, why
@@ -308,7 +310,7 @@ class P5Glove(LiveSource):
         """End of the session (or a failed open): restore the user's mouse mode, close the device."""
         if self._dev is not None and self._mouse_touched and self._mouse_was is not None:
             try:
-                self._dev.send_feature_report(bytes([MOUSE_OFF[0], self._mouse_was]))  # the user's mode
+                self._dev.send_feature_report(bytes([MOUSE_FEATURE, self._mouse_was]))  # the user's mode
             except Exception as err:
                 self.warnings.append(f"could not restore mouse mode 0x{self._mouse_was:02x}: {err}")
         self._close_quietly()
