@@ -62,6 +62,13 @@ def _driver_note(src: GloveSource) -> str:
     return note
 
 
+def _noted(err: SimgloveError, src: GloveSource) -> SimgloveError:
+    """``err`` with :func:`_driver_note` appended (same type), or ``err`` itself when there is none
+    (other sources; "no glove found", where nothing was read)."""
+    note = "" if isinstance(err, DeviceNotFoundError) else _driver_note(src)
+    return type(err)(f"{err}; {note}") if note else err
+
+
 def open_glove(spec: str, *, reconnect: bool = True, **extra: Any) -> GloveSource:
     """Build the source for ``--glove SPEC``; a P5 gets the user's calibration and reconnects."""
     prefix = spec.partition(":")[0]
@@ -102,10 +109,10 @@ def cmd_record(args: argparse.Namespace) -> int:
         res = record(src, args.out, seconds=args.seconds, stop=stop, on_progress=progress)
         progress(res.take.n_frames, args.seconds if res.stopped_by == "seconds" else shown[0])
     except DeviceError as err:  # e.g. "no frames arrived": say what the driver saw and skipped
-        note = "" if isinstance(err, DeviceNotFoundError) else _driver_note(src)
-        if note:
-            raise DeviceError(f"{err}; {note}") from None
-        raise
+        noted = _noted(err, src)
+        if noted is err:
+            raise
+        raise noted from None
     finally:
         bar.close()
         signal.signal(signal.SIGTERM, old)
@@ -238,10 +245,10 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         try:
             cal = run_calibration(src, seconds=args.seconds, settle_s=args.settle)
         except (CalibrationError, DeviceError) as err:
-            note = "" if isinstance(err, DeviceNotFoundError) else _driver_note(src)
-            if note:
-                raise type(err)(f"{err}; {note}") from None
-            raise
+            noted = _noted(err, src)
+            if noted is err:
+                raise
+            raise noted from None
         device = src.device
     path = save_calibration(cal, device)
     for name, (lo, hi) in zip(FINGERS, cal.tolist(), strict=True):
