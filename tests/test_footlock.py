@@ -132,6 +132,39 @@ def test_a_lower_foot_moving_forward_is_not_folded_for_clearance(walk) -> None:
     assert CLEARANCE_M < MAX_SCUFF_M  # (the stiff-kneed walk above shows the fix still acts on scuffs)
 
 
+@pytest.mark.parametrize("flick_frames", [3, 12])
+def test_a_stance_foot_flicking_forward_for_a_few_frames_is_not_a_swing(walk, flick_frames: int) -> None:
+    """A supporting foot whose mapped hip flicks forward for a few frames is still the support, not a
+    swing to be lifted: in the edited zigzag such a three-frame "swing" of the lower foot made the
+    clearance fix bend that knee by 70 deg (the other foot, mid-swing, was the one to clear), and the
+    foot lock pivoted on the foot in the air. A forward motion lasting MIN_SWING_S (0.1 s) or longer
+    is a swing, and a scuffing one is lifted."""
+    from simglove.canonical import JOINT_NAMES
+
+    h, tr = walk
+    T = 60
+    q = np.repeat(tr.qpos[:1], T, axis=0)
+    col = {n: h.hinge_qpos[JOINT_NAMES.index(n)]
+           for n in ("right_hip_flex", "right_knee", "left_hip_flex", "left_knee")}
+    q[:, col["left_hip_flex"]] = -0.1
+    q[:, col["left_knee"]] = 0.8  # the left foot 4.8 cm up behind: a swing foot there would be lifted
+    q[:, col["right_knee"]] = 0.05
+    hip = np.zeros(T)
+    hip[30:30 + flick_frames] = 0.03 * np.arange(1, flick_frames + 1)  # ~1.5 m/s forward at the foot
+    hip[30 + flick_frames:] = hip[30 + flick_frames - 1]
+    q[:, col["right_hip_flex"]] = hip
+    out = foot_lock(h, q, tr.fps)
+    bent = np.abs(out[:, col["right_knee"]] - q[:, col["right_knee"]]).max()
+    if flick_frames == 3:  # 50 ms at 60 Hz
+        assert bent == 0.0
+        right = play_kinematic(h, QposTrajectory(out, tr.fps)).feet[:, 1, :, :2]  # (T, corners, 2)
+        # ... and it stays the pivot: its lowest corner does not move (the foot in the air was the
+        # pivot before, and this one slid 2.3 cm with the flick).
+        assert np.linalg.norm(right[40] - right[28], axis=-1).min() < 1e-3
+    else:
+        assert bent > np.radians(5.0)  # a real swing of the lower foot is lifted clear of the other
+
+
 def test_edited_big_strides_never_kneel() -> None:
     """End to end: the glove-edited big strides keep the pelvis at a standing height (it dipped to
     0.40 m, a knee on the floor, when the clearance fix folded the stance leg)."""

@@ -4,11 +4,12 @@ The paper drives the body's root from the wrist (scaled), so the feet slide when
 and the wrist's travel disagree, and a mapped knee that bends a little less lets the swing foot scuff the
 floor — its Sec. 7 names foot contact as the main flaw. Here, frame by frame:
 
-* **Swing clearance.** A foot moving forward relative to the pelvis (faster than :data:`SWING_SPEED_M_S`)
-  is swinging; if its lowest point is under the supporting foot's by less than :data:`CLEARANCE_M`, its
-  knee (and, by half as much, its hip) must flex until it clears. Those per-frame needs are wrapped in a
-  smooth envelope (:func:`smooth_envelope`, :data:`CLEARANCE_SMOOTH_S`) that is never below them, so the
-  knee bends into and out of the swing instead of flicking by tens of degrees in a frame.
+* **Swing clearance.** A foot moving forward relative to the pelvis (faster than :data:`SWING_SPEED_M_S`,
+  for at least :data:`MIN_SWING_S`) is swinging; if its lowest point is under the supporting foot's
+  by less than :data:`CLEARANCE_M`, its knee (and, by half as much, its hip) must flex until it clears.
+  Those per-frame needs are wrapped in a smooth envelope (:func:`smooth_envelope`,
+  :data:`CLEARANCE_SMOOTH_S`) that is never below them, so the knee bends into and out of the swing
+  instead of flicking by tens of degrees in a frame.
 * **Foot lock.** The supporting foot — the lowest of the feet that are not swinging — pivots on its
   lowest corner, and the root moves by minus that corner's displacement, so the legs set the speed.
   Heading and orientation stay the input's (the wrist still steers); the height puts the lowest foot
@@ -52,6 +53,9 @@ CLEARANCE_M = 0.015
 #: clearance fix leaves it alone. A stiff-kneed swing foot sits up to ~9 cm below the stance foot; the
 #: edited big strides had "swing" feet 12-62 cm below, and folding them by up to 120° knelt the body.
 MAX_SCUFF_M = 0.12
+#: Shortest swing (s): a foot that moves forward relative to the pelvis for less is not swinging (a
+#: human swing lasts 0.3-0.5 s; the mapped legs' stance foot can flick forward for a few frames).
+MIN_SWING_S = 0.1
 #: Wrist-lifted time (s) a free-fall arc must contain to be kept as a flight (:func:`ballistic_flights`):
 #: a run's or a long stride's arcs hold at most 4 lifted frames at 60 Hz, the hop's 5-17.
 BALLISTIC_MIN_LIFT_S = 0.1
@@ -66,9 +70,14 @@ def _radius(fps: float) -> int:
 
 def lookahead_frames(fps: float) -> int:
     """How many frames ahead :func:`foot_lock` looks at ``fps`` Hz: the envelope's reach (4 radii) on
-    top of the swing ramp's (a swing's end within one radius, and the one-frame gap closing)."""
+    top of the swing ramp's (a swing's end within one radius) and the swing labels' (whether a swing
+    lasts :data:`MIN_SWING_S`, after the one-frame gap closing)."""
     r = _radius(fps)
-    return 4 * r + r + 1
+    return 4 * r + r + _min_swing_frames(fps)
+
+
+def _min_swing_frames(fps: float) -> int:
+    return max(1, round(MIN_SWING_S * fps))
 
 
 def smooth_envelope(x: F, radius: int) -> F:
@@ -93,15 +102,26 @@ def _corners(m: mujoco.MjModel, d: mujoco.MjData, h: Humanoid, q: F) -> F:
     return foot_corners(m, d, h)
 
 
-def _swing_ramp(swing: NDArray[np.bool_], n: int) -> F:
-    """``(T, 2)`` in [0, 1]: 0 outside swing, rising linearly over the first ``n`` frames of each swing
-    run and falling over its last ``n`` (gaps of one frame closed first), so the clearance asked of a
-    swing foot grows from its toe-off and shrinks into its touch-down."""
-    out = np.zeros(swing.shape)
+def _lasting(swing: NDArray[np.bool_], n: int) -> NDArray[np.bool_]:
+    """``swing (T, 2)`` with one-frame gaps closed, then runs shorter than ``n`` frames dropped (but for
+    those the clip's start or end cuts: they may be longer)."""
+    T = swing.shape[0]
+    out = np.zeros(swing.shape, dtype=bool)
     for k in range(swing.shape[1]):
         s = swing[:, k].copy()
         s[1:-1] |= s[:-2] & s[2:]
         for a, b in runs(s):
+            out[a:b, k] = b - a >= n or a <= 1 or b == T
+    return out
+
+
+def _swing_ramp(swing: NDArray[np.bool_], n: int) -> F:
+    """``(T, 2)`` in [0, 1]: 0 outside swing, rising linearly over the first ``n`` frames of each swing
+    run and falling over its last ``n`` (``swing`` as :func:`_lasting` leaves it), so the clearance asked
+    of a swing foot grows from its toe-off and shrinks into its touch-down."""
+    out = np.zeros(swing.shape)
+    for k in range(swing.shape[1]):
+        for a, b in runs(swing[:, k]):
             i = np.arange(b - a)
             out[a:b, k] = np.minimum(1.0, np.minimum(i + 1, b - a - i) / n)
     return out
@@ -199,6 +219,7 @@ def foot_lock(humanoid: Humanoid, qpos: F, fps: float, lift: F | None = None, *,
         # Forward speed of each foot relative to the pelvis, along the pelvis's heading.
         v = np.einsum("tkj,tj->tk", np.diff(rel.mean(axis=2), axis=0) * fps, fwd[1:])
         swing[1:] = v > SWING_SPEED_M_S
+        swing = _lasting(swing, _min_swing_frames(fps))
         ramp = _swing_ramp(swing, _radius(fps))
         need = np.zeros((T, 2))  # knee flexion (rad) each frame needs for its swinging foot to clear
         for t in np.flatnonzero(swing.sum(axis=1) == 1):
