@@ -146,6 +146,7 @@ class Edit:
 def edit(
     base: Base, mapping: Mapping, take: GloveTake, *, seconds: float | None = None, root: str = "feet",
     block: int | None = PERFORM_BLOCK, smooth_hz: float | None = SMOOTH_HZ, ballistic: bool = False,
+    hops: bool | None = None,
 ) -> Edit:
     """The reproduction stage: ``take`` through ``mapping`` onto ``base``'s humanoid.
 
@@ -158,8 +159,13 @@ def edit(
     the mapper's output as it is. ``performance`` always holds the unfiltered mapper output.
     ``ballistic``: the foot-locked root flies free-fall arcs where the wrist lifts the body
     (:func:`~simglove.body.footlock.ballistic_flights`; off by default, ``docs/physics.md``).
+    ``hops``: with ``root="feet"``, rebuild a two-footed hop around a ballistic body over fixed feet
+    (:func:`~simglove.body.hops.consistent_hops`): ``None`` (default) where
+    :func:`~simglove.body.hops.two_footed` finds one (legs in phase, real flights), ``True`` always,
+    ``False`` never.
     """
     from simglove.body.footlock import foot_lock
+    from simglove.body.hops import consistent_hops, two_footed
     from simglove.errors import ValidationError, unknown_choice
 
     if root not in ROOT_MODES:
@@ -185,6 +191,8 @@ def edit(
     if root == "feet":
         lift = np.interp(t_u, perf.t, perf.lift)
         locked = foot_lock(base.humanoid, wrist.qpos, fps, lift, ballistic=ballistic)
+        if hops or (hops is None and two_footed(base.humanoid, locked, fps, lift)):
+            locked = consistent_hops(base.humanoid, locked, fps, lift, wrist.qpos[:, 0:2])
         traj = QposTrajectory(qpos=locked, fps=fps)
     motion = qpos_to_motion(base.humanoid, traj.qpos, fps, name=f"edited({base.motion.name})")
     return Edit(perf, traj, motion, wrist)

@@ -31,7 +31,8 @@ def _knee_steps(path) -> float:
 
 def test_perform_writes_an_edited_bvh_and_smooths_it_by_default(mapping_file, tmp_path, capsys) -> None:
     smooth, raw = tmp_path / "hop.bvh", tmp_path / "hop_raw.bvh"
-    args = ["perform", "--mapping", mapping_file, "--glove", "virtual:hop", "--seconds", "4"]
+    # --hops off: the hop fit re-solves the stance legs of both alike, and the low-pass is under test here
+    args = ["perform", "--mapping", mapping_file, "--glove", "virtual:hop", "--seconds", "4", "--hops", "off"]
     assert main([*args, "--out", str(smooth)]) == 0
     assert "us per frame (p50/p99)" in capsys.readouterr().out
     assert main([*args, "--out", str(raw), "--smooth-hz", "0"]) == 0

@@ -80,13 +80,15 @@ def test_the_edited_walk_is_smooth_and_keeps_its_feet(capture) -> None:
 @pytest.mark.parametrize("scenario", ["big-strides", "hop"])
 def test_smoothing_keeps_the_edit(capture, scenario: str) -> None:
     base, cap = capture
-    ed = edit(base, cap.mapping, glove_take(f"virtual:{scenario}", duration_s=8.0))
+    # hops=False: the low-pass is under test (the hop fit re-solves the stance legs: tests/test_hops.py)
+    ed = edit(base, cap.mapping, glove_take(f"virtual:{scenario}", duration_s=8.0), hops=False)
     h = base.humanoid
 
     def rom(y: np.ndarray) -> float:
         return float(np.percentile(y, 98) - np.percentile(y, 2))
 
-    raw = edit(base, cap.mapping, glove_take(f"virtual:{scenario}", duration_s=8.0), smooth_hz=None)
+    raw = edit(base, cap.mapping, glove_take(f"virtual:{scenario}", duration_s=8.0), smooth_hz=None,
+               hops=False)
     for j in ("left_hip_flex", "left_knee", "right_shoulder_flex"):
         col = h.hinge_qpos[JOINT_NAMES.index(j)]
         exported = ed.trajectory.qpos[:, col]

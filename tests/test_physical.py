@@ -265,7 +265,8 @@ def test_playback_gains_carry_the_edited_hop_on_its_own_legs() -> None:
     lag the reference by several degrees more, and the assist carries more of the body. The playback's
     stronger knees, hip flexors and ankles (sim/gains.py PLAYBACK_GAINS, within an adult's joint
     strength) use more than 160 N·m, track closer and need less support; it stands. (Before the
-    mapper's root and joints were of the same moment, the table made this hop fall at 3.9 s.)"""
+    mapper's root and joints were of the same moment, the table made this hop fall at 3.9 s.) The
+    foot-locked hop, as the mapping gives it (``hops=False``): the hop fit makes it an easier one."""
     from simglove.canonical import JOINT_NAMES
     from simglove.motion.gait import builtin_walk
     from simglove.pipeline import CAPTURE_SECONDS, capture_stage, edit, glove_take, prepare_base
@@ -273,7 +274,8 @@ def test_playback_gains_carry_the_edited_hop_on_its_own_legs() -> None:
 
     base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
     cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
-    ref = edit(base, cap.mapping, glove_take("virtual:hop", duration_s=21.0), seconds=20.5).trajectory
+    ref = edit(base, cap.mapping, glove_take("virtual:hop", duration_s=21.0), seconds=20.5,
+               hops=False).trajectory
     h = base.humanoid
     knee_act = [h.actuator_of_hinge[JOINT_NAMES.index(f"{s}_knee")] for s in ("left", "right")]
 
