@@ -82,7 +82,7 @@ def test_a_long_stance_stands_up_between_landing_and_take_off() -> None:
 
 
 def test_the_fitted_hop_flies_free_fall_arcs_and_never_jumps_in_speed(hop) -> None:
-    h, _, fps, lift, _, q = hop
+    _, _, fps, lift, _, q = hop
     flights, _ = hop_phases(lift, fps)
     assert len(flights) >= 5
     for a, b in flights:
@@ -132,7 +132,7 @@ def test_the_fitted_hop_flies_the_mapped_legs_and_keeps_everything_else(hop) -> 
 
 
 def test_the_fitted_hop_travels_the_hand_s_way_at_a_hop_s_speed(hop) -> None:
-    _, q_in, fps, _, travel, q = hop
+    _, _, fps, _, travel, q = hop
     speed = np.linalg.norm(np.diff(q[:, 0:2], axis=0), axis=1) * fps
     assert speed.max() <= MAX_SPEED_M_S + 1e-9
     way = q[-1, 0:2] - q[0, 0:2]
