@@ -180,8 +180,9 @@ def test_the_fitted_hop_plays_physically_without_sliding_its_feet(capture) -> No
     for hops in (False, True):
         tr = edit(base, cap.mapping, take, hops=hops).trajectory
         figures[hops] = physical_metrics(play_physical(h, tr, assist="auto"), tr, h)
-    assert not figures[True]["fell"]
-    assert figures[True]["foot_skate_touch_mm_per_frame"] < 2.0
-    assert figures[True]["foot_skate_touch_mm_per_frame"] < 0.5 * figures[False]["foot_skate_touch_mm_per_frame"]
-    assert figures[True]["penetration_max_mm"] < 5.0
-    assert figures[True]["flight_time_mean_ms"] > 150.0
+    fitted, locked = figures[True], figures[False]
+    assert not fitted["fell"]
+    assert fitted["foot_skate_touch_mm_per_frame"] < 2.0
+    assert fitted["foot_skate_touch_mm_per_frame"] < 0.5 * locked["foot_skate_touch_mm_per_frame"]
+    assert fitted["penetration_max_mm"] < 5.0
+    assert fitted["flight_time_mean_ms"] > 150.0
