@@ -80,6 +80,10 @@ class MappingError(SimgloveError):
     """The capture or reproduction stage could not build or apply a mapping."""
 
 
+class HopFitError(MappingError):
+    """A two-footed hop could not be rebuilt physically (``simglove.body.hops``); the message names when."""
+
+
 class SimulationError(SimgloveError):
     """Physics went wrong: NaN, instability, MuJoCo warnings."""
 

@@ -6,6 +6,7 @@ the demo and the regression command share.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -161,12 +162,13 @@ def edit(
     (:func:`~simglove.body.footlock.ballistic_flights`; off by default, ``docs/physics.md``).
     ``hops``: with ``root="feet"``, rebuild a two-footed hop around a ballistic body over fixed feet
     (:func:`~simglove.body.hops.consistent_hops`): ``None`` (default) where
-    :func:`~simglove.body.hops.two_footed` finds one (legs in phase, real flights), ``True`` always,
-    ``False`` never.
+    :func:`~simglove.body.hops.two_footed` finds one (legs in phase, real flights; a hop the legs
+    cannot be solved for keeps the foot-locked edit, with a warning), ``True`` always (raising
+    :class:`~simglove.errors.HopFitError` there), ``False`` never.
     """
     from simglove.body.footlock import foot_lock
     from simglove.body.hops import consistent_hops, two_footed
-    from simglove.errors import ValidationError, unknown_choice
+    from simglove.errors import HopFitError, ValidationError, unknown_choice
 
     if root not in ROOT_MODES:
         raise ValidationError(unknown_choice("root mode", root, ROOT_MODES))
@@ -192,7 +194,12 @@ def edit(
         lift = np.interp(t_u, perf.t, perf.lift)
         locked = foot_lock(base.humanoid, wrist.qpos, fps, lift, ballistic=ballistic)
         if hops or (hops is None and two_footed(base.humanoid, locked, fps, lift)):
-            locked = consistent_hops(base.humanoid, locked, fps, lift, wrist.qpos[:, 0:2])
+            try:
+                locked = consistent_hops(base.humanoid, locked, fps, lift, wrist.qpos[:, 0:2])
+            except HopFitError as err:
+                if hops:
+                    raise
+                warnings.warn(f"{err}; the foot-locked edit is kept", stacklevel=2)
         traj = QposTrajectory(qpos=locked, fps=fps)
     motion = qpos_to_motion(base.humanoid, traj.qpos, fps, name=f"edited({base.motion.name})")
     return Edit(perf, traj, motion, wrist)

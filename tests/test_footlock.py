@@ -63,7 +63,7 @@ def test_foot_lock_looks_ahead_only_as_far_as_it_says(walk, start: int) -> None:
     q2 = q.copy()
     q2[start:, 7:] += 0.05
     changed = np.flatnonzero(np.any(np.abs(foot_lock(h, q2, tr.fps) - base) > 1e-12, axis=1))
-    assert start - lookahead_frames(tr.fps) <= changed.min() < start  # measured 3-12 frames back, of 16
+    assert start - lookahead_frames(tr.fps) <= changed.min() < start  # measured 3-12 frames back, of 21
 
 
 def test_lift_raises_the_body_and_it_coasts(walk) -> None:

@@ -63,10 +63,32 @@ def test_a_stance_dip_meets_the_landing_and_take_off_speeds(n: int, v_in: float,
     fps, z0 = 60.0, 0.9
     z = stance_height(n, fps, v_in, v_out, n / fps, z0)
     dt = 1.0 / fps
-    # The half sine's end slopes (its samples lie half a frame inside the stance):
-    assert (z[1] - z[0]) / dt == pytest.approx(-0.5 * (v_in + v_out), rel=0.05 + 3.0 / n**2)
-    assert (z[-1] - z[-2]) / dt == pytest.approx(0.5 * (v_in + v_out), rel=0.05 + 3.0 / n**2)
-    assert z.min() == pytest.approx(z0 - 0.5 * (v_in + v_out) * (n / fps) / np.pi, rel=0.01)
+    # The end slopes are the two speeds (the samples lie half a frame inside the stance; the dip's
+    # curvature vanishes at its ends):
+    assert (z[1] - z[0]) / dt == pytest.approx(-v_in, abs=0.04 * (v_in + v_out))
+    assert (z[-1] - z[-2]) / dt == pytest.approx(v_out, abs=0.04 * (v_in + v_out))
+    assert z[0] == pytest.approx(z0, abs=v_in * dt) and z[-1] == pytest.approx(z0, abs=v_out * dt)
+    if v_in == v_out:  # hypothesis tries it: then one half sine, v·T/π deep
+        assert z.min() == pytest.approx(z0 - v_in * (n / fps) / np.pi, rel=0.01)
+
+
+def test_a_stance_dip_stays_within_what_the_legs_reach() -> None:
+    """A slow big hop (0.5 s flights, 1 s stances) would dip 0.78 m; capped at 0.3 m it stands up
+    between a shallower landing and push, with the same end speeds and no speed jump."""
+    fps = 60.0
+    z = stance_height(60, fps, 2.45, 2.45, 1.0, 0.9, max_dip=0.3)
+    assert z.min() == pytest.approx(0.9 - 0.3, abs=1e-3)
+    assert (z[1] - z[0]) * fps == pytest.approx(-2.45, rel=0.05)
+    assert np.abs(np.diff(z, 2)).max() * fps**2 < 4 * GRAVITY
+
+
+@pytest.mark.parametrize("ratio", [1.5, 1.67, 1.83, 1.97, 2.03, 2.5])
+def test_stances_of_any_length_keep_the_speed_continuous(ratio: float) -> None:
+    """Between one and two typical stances the landing's recovery and the push's crouch used to meet
+    at a corner (speed jumps of 0.7-1.8 m/s in one frame)."""
+    fps, typical = 60.0, 0.5
+    z = stance_height(round(ratio * typical * fps), fps, 1.5, 1.5, typical, 0.9)
+    assert np.abs(np.diff(z, 2)).max() * fps**2 < 3 * GRAVITY
 
 
 def test_a_long_stance_stands_up_between_landing_and_take_off() -> None:
@@ -93,28 +115,63 @@ def test_the_fitted_hop_flies_free_fall_arcs_and_never_jumps_in_speed(hop) -> No
     assert np.abs(np.diff(q[:, 2], 2)).max() * fps**2 < 3 * GRAVITY
 
 
-def test_the_fitted_hop_keeps_its_feet_fixed_and_out_of_the_floor(hop) -> None:
+def _assert_feet_planted(h, q: np.ndarray, fps: float, lift: np.ndarray) -> None:
     """MuJoCo's kinematics as the oracle: in every stance the balls of both feet stay where they were
-    planted (a raised heel turns about them), and no foot goes more than its sole's roll under the
-    floor (the legs keep the input's hip rotation, which rolls the sole a little: an edge 1.2-2.2 mm
-    down on the virtual hop's takes; a leg the solve failed on went 130 mm under)."""
-    h, _, fps, lift, _, q = hop
-    _, stances = hop_phases(lift, fps)
-    rec = play_kinematic(h, QposTrajectory(q, fps))
-    assert rec.feet[..., 2].min() > -3e-3
+    planted on the floor (a raised heel turns about them; a sole the hip's rotation rolls rests on its
+    lower edge, the ball raised by as much), and no foot goes under the floor."""
     import mujoco
 
+    _, stances = hop_phases(lift, fps)
+    rec = play_kinematic(h, QposTrajectory(q, fps))
+    assert rec.feet[..., 2].min() > -5e-4
     m = h.model
     d = mujoco.MjData(m)
     toes = [m.body(f"{s}_toes").id for s in ("left", "right")]
-    for a, b in stances[1:-1]:
+    for a, b in stances:
         balls = []
         for f in range(a, b):
             d.qpos[:] = q[f]
             mujoco.mj_kinematics(m, d)
             balls.append(d.xpos[toes].copy())
         balls = np.array(balls)  # (frames, 2, 3)
-        assert np.linalg.norm(balls - balls[:1], axis=-1).max() < 1e-3
+        assert np.linalg.norm(balls[..., :2] - balls[:1, :, :2], axis=-1).max() < 1e-3
+        assert np.abs(balls[..., 2] - balls[:1, :, 2]).max() < 5e-3
+
+
+def test_the_fitted_hop_keeps_its_feet_fixed_and_out_of_the_floor(hop) -> None:
+    """(A leg the solve failed on went 130 mm under the floor; without the raise, rolled edges 3.6 mm.)"""
+    h, _, fps, lift, _, q = hop
+    _assert_feet_planted(h, q, fps, lift)
+
+
+def _lifts(T: int, *runs: tuple[int, int]) -> np.ndarray:
+    x = np.zeros(T)
+    for a, b in runs:
+        x[a:b] = 0.08
+    return x
+
+
+@pytest.mark.parametrize("case", ["rest first", "rest last", "rest between", "two flights", "slow big hops",
+                                  "held up"])
+def test_rests_and_odd_hops_keep_the_feet_reachable(hop, case: str) -> None:
+    """The hand resting before, after or between its hops, only two hops, slow big hops (0.5 s flights,
+    1 s stances), a hand held up: the body stops travelling while it stands, and its dips stay within
+    the legs' reach (from a review: the pelvis travelled on over feet planted 0.6-1.4 m behind, and a
+    1 s stance dipped to 9 cm, the feet up to 24 cm under the floor)."""
+    h, q_in, fps, lift, travel, _ = hop
+    T = lift.shape[0]
+    lifts = {
+        "rest first": np.where(np.arange(T) < 130, 0.0, lift),
+        "rest last": np.where(np.arange(T) >= 300, 0.0, lift),
+        "rest between": np.where((np.arange(T) >= 150) & (np.arange(T) < 294), 0.0, lift),
+        "two flights": _lifts(T, (100, 118), (150, 168)),
+        "slow big hops": _lifts(T, *[(40 + i * 90, 70 + i * 90) for i in range(5)]),
+        "held up": _lifts(T, (40, 100), (130, 150), (180, 200), (230, 250)),
+    }
+    q = consistent_hops(h, q_in, fps, lifts[case], travel)
+    _assert_feet_planted(h, q, fps, lifts[case])
+    assert np.abs(np.diff(q[:, 2], 2)).max() * fps**2 < 3 * GRAVITY
+    assert q[:, 2].min() > 0.5
 
 
 def test_the_fitted_hop_flies_the_mapped_legs_and_keeps_everything_else(hop) -> None:
@@ -122,13 +179,41 @@ def test_the_fitted_hop_flies_the_mapped_legs_and_keeps_everything_else(hop) -> 
     flights, _ = hop_phases(lift, fps)
     n = round(BLEND_S * fps)
     legs = [h.hinge_qpos[JOINT_NAMES.index(f"{s}_{j}")] for s in ("left", "right")
-            for j in ("hip_flex", "hip_add", "knee", "ankle_flex", "toe")]
+            for j in ("hip_flex", "hip_add", "hip_rot", "knee", "ankle_flex", "toe")]
     for a, b in flights:
         mid = slice(a + n, b - n)
         assert np.array_equal(q[mid][:, legs], q_in[mid][:, legs])
     rest = [c for c in range(7, q.shape[1]) if c not in legs]
-    assert np.array_equal(q[:, rest], q_in[:, rest])  # spine, arms, hip rotation: the input's
+    assert np.array_equal(q[:, rest], q_in[:, rest])  # spine, arms, ankle inversion: the input's
     assert np.array_equal(q[:, 3:7], q_in[:, 3:7])  # so is the root's orientation
+
+
+def test_feet_on_the_floor_do_not_turn_with_the_body(hop) -> None:
+    """The body turning above its planted feet (the input's heading turned at 60 deg/s: ~30 deg per
+    stance): the hips' rotation takes most of the turn, and the feet keep their direction (they turned
+    with the pelvis before; what is left is the rotation's axis tilting with the flexed hip)."""
+    import mujoco
+
+    from simglove.motion.rotations import axis_angle_quat, quat_mul
+
+    h, q_in, fps, lift, travel, _ = hop
+    q_turn = q_in.copy()
+    t = np.arange(q_in.shape[0]) / fps
+    q_turn[:, 3:7] = quat_mul(axis_angle_quat(np.array([0.0, 0.0, 1.0]), np.radians(60.0) * t), q_in[:, 3:7])
+    q = consistent_hops(h, q_turn, fps, lift, travel)
+    _, stances = hop_phases(lift, fps)
+    m = h.model
+    d = mujoco.MjData(m)
+    foot = m.body("left_foot").id
+    for a, b in stances[1:-1]:
+        yaws = []
+        for f in range(a, b):
+            d.qpos[:] = q[f]
+            mujoco.mj_kinematics(m, d)
+            R = d.xmat[foot].reshape(3, 3)
+            yaws.append(np.arctan2(R[1, 0], R[0, 0]))
+        turned = np.radians(60.0) * (b - a) / fps  # the pelvis's turn in this stance (28-32 deg)
+        assert np.ptp(np.unwrap(yaws)) < 0.5 * turned  # measured 0.2-0.44 of it (0.9-1.0 before)
 
 
 def test_the_fitted_hop_travels_the_hand_s_way_at_a_hop_s_speed(hop) -> None:
@@ -186,3 +271,20 @@ def test_the_fitted_hop_plays_physically_without_sliding_its_feet(capture) -> No
     assert fitted["foot_skate_touch_mm_per_frame"] < 0.5 * locked["foot_skate_touch_mm_per_frame"]
     assert fitted["penetration_max_mm"] < 5.0
     assert fitted["flight_time_mean_ms"] > 150.0
+
+
+def test_a_hop_the_legs_cannot_be_solved_for_keeps_the_foot_locked_edit(capture, monkeypatch) -> None:
+    """Where the legs cannot reach their planted feet (here: any miss at all counts), ``edit`` warns and
+    keeps the foot-locked motion; forced with ``hops=True`` the error names the time."""
+    import simglove.body.hops as hops_module
+    from simglove.errors import HopFitError
+
+    base, cap = capture
+    take = glove_take("virtual:hop", duration_s=4.0)
+    locked = edit(base, cap.mapping, take, hops=False).trajectory.qpos
+    monkeypatch.setattr(hops_module, "IK_FAIL_M", -1.0)
+    with pytest.warns(UserWarning, match="the foot-locked edit is kept"):
+        auto = edit(base, cap.mapping, take)
+    assert np.array_equal(auto.trajectory.qpos, locked)
+    with pytest.raises(HopFitError, match=r"at \d+\.\d\d s"):
+        edit(base, cap.mapping, take, hops=True)

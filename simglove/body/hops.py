@@ -9,20 +9,23 @@ like that; the simulated one kept its speed and slid its lightly loaded feet at 
 :func:`consistent_hops` rebuilds such a motion around what a hopping body must do:
 
 * **Flights** are where the input lifts the body (``lift`` above :data:`AIRBORNE_LIFT_M` for at least
-  :data:`MIN_FLIGHT_S`, gaps under :data:`GAP_S` closed, at most :data:`MAX_FLIGHT_S`). The pelvis flies
+  :data:`MIN_FLIGHT_S`, gaps of up to :data:`GAP_S` closed, at most :data:`MAX_FLIGHT_S`). The pelvis flies
   a free-fall arc as long as the flight (take-off speed ``g·T/2``); the legs are the mapped ones (the
   tuck, the spread), eased in from the take-off pose and out into the landing pose over :data:`BLEND_S`.
 * **Stances** keep both feet flat and fixed, side by side under the pelvis's course at mid-stance. The
-  pelvis dips on a half sine that turns the landing speed into the take-off speed (depth ``v·T/π``);
-  a stance much longer than the usual one (the hand rests) absorbs, stands, then crouches for the next
-  push (:func:`stance_height`). The legs are solved to the feet: hip flexion, adduction and knee by
-  damped least squares on the joint axes of MuJoCo's kinematics, the ankle keeping the sole flat, the
-  heel rising about the ball of the foot where the ankle runs out of dorsiflexion, the toes flat.
+  pelvis dips on a curve whose end slopes are the landing and take-off speeds (depth about ``v·T/π``,
+  at most what :data:`MIN_LEG` allows); a stance that cannot, or lasts much longer than the usual one
+  (the hand rests), absorbs, stands, then crouches for the next push, and the body stops travelling
+  while it stands (:func:`stance_height`). The legs are solved to the feet: hip flexion, adduction and
+  knee by damped Gauss-Newton on the joint axes of MuJoCo's kinematics, the ankle keeping the sole
+  flat, the heel rising about the ball of the foot where the ankle runs out of dorsiflexion, the toes
+  flat, the hip's rotation taking the body's turn (a planted foot does not turn with it), a rolled sole
+  resting on its lower edge. A foot missed by more than :data:`IK_FAIL_M` raises :class:`HopFitError`.
 * **Travel** follows ``travel_xy`` (the paper's wrist course: the direction the hand hops in), at its
   smoothed speed but at most :data:`MAX_SPEED_M_S`: the walk's wrist scale reads the hand's hop as
   4 m/s, which no two-footed hop at this cadence reaches.
 
-The root's orientation and every other joint (spine, arms, hip rotation) stay the input's.
+The root's orientation and every other joint (spine, arms, ankle inversion) stay the input's.
 :func:`two_footed` tells such a motion from a gait (legs in phase, real flights).
 """
 
@@ -30,15 +33,15 @@ from __future__ import annotations
 
 import itertools
 
-import mujoco
 import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter1d
 
 from simglove.body.builder import Humanoid
 from simglove.body.footlock import AIRBORNE_LIFT_M
+from simglove.body.leg_ik import FOOT_JOINTS, LEG_JOINTS, LegSolver
 from simglove.canonical import GRAVITY, JOINT_NAMES, SIDES
-from simglove.errors import ValidationError
+from simglove.errors import HopFitError, ValidationError
 from simglove.metrics import runs
 
 F = NDArray[np.float64]
@@ -47,7 +50,7 @@ MIN_FLIGHT_S = 0.1
 #: Longest flight (s, apex ``g·T²/8`` = 0.31 m): a longer lift (the hand held up) flies this long, then
 #: stands.
 MAX_FLIGHT_S = 0.5
-#: Lift gaps shorter than this (s) do not split a flight (the wrist's tracker dips for a frame).
+#: Lift gaps of up to this (s, rounded to frames) do not split a flight (the tracker dips for a frame).
 GAP_S = 0.04
 #: Travel speed cap (m/s). Measured on six takes of the virtual hop (20 s, auto assist): 0.3 m/s keeps
 #: the physical touching skate at 0.85-1.6 mm/frame, 0.6 m/s gives 1.3-2.1, 1.0 m/s 1.5-2.1.
@@ -56,20 +59,20 @@ MAX_SPEED_M_S = 0.3
 SPEED_SMOOTH_S = 1.2
 #: Leg length (hip to ankle) at touch-down and take-off, as a fraction of the straight leg.
 LEG_REACH = 0.95
+#: The shortest the legs fold to in a stance's dip (hip to ankle, fraction of the straight leg; the knee
+#: near 120°): a dip deeper than ``(LEG_REACH - MIN_LEG)`` legs is capped (the virtual hop's are 0.28).
+MIN_LEG = 0.55
 #: Time (s) over which the legs ease from a stance pose into the mapped flight pose and back.
 BLEND_S = 0.07
 #: A stance longer than this many times the median stance stands up between landing and take-off.
-LONG_STANCE = 1.5
+LONG_STANCE = 2.0
 #: Correlation of the two hips' flexion above which the legs move together (:func:`two_footed`; the
 #: virtual hop 0.92, the walks, zigzag, run and big strides -0.82 to -0.92).
 IN_PHASE = 0.5
-_LEG = ("hip_flex", "hip_add", "knee")
-_FOOT = ("ankle_flex", "toe")
 #: Start of each stance's leg solve: hip flexion, adduction, knee, ankle flexion, toe (rad).
 _BENT = (0.4, 0.0, 0.8, 0.0, 0.0)
-_IK_ITER = 20
-_HEEL_ITER = 8
-_IK_TOL_M = 1e-4
+#: A foot missed by more than this (m) after the solve fails the fit (:class:`HopFitError`).
+IK_FAIL_M = 0.01
 
 
 def _smoothstep(u: F) -> F:
@@ -108,124 +111,83 @@ def two_footed(humanoid: Humanoid, qpos: F, fps: float, lift: F) -> bool:
     return bool(np.corrcoef(left, right)[0, 1] > IN_PHASE)
 
 
-def stance_height(n: int, fps: float, v_in: float, v_out: float, typical_s: float, z_touch: float) -> F:
+def _half_dip(v: float, typical_s: float, max_dip: float) -> tuple[float, float]:
+    """(depth m, duration s) of a quarter sine absorbing (or giving) a vertical speed ``v``: the typical
+    stance's half, its depth ``v·typical/π``, at most ``max_dip`` (then shorter, the same end slope)."""
+    depth = min(v * typical_s / np.pi, max_dip)
+    return depth, (0.5 * np.pi * depth / v if v > 0.0 else 0.0)
+
+
+def _stands(n: int, fps: float, v_in: float, v_out: float, typical_s: float, max_dip: float) -> bool:
+    """Whether a stance stands up between its landing and its take-off (:func:`stance_height`)."""
+    dur = n / fps
+    if v_in <= 0.0 or v_out <= 0.0:
+        return True  # the take's first or last stance
+    h_in, h_out = _half_dip(v_in, typical_s, max_dip)[1], _half_dip(v_out, typical_s, max_dip)[1]
+    if 0.5 * (v_in + v_out) * dur / np.pi > max_dip:  # one dip would fold the legs too far
+        return dur >= h_in + h_out + 4.0 / fps  # (else the capped dip: the best there is)
+    return dur > LONG_STANCE * typical_s and dur >= h_in + h_out + 2.0 * max(h_in, h_out)
+
+
+def stance_height(n: int, fps: float, v_in: float, v_out: float, typical_s: float, z_touch: float,
+                  max_dip: float = np.inf) -> F:
     """``(n,)`` pelvis heights (m) over a stance of ``n`` frames between a landing at ``v_in`` and a
     take-off at ``v_out`` (m/s, downward and upward; 0 where the take starts or ends), frame ``i`` at
-    ``(i + 0.5) / fps`` s after the touch-down. A stance of at most :data:`LONG_STANCE` times
-    ``typical_s`` between two flights dips on one half sine, ``z_touch - dip·sin(π t / T)`` with
-    ``dip = v̄·T/π`` (``v̄`` the mean of the two speeds: the half sine's end slopes). A longer one
-    spends ``typical_s / 2`` sinking from the landing speed to rest (a quarter sine), as long standing
-    up again, then stands, and ends with the mirror image into the take-off."""
+    ``(i + 0.5) / fps`` s after the touch-down.
+
+    A stance between two flights dips on ``-A·sin(π t/T) + B·sin(2π t/T)`` below ``z_touch``, ``A =
+    v̄·T/π`` (``v̄`` the two speeds' mean), ``B = T·(v_out - v_in)/(4π)``: its end slopes are the landing
+    and take-off speeds. A stance that cannot do that within ``max_dip`` (m), or lasts more than
+    :data:`LONG_STANCE` typical ones, stands up in between (:func:`_stands`): a quarter sine sinks from
+    the landing speed to rest (``typical_s / 2`` long and ``v_in·typical_s/π`` deep, or shallower and
+    shorter within ``max_dip``), a smoothstep stands up again (up to ``typical_s / 2``), it stands, and
+    the mirror image leads into the take-off. The take's first stance (``v_in = 0``) only crouches and
+    pushes, the last only lands; one shorter than its crouch starts part-way down it."""
     t = (np.arange(n) + 0.5) / fps
     dur = n / fps
-    if dur <= LONG_STANCE * typical_s and v_in > 0.0 and v_out > 0.0:
-        dip = 0.5 * (v_in + v_out) * dur / np.pi
-        return z_touch - dip * np.sin(np.pi * t / dur)
-    half = 0.5 * typical_s
-    d_in, d_out = v_in * typical_s / np.pi, v_out * typical_s / np.pi
+    if not _stands(n, fps, v_in, v_out, typical_s, max_dip):
+        A = min(0.5 * (v_in + v_out) * dur / np.pi, max_dip)
+        B = dur * (v_out - v_in) / (4.0 * np.pi)
+        return z_touch - A * np.sin(np.pi * t / dur) + B * np.sin(2.0 * np.pi * t / dur)
+    d_in, h_in = _half_dip(v_in, typical_s, max_dip)
+    d_out, h_out = _half_dip(v_out, typical_s, max_dip)
+    # Each rise or crouch: half a typical stance, less in a middle stance with no time to stand (the
+    # take's first or last is cut by the take instead).
+    up = 0.5 * typical_s
+    if v_in > 0.0 and v_out > 0.0:
+        up = min(up, 0.5 * (dur - h_in - h_out))
     z = np.full(n, z_touch)
     if v_in > 0.0:  # (not where the take starts)
-        z = np.where(t < half, z_touch - d_in * np.sin(np.pi * t / typical_s), z)
-        z = np.where((t >= half) & (t < 2 * half), z_touch - d_in * (1.0 - _smoothstep((t - half) / half)), z)
+        z = np.where(t < h_in, z_touch - d_in * np.sin(0.5 * np.pi * t / h_in), z)
+        rise = (t >= h_in) & (t < h_in + up)
+        z = np.where(rise, z_touch - d_in * (1.0 - _smoothstep((t - h_in) / up)), z)
     if v_out > 0.0:  # (not where the take ends)
         w = dur - t  # time to the take-off
-        crouch = z_touch - d_out * _smoothstep((2 * half - w) / half)
-        z = np.where((w >= half) & (w < 2 * half), np.minimum(z, crouch), z)
-        z = np.where(w < half, z_touch - d_out * np.sin(np.pi * w / typical_s), z)
+        crouch = (w >= h_out) & (w < h_out + up)
+        z = np.where(crouch, z_touch - d_out * _smoothstep((h_out + up - w) / up), z)
+        z = np.where(w < h_out, z_touch - d_out * np.sin(0.5 * np.pi * w / h_out), z)
     return z
 
 
-class _Legs:
-    """Leg inverse kinematics on one humanoid: joint indices, ranges and the foot's geometry."""
-
-    def __init__(self, humanoid: Humanoid) -> None:
-        m = humanoid.model
-        self.m, self.d = m, mujoco.MjData(m)
-        names = [f"{s}_{n}" for s in SIDES for n in (*_LEG, *_FOOT)]
-        self.qadr = {n: int(humanoid.hinge_qpos[JOINT_NAMES.index(n)]) for n in names}
-        self.jid = {n: int(np.flatnonzero(m.jnt_qposadr == a)[0]) for n, a in self.qadr.items()}
-        self.range = {n: m.jnt_range[j].copy() for n, j in self.jid.items()}
-        self.foot = {s: m.body(f"{s}_foot").id for s in SIDES}
-        self.ball = {s: m.body(f"{s}_toes").pos.copy() for s in SIDES}  # in the foot's frame
-        q = np.zeros(m.nq)
-        q[3] = 1.0
-        self._fk(q)
-        from simglove.sim.record import foot_corners
-
-        corners = foot_corners(m, self.d, humanoid)
-        #: height (m) of each foot's origin (the ankle) above its flat sole
-        self.ankle_h = float(np.mean([self.d.xpos[self.foot[s]][2] - corners[k, :, 2].min()
-                                      for k, s in enumerate(SIDES)]))
-        self.hip_half_width = float(abs(m.body("left_thigh").pos[1]))
-        self.leg = float(np.linalg.norm(m.body("left_shin").pos) + np.linalg.norm(m.body("left_foot").pos))
-        self.hip_drop = float(-m.body("left_thigh").pos[2])
-
-    def _fk(self, q: F) -> None:
-        self.d.qpos[:] = q
-        mujoco.mj_kinematics(self.m, self.d)
-
-    def _clip(self, q: F, name: str, value: float) -> None:
-        lo, hi = self.range[name]
-        q[self.qadr[name]] = lo if value < lo else hi if value > hi else value
-
-    def _pitch(self, s: str) -> float:
-        """The foot's pitch (rad, toes up positive) at the current kinematics."""
-        return float(np.arcsin(np.clip(self.d.xmat[self.foot[s]].reshape(3, 3)[2, 0], -1.0, 1.0)))
-
-    def _level(self, q: F, s: str, heel: float) -> None:
-        """Ankle flexion (in ``q``) pitching the sole ``heel`` rad toes-down: the pitch is linear in the
-        angle, so two steps make it exact (within the joint's range). The sole's roll stays the input's
-        hip rotation's (up to ~1.4°): levelling it with the ankle's skew inversion axis measured worse,
-        1.6-2.7 against 0.85-1.6 mm/frame of physical skate on six takes."""
-        a = f"{s}_ankle_flex"
-        for _ in range(2):
-            self._fk(q)
-            self._clip(q, a, q[self.qadr[a]] - (self._pitch(s) + heel))
-        self._fk(q)
-
-    def solve(self, q: F, s: str, ball: F, yaw: float) -> float:
-        """Set leg ``s``'s hips, knee, ankle and toe in ``q`` (in place) so that the ball of the foot is
-        at ``ball (3,)``, the sole level across and flat, or its heel raised about the ball just enough
-        for the ankle's dorsiflexion, the toes flat; returns the ball's remaining error (m). ``yaw``:
-        the heading the first guess points the foot along."""
-        c, sn = np.cos(yaw), np.sin(yaw)
-        bx, by, bz = self.ball[s]
-        target = ball - np.array([c * bx - sn * by, sn * bx + c * by, bz])  # the ankle of a flat foot
-        heel = 0.0
-        # A fixed point: the ankle's place depends on the foot's pitch and yaw, which the leg's solve
-        # and the ankle's limit set.
-        for _ in range(_HEEL_ITER):
-            self._reach(q, s, target)
-            self._level(q, s, heel)
-            heel_now = max(0.0, -self._pitch(s))  # toes-down where the ankle hit its limit
-            R = self.d.xmat[self.foot[s]].reshape(3, 3)
-            moved = ball - R @ self.ball[s]  # the foot's own yaw, set by the hip's rotation
-            done = abs(heel_now - heel) < 2e-4 and float(np.linalg.norm(moved - target)) < _IK_TOL_M
-            heel, target = heel_now, moved
-            if done:
-                break
-        self._clip(q, f"{s}_toe", heel)
-        R = self.d.xmat[self.foot[s]].reshape(3, 3)
-        return float(np.linalg.norm(self.d.xpos[self.foot[s]] + R @ self.ball[s] - ball))
-
-    def _reach(self, q: F, s: str, target: F) -> float:
-        """Hip flexion, adduction and knee of leg ``s`` (in ``q``) moving its ankle to ``target``: damped
-        Gauss-Newton on the joints' axes (each column ``axis × (ankle - anchor)``); the error (m)."""
-        names = [f"{s}_{n}" for n in _LEG]
-        jids = [self.jid[n] for n in names]
-        err = np.inf
-        for _ in range(_IK_ITER):
-            self._fk(q)
-            p = self.d.xpos[self.foot[s]]
-            e = target - p
-            err = float(np.linalg.norm(e))
-            if err < _IK_TOL_M:
-                break
-            J = np.cross(self.d.xaxis[jids], p - self.d.xanchor[jids]).T
-            dq = np.linalg.solve(J.T @ J + 1e-4 * np.eye(3), J.T @ e)
-            for n, v in zip(names, dq, strict=True):
-                self._clip(q, n, q[self.qadr[n]] + v)
-        return err
+def _moving(stances: list[tuple[int, int]], speeds: list[tuple[float, float]], T: int, fps: float,
+            typical: float, max_dip: float) -> F:
+    """``(T,)`` in [0, 1]: how much of the course's speed the body travels at. A stance that stands up
+    (:func:`_stands`) slows to a stop over its landing half-dip and speeds up again over its take-off
+    crouch; ``speeds``: each stance's (landing, take-off) vertical speeds."""
+    out = np.ones(T)
+    for (a, b), (v_in, v_out) in zip(stances, speeds, strict=True):
+        if not _stands(b - a, fps, v_in, v_out, typical, max_dip):
+            continue
+        t = (np.arange(a, b) - a + 0.5) / fps
+        stop = np.zeros(b - a)
+        if v_in > 0.0:  # a landing: slow down
+            h = max(_half_dip(v_in, typical, max_dip)[1], 1.0 / fps)
+            stop = np.maximum(stop, 1.0 - _smoothstep(t / h))
+        if v_out > 0.0:  # a take-off: speed up
+            h = max(_half_dip(v_out, typical, max_dip)[1], 1.0 / fps)
+            stop = np.maximum(stop, _smoothstep((t - ((b - a) / fps - h)) / h))
+        out[a:b] = stop
+    return out
 
 
 def _yaw(quat: F) -> F:
@@ -244,6 +206,11 @@ def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy:
         travel_xy: ``(T, 2)`` the course the hop travels along (the wrist's root), m.
 
     With fewer than two flights there is nothing to fit: returns a copy of ``qpos``.
+
+    Raises:
+        ValidationError: shapes that do not match the frames, NaN or inf.
+        HopFitError: the legs cannot reach their planted feet somewhere (by more than
+            :data:`IK_FAIL_M`), naming the time.
     """
     qpos = np.asarray(qpos, dtype=np.float64)
     T = qpos.shape[0]
@@ -258,54 +225,81 @@ def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy:
     out = qpos.copy()
     if len(flights) < 2:
         return out
-    legs = _Legs(humanoid)
+    legs = LegSolver(humanoid)
     yaw = _yaw(qpos[:, 3:7])
-    # -- the course: the input's direction, its smoothed speed capped ----------------------------------
+    typical = float(np.median([(b - a) / fps for a, b in stances[1:-1]]))
+    takeoff = [GRAVITY * (b - a) / fps / 2.0 for a, b in flights]
+    speeds = [(takeoff[i - 1] if i > 0 else 0.0, takeoff[i] if i < len(takeoff) else 0.0)
+              for i in range(len(stances))]
+    reach = LEG_REACH * legs.leg
+    max_dip = (LEG_REACH - MIN_LEG) * legs.leg
+    # -- the course: the input's direction, its smoothed speed capped; no travel while the body stands --
     v = gaussian_filter1d(np.gradient(travel_xy, axis=0) * fps, SPEED_SMOOTH_S * fps, axis=0, mode="nearest")
     speed = np.linalg.norm(v, axis=1)
     v *= (np.minimum(speed, MAX_SPEED_M_S) / np.maximum(speed, 1e-12))[:, None]
+    v *= _moving(stances, speeds, T, fps, typical, max_dip)[:, None]
     xy = qpos[0, 0:2] + np.cumsum(v, axis=0) / fps
     # -- the height: free fall in flight, a dip in stance -------------------------------------------------
-    typical = float(np.median([(b - a) / fps for a, b in stances[1:-1]]))
     half_stance_travel = 0.5 * typical * float(np.median(np.linalg.norm(v, axis=1)))
-    reach = LEG_REACH * legs.leg
     z_touch = legs.ankle_h + legs.hip_drop + float(np.sqrt(max(reach**2 - half_stance_travel**2,
                                                               0.25 * reach**2)))
-    takeoff = [GRAVITY * (b - a) / fps / 2.0 for a, b in flights]
     z = np.empty(T)
     for (a, b), v0 in zip(flights, takeoff, strict=True):
         t = (np.arange(a, b) - (a - 0.5)) / fps  # the take-off lies between frames a - 1 and a
         z[a:b] = z_touch + v0 * t - 0.5 * GRAVITY * t**2
-    for i, (a, b) in enumerate(stances):
-        v_in = takeoff[i - 1] if i > 0 else 0.0
-        v_out = takeoff[i] if i < len(takeoff) else 0.0
-        z[a:b] = stance_height(b - a, fps, v_in, v_out, typical, z_touch)
+    for (a, b), (v_in, v_out) in zip(stances, speeds, strict=True):
+        z[a:b] = stance_height(b - a, fps, v_in, v_out, typical, z_touch, max_dip)
     out[:, 0:2] = xy
     out[:, 2] = z
     # -- stance legs: to flat feet side by side under the course's mid-stance point ----------------------
-    leg_cols = [legs.qadr[f"{s}_{n}"] for s in SIDES for n in (*_LEG, *_FOOT)]
-    for a, b in stances:
-        mid = (a + b) // 2
+    leg_cols = [legs.qadr[f"{s}_{n}"] for s in SIDES for n in (*LEG_JOINTS, *FOOT_JOINTS, "hip_rot")]
+    worst = (0.0, 0)  # the legs' largest miss of their feet (m) and its frame
+    for i, (a, b) in enumerate(stances):
+        # The feet are planted facing the body at mid-stance; the take's first stance faces its take-off
+        # and the last its landing (the body may turn on the spot before it hops off: the heading
+        # starts at rest).
+        mid = b - 1 if i == 0 else a if i == len(stances) - 1 else (a + b) // 2
         c, sn = np.cos(yaw[mid]), np.sin(yaw[mid])
         for k, s in enumerate(SIDES):
-            own = [legs.qadr[f"{s}_{n}"] for n in (*_LEG, *_FOOT)]
+            own = [legs.qadr[f"{s}_{n}"] for n in (*LEG_JOINTS, *FOOT_JOINTS)]
             side = (1 - 2 * k) * legs.hip_half_width  # left of the course, then right
             bx, by, bz = legs.ball[s]
             ball = np.array([xy[mid, 0] + c * bx - sn * (by + side), xy[mid, 1] + sn * bx + c * (by + side),
                              legs.ankle_h + bz])
+            rot = legs.qadr[f"{s}_hip_rot"]
             for f in range(a, b):
                 # Start from the previous frame's solution, the first frame from a bent leg (a straight
                 # one is singular for the knee).
                 out[f, own] = out[f - 1, own] if f > a else _BENT
-                legs.solve(out[f], s, ball, float(yaw[mid]))
+                # A foot on the floor does not turn with the body above it: the hip's rotation (about
+                # -z down the thigh, so a positive angle turns the leg clockwise) takes the pelvis's
+                # turn since mid-stance.
+                lo, hi = legs.range[f"{s}_hip_rot"]
+                out[f, rot] = np.clip(qpos[f, rot] + (yaw[f] - yaw[mid]), lo, hi)
+                err = legs.solve(out[f], s, ball, float(yaw[mid]))
+                if err > worst[0]:
+                    worst = (err, f)
+    if worst[0] > IK_FAIL_M:
+        raise HopFitError(f"hops: the legs cannot reach their planted feet at {worst[1] / fps:.2f} s "
+                          f"({worst[0] * 1000:.0f} mm short): the hop is not rebuilt")
     # -- flight legs: the mapped ones, eased from the take-off pose and into the landing pose ------------
     n_blend = max(1, round(BLEND_S * fps))
     for a, b in flights:
         f = np.arange(a, b)
         w_from = _smoothstep((f - a + 1) / (n_blend + 1))
         w_to = _smoothstep((b - f) / (n_blend + 1))
-        near_takeoff = (f - a) < (b - f)
-        src = np.where(near_takeoff[:, None], out[a - 1, leg_cols], out[b, leg_cols])
-        w = np.minimum(w_from, w_to)[:, None]
-        out[a:b, leg_cols] = (1.0 - w) * src + w * qpos[a:b, leg_cols]
+        lam = ((f - a + 1) / (b - a + 1))[:, None]  # from the take-off pose to the landing pose
+        src = (1.0 - lam) * out[a - 1, leg_cols] + lam * out[b, leg_cols]
+        w = np.minimum(w_from, w_to)
+        for i, fr in enumerate(f):
+            out[fr, leg_cols] = (1.0 - w[i]) * src[i] + w[i] * qpos[fr, leg_cols]
+            if w[i] > 0.0 and legs.lowest(out[fr]) < 0.0:
+                # The mapped legs reach under the floor here (extended while the body is still low):
+                # keep more of the stance pose, whose feet the rising body lifts clear (bisection).
+                lo, hi = 0.0, float(w[i])
+                for _ in range(8):
+                    mid_w = 0.5 * (lo + hi)
+                    out[fr, leg_cols] = (1.0 - mid_w) * src[i] + mid_w * qpos[fr, leg_cols]
+                    lo, hi = (mid_w, hi) if legs.lowest(out[fr]) >= 0.0 else (lo, mid_w)
+                out[fr, leg_cols] = (1.0 - lo) * src[i] + lo * qpos[fr, leg_cols]
     return out
