@@ -115,13 +115,14 @@ def test_the_fitted_hop_flies_free_fall_arcs_and_never_jumps_in_speed(hop) -> No
     assert np.abs(np.diff(q[:, 2], 2)).max() * fps**2 < 3 * GRAVITY
 
 
-def _assert_feet_planted(h, q: np.ndarray, fps: float, lift: np.ndarray) -> None:
+def _assert_feet_planted(h, q: np.ndarray, fps: float, lift: np.ndarray, first: int = 0) -> None:
     """MuJoCo's kinematics as the oracle: in every stance the balls of both feet stay where they were
     planted on the floor (a raised heel turns about them; a sole the hip's rotation rolls rests on its
-    lower edge, the ball raised by as much), and no foot goes under the floor."""
+    lower edge, the ball raised by as much), and no foot goes under the floor. ``first``: the first
+    stance checked."""
     import mujoco
 
-    _, stances = hop_phases(lift, fps)
+    stances = hop_phases(lift, fps)[1][first:]
     rec = play_kinematic(h, QposTrajectory(q, fps))
     assert rec.feet[..., 2].min() > -5e-4
     m = h.model
@@ -288,3 +289,19 @@ def test_a_hop_the_legs_cannot_be_solved_for_keeps_the_foot_locked_edit(capture,
     assert np.array_equal(auto.trajectory.qpos, locked)
     with pytest.raises(HopFitError, match=r"at \d+\.\d\d s"):
         edit(base, cap.mapping, take, hops=True)
+
+
+def test_a_body_turning_on_the_spot_at_the_start_turns_its_feet(hop) -> None:
+    """The mapper's heading starts at rest and swings round at the take's start (48 deg within a tenth
+    of a second along the virtual zigzag): further than the hips' rotation reaches, so in the take's
+    first stance the feet turn with the body instead of failing the fit (it failed by 11 cm)."""
+    from simglove.motion.rotations import axis_angle_quat, quat_mul
+
+    h, q_in, fps, lift, travel, _ = hop
+    q_turn = q_in.copy()
+    # 150 deg in 6 frames (the hop's own hip rotation is small; along the zigzag, where it is not, 48 deg
+    # were too many): the legs missed their feet by more than the fit's 1 cm before.
+    swing = np.radians(-150.0) * np.clip(np.arange(q_in.shape[0]) / 6.0, 0.0, 1.0)
+    q_turn[:, 3:7] = quat_mul(axis_angle_quat(np.array([0.0, 0.0, 1.0]), swing), q_in[:, 3:7])
+    q = consistent_hops(h, q_turn, fps, lift, travel)
+    _assert_feet_planted(h, q, fps, lift, first=1)  # every later stance planted, no foot under the floor

@@ -190,6 +190,16 @@ def _moving(stances: list[tuple[int, int]], speeds: list[tuple[float, float]], T
     return out
 
 
+def _ball(legs: LegSolver, s: str, k: int, center: F, yaw: float) -> F:
+    """``(3,)`` where the ball of foot ``s`` (side index ``k``) is planted: flat on the floor, half a hip
+    width left (``k = 0``) or right of ``center (2,)``, the foot pointing along ``yaw``."""
+    c, sn = np.cos(yaw), np.sin(yaw)
+    side = (1 - 2 * k) * legs.hip_half_width
+    bx, by, bz = legs.ball[s]
+    return np.array([center[0] + c * bx - sn * (by + side), center[1] + sn * bx + c * (by + side),
+                     legs.ankle_h + bz])
+
+
 def _yaw(quat: F) -> F:
     """``(T,)`` heading (rad, unwrapped) of wxyz root quaternions: their x axis on the floor."""
     w, x, y, z = quat.T
@@ -258,14 +268,11 @@ def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy:
         # The feet are planted facing the body at mid-stance; the take's first stance faces its take-off
         # and the last its landing (the body may turn on the spot before it hops off: the heading
         # starts at rest).
+        end = i in (0, len(stances) - 1)
         mid = b - 1 if i == 0 else a if i == len(stances) - 1 else (a + b) // 2
-        c, sn = np.cos(yaw[mid]), np.sin(yaw[mid])
         for k, s in enumerate(SIDES):
             own = [legs.qadr[f"{s}_{n}"] for n in (*LEG_JOINTS, *FOOT_JOINTS)]
-            side = (1 - 2 * k) * legs.hip_half_width  # left of the course, then right
-            bx, by, bz = legs.ball[s]
-            ball = np.array([xy[mid, 0] + c * bx - sn * (by + side), xy[mid, 1] + sn * bx + c * (by + side),
-                             legs.ankle_h + bz])
+            ball = _ball(legs, s, k, xy[mid], float(yaw[mid]))
             rot = legs.qadr[f"{s}_hip_rot"]
             for f in range(a, b):
                 # Start from the previous frame's solution, the first frame from a bent leg (a straight
@@ -277,6 +284,11 @@ def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy:
                 lo, hi = legs.range[f"{s}_hip_rot"]
                 out[f, rot] = np.clip(qpos[f, rot] + (yaw[f] - yaw[mid]), lo, hi)
                 err = legs.solve(out[f], s, ball, float(yaw[mid]))
+                if err > IK_FAIL_M and end:
+                    # The take's first or last stance, the body turning on the spot further than the
+                    # hips' rotation reaches (the heading starts at rest): the feet turn with it.
+                    out[f, rot] = qpos[f, rot]
+                    err = legs.solve(out[f], s, _ball(legs, s, k, xy[mid], float(yaw[f])), float(yaw[f]))
                 if err > worst[0]:
                     worst = (err, f)
     if worst[0] > IK_FAIL_M:
