@@ -12,6 +12,7 @@ from simglove.body.hops import (
     LONG_STANCE,
     MAX_FLIGHT_S,
     MAX_SPEED_M_S,
+    STAND_UP_S,
     consistent_hops,
     hop_phases,
     stance_height,
@@ -96,7 +97,8 @@ def test_a_long_stance_stands_up_between_landing_and_take_off() -> None:
     n = round(3 * LONG_STANCE * typical * fps)
     z = stance_height(n, fps, 1.5, 1.2, typical, z0)
     t = (np.arange(n) + 0.5) / fps
-    standing = (t > typical + 0.02) & (t < n / fps - typical - 0.02)
+    edge = 0.5 * typical + max(0.5 * typical, STAND_UP_S) + 0.02  # a quarter sine, then a rise
+    standing = (t > edge) & (t < n / fps - edge)
     assert np.all(z[standing] == z0)
     assert z[: n // 2].min() == pytest.approx(z0 - 1.5 * typical / np.pi, rel=0.01)  # the landing's dip
     assert z[n // 2:].min() == pytest.approx(z0 - 1.2 * typical / np.pi, rel=0.01)  # the push's crouch
@@ -153,7 +155,7 @@ def _lifts(T: int, *runs: tuple[int, int]) -> np.ndarray:
 
 
 @pytest.mark.parametrize("case", ["rest first", "rest last", "rest between", "two flights", "slow big hops",
-                                  "held up"])
+                                  "held up", "no time to stand"])
 def test_rests_and_odd_hops_keep_the_feet_reachable(hop, case: str) -> None:
     """The hand resting before, after or between its hops, only two hops, slow big hops (0.5 s flights,
     1 s stances), a hand held up: the body stops travelling while it stands, and its dips stay within
@@ -168,6 +170,9 @@ def test_rests_and_odd_hops_keep_the_feet_reachable(hop, case: str) -> None:
         "two flights": _lifts(T, (100, 118), (150, 168)),
         "slow big hops": _lifts(T, *[(40 + i * 90, 70 + i * 90) for i in range(5)]),
         "held up": _lifts(T, (40, 100), (130, 150), (180, 200), (230, 250)),
+        # 0.5 s flights round a 0.52 s stance: too deep for one dip, too short to stand up in between
+        # (a fuzz found a 0.34 m rise and fall within three frames there: 1000 m/s²)
+        "no time to stand": _lifts(T, (6, 36), (67, 97), (168, 198)),
     }
     q = consistent_hops(h, q_in, fps, lifts[case], travel)
     _assert_feet_planted(h, q, fps, lifts[case])

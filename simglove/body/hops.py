@@ -66,6 +66,8 @@ MIN_LEG = 0.55
 BLEND_S = 0.07
 #: A stance longer than this many times the median stance stands up between landing and take-off.
 LONG_STANCE = 2.0
+#: Shortest time (s) a resting body takes to stand up from a landing's crouch, or to crouch for a push.
+STAND_UP_S = 0.3
 #: Correlation of the two hips' flexion above which the legs move together (:func:`two_footed`; the
 #: virtual hop 0.92, the walks, zigzag, run and big strides -0.82 to -0.92).
 IN_PHASE = 0.5
@@ -119,13 +121,15 @@ def _half_dip(v: float, typical_s: float, max_dip: float) -> tuple[float, float]
 
 
 def _stands(n: int, fps: float, v_in: float, v_out: float, typical_s: float, max_dip: float) -> bool:
-    """Whether a stance stands up between its landing and its take-off (:func:`stance_height`)."""
+    """Whether a stance absorbs and pushes on two quarter sines instead of one dip (:func:`stance_height`):
+    the take's first or last, one that would dip deeper than ``max_dip``, or one longer than
+    :data:`LONG_STANCE` typical ones with time to stand up in between."""
     dur = n / fps
     if v_in <= 0.0 or v_out <= 0.0:
-        return True  # the take's first or last stance
+        return True
     h_in, h_out = _half_dip(v_in, typical_s, max_dip)[1], _half_dip(v_out, typical_s, max_dip)[1]
     if 0.5 * (v_in + v_out) * dur / np.pi > max_dip:  # one dip would fold the legs too far
-        return dur >= h_in + h_out + 4.0 / fps  # (else the capped dip: the best there is)
+        return dur >= h_in + h_out  # (else the capped dip: the best there is)
     return dur > LONG_STANCE * typical_s and dur >= h_in + h_out + 2.0 * max(h_in, h_out)
 
 
@@ -137,12 +141,13 @@ def stance_height(n: int, fps: float, v_in: float, v_out: float, typical_s: floa
 
     A stance between two flights dips on ``-A·sin(π t/T) + B·sin(2π t/T)`` below ``z_touch``, ``A =
     v̄·T/π`` (``v̄`` the two speeds' mean), ``B = T·(v_out - v_in)/(4π)``: its end slopes are the landing
-    and take-off speeds. A stance that cannot do that within ``max_dip`` (m), or lasts more than
-    :data:`LONG_STANCE` typical ones, stands up in between (:func:`_stands`): a quarter sine sinks from
-    the landing speed to rest (``typical_s / 2`` long and ``v_in·typical_s/π`` deep, or shallower and
-    shorter within ``max_dip``), a smoothstep stands up again (up to ``typical_s / 2``), it stands, and
-    the mirror image leads into the take-off. The take's first stance (``v_in = 0``) only crouches and
-    pushes, the last only lands; one shorter than its crouch starts part-way down it."""
+    and take-off speeds. Otherwise (:func:`_stands`) a quarter sine absorbs the landing speed
+    (``typical_s / 2`` long and ``v_in·typical_s/π`` deep, or shallower and shorter within ``max_dip``)
+    and its mirror image gives the take-off speed; between them the body stands up (a smoothstep of half a
+    typical stance), stands and crouches again where there is time for a rise as slow as the quarter
+    sines, and else eases from the one crouch to the other (each rise or crouch at least
+    :data:`STAND_UP_S`). The take's first stance (``v_in = 0``) only
+    crouches and pushes, the last only lands; one shorter than its crouch starts part-way down it."""
     t = (np.arange(n) + 0.5) / fps
     dur = n / fps
     if not _stands(n, fps, v_in, v_out, typical_s, max_dip):
@@ -151,18 +156,21 @@ def stance_height(n: int, fps: float, v_in: float, v_out: float, typical_s: floa
         return z_touch - A * np.sin(np.pi * t / dur) + B * np.sin(2.0 * np.pi * t / dur)
     d_in, h_in = _half_dip(v_in, typical_s, max_dip)
     d_out, h_out = _half_dip(v_out, typical_s, max_dip)
-    # Each rise or crouch: half a typical stance, less in a middle stance with no time to stand (the
-    # take's first or last is cut by the take instead).
-    up = 0.5 * typical_s
+    w = dur - t  # time to the take-off
+    between = dur - h_in - h_out
+    up = max(0.5 * typical_s, STAND_UP_S)  # each rise or crouch
     if v_in > 0.0 and v_out > 0.0:
-        up = min(up, 0.5 * (dur - h_in - h_out))
+        up = min(up, 0.5 * between)
+        if up + 1e-9 < max(h_in, h_out):  # no time to stand up: hold the crouch, easing between depths
+            z = z_touch - d_in - (d_out - d_in) * _smoothstep((t - h_in) / max(between, 1e-9))
+            z = np.where(t < h_in, z_touch - d_in * np.sin(0.5 * np.pi * t / h_in), z)
+            return np.where(w < h_out, z_touch - d_out * np.sin(0.5 * np.pi * w / h_out), z)
     z = np.full(n, z_touch)
     if v_in > 0.0:  # (not where the take starts)
         z = np.where(t < h_in, z_touch - d_in * np.sin(0.5 * np.pi * t / h_in), z)
         rise = (t >= h_in) & (t < h_in + up)
         z = np.where(rise, z_touch - d_in * (1.0 - _smoothstep((t - h_in) / up)), z)
     if v_out > 0.0:  # (not where the take ends)
-        w = dur - t  # time to the take-off
         crouch = (w >= h_out) & (w < h_out + up)
         z = np.where(crouch, z_touch - d_out * _smoothstep((h_out + up - w) / up), z)
         z = np.where(w < h_out, z_touch - d_out * np.sin(0.5 * np.pi * w / h_out), z)
