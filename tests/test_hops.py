@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -106,25 +108,53 @@ def test_a_long_stance_stands_up_between_landing_and_take_off() -> None:
 
 
 def test_the_fitted_hop_flies_free_fall_arcs_and_never_jumps_in_speed(hop) -> None:
-    _, _, fps, lift, _, q = hop
+    """MuJoCo's whole-body COM as the oracle: in every flight it falls at g and moves at a constant
+    horizontal speed from the take-off frame to the landing frame (the legs tuck and extend in the air,
+    so the pelvis does not: a pelvis on the arc gave a COM at up to ±1 m/s horizontally in the air)."""
+    h, _, fps, lift, _, q = hop
     flights, _ = hop_phases(lift, fps)
     assert len(flights) >= 5
+    com = play_kinematic(h, QposTrajectory(q, fps)).com
     for a, b in flights:
         t = np.arange(a, b) / fps
-        assert np.polyfit(t, q[a:b, 2], 2)[0] == pytest.approx(-0.5 * GRAVITY, rel=1e-6)
-    # Stance dips meet the flights' speeds: the pelvis's vertical acceleration stays bounded (a speed
+        assert np.polyfit(t, com[a:b, 2], 2)[0] == pytest.approx(-0.5 * GRAVITY, rel=1e-6)
+        v = np.diff(com[a - 1:b + 1, :2], axis=0) * fps
+        assert np.ptp(v, axis=0).max() < 1e-6
+    # Stance dips meet the flights' speeds: the COM's vertical acceleration stays bounded (a speed
     # jump of 0.5 m/s in one frame would read 30 m/s²).
-    assert np.abs(np.diff(q[:, 2], 2)).max() * fps**2 < 3 * GRAVITY
+    assert np.abs(np.diff(com[:, 2], 2)).max() * fps**2 < 3 * GRAVITY
 
 
-def _assert_feet_planted(h, q: np.ndarray, fps: float, lift: np.ndarray, first: int = 0) -> None:
+def test_the_fitted_hop_stands_over_its_feet(hop) -> None:
+    """In every stance the COM is over the touching part of the feet (MuJoCo's kinematics: the corners
+    within 5 mm of the floor), averaged over the stance, to within 1 cm along and across the heading
+    (planted under the pelvis, the crouched hop's balls and toes lay 7-17 cm ahead of its COM: a pose
+    that tips over backwards)."""
+    h, _, fps, lift, _, q = hop
+    _, stances = hop_phases(lift, fps)
+    rec = play_kinematic(h, QposTrajectory(q, fps))
+    w, x, y, z = q[:, 3:7].T
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    for a, b in stances:
+        rel = []
+        for f in range(a, b):
+            pts = rec.feet[f].reshape(-1, 3)
+            on = pts[pts[:, 2] < pts[:, 2].min() + 5e-3, :2] - rec.com[f, :2]
+            c, sn = np.cos(yaw[f]), np.sin(yaw[f])
+            local = on @ np.array([[c, -sn], [sn, c]])  # (along, across) the heading
+            rel.append(0.5 * (local.min(axis=0) + local.max(axis=0)))
+        assert np.abs(np.mean(rel, axis=0)).max() < 0.01
+
+
+def _assert_feet_planted(h, q: np.ndarray, fps: float, lift: np.ndarray, first: int = 0,
+                         last: int | None = None, drift: float = 1e-3, rise: float = 5e-3) -> None:
     """MuJoCo's kinematics as the oracle: in every stance the balls of both feet stay where they were
-    planted on the floor (a raised heel turns about them; a sole the hip's rotation rolls rests on its
-    lower edge, the ball raised by as much), and no foot goes under the floor. ``first``: the first
-    stance checked."""
+    planted on the floor, within ``drift`` (m) across and ``rise`` (m) up (a raised heel turns about
+    them; a sole the hip's rotation rolls rests on its lower edge, the ball raised by as much), and no
+    foot goes under the floor. ``first``, ``last``: the stances checked, as a slice."""
     import mujoco
 
-    stances = hop_phases(lift, fps)[1][first:]
+    stances = hop_phases(lift, fps)[1][first:last]
     rec = play_kinematic(h, QposTrajectory(q, fps))
     assert rec.feet[..., 2].min() > -5e-4
     m = h.model
@@ -137,8 +167,8 @@ def _assert_feet_planted(h, q: np.ndarray, fps: float, lift: np.ndarray, first: 
             mujoco.mj_kinematics(m, d)
             balls.append(d.xpos[toes].copy())
         balls = np.array(balls)  # (frames, 2, 3)
-        assert np.linalg.norm(balls[..., :2] - balls[:1, :, :2], axis=-1).max() < 1e-3
-        assert np.abs(balls[..., 2] - balls[:1, :, 2]).max() < 5e-3
+        assert np.linalg.norm(balls[..., :2] - balls[:1, :, :2], axis=-1).max() < drift
+        assert np.abs(balls[..., 2] - balls[:1, :, 2]).max() < rise
 
 
 def test_the_fitted_hop_keeps_its_feet_fixed_and_out_of_the_floor(hop) -> None:
@@ -176,7 +206,14 @@ def test_rests_and_odd_hops_keep_the_feet_reachable(hop, case: str) -> None:
     }
     q = consistent_hops(h, q_in, fps, lifts[case], travel)
     _assert_feet_planted(h, q, fps, lifts[case])
-    assert np.abs(np.diff(q[:, 2], 2)).max() * fps**2 < 3 * GRAVITY
+    com = play_kinematic(h, QposTrajectory(q, fps)).com
+    acc = np.abs(np.diff(com[:, 2], 2)) * fps**2  # frame i + 1's
+    # From the first flight on the COM's vertical acceleration stays within 3 g; a first stance shorter
+    # than its push ("no time to stand": 0.1 s into a 0.5 s flight) starts part-way into it and pushes
+    # harder (3.9 g).
+    first = hop_phases(lifts[case], fps)[0][0][0]
+    assert acc[first - 1:].max() < 3 * GRAVITY
+    assert acc.max() < 5 * GRAVITY
     assert q[:, 2].min() > 0.5
 
 
@@ -223,9 +260,13 @@ def test_feet_on_the_floor_do_not_turn_with_the_body(hop) -> None:
 
 
 def test_the_fitted_hop_travels_the_hand_s_way_at_a_hop_s_speed(hop) -> None:
-    _, _, fps, _, travel, q = hop
-    speed = np.linalg.norm(np.diff(q[:, 0:2], axis=0), axis=1) * fps
-    assert speed.max() <= MAX_SPEED_M_S + 1e-9
+    """The body's COM covers each hop (take-off to take-off) at most at the travel cap's speed (the
+    course is capped; the COM's offset from the pelvis changes a little from hop to hop)."""
+    h, _, fps, lift, travel, q = hop
+    com = play_kinematic(h, QposTrajectory(q, fps)).com
+    flights, _ = hop_phases(lift, fps)
+    for (a, _), (b, _) in itertools.pairwise(flights):
+        assert np.linalg.norm(com[b, :2] - com[a, :2]) * fps / (b - a) <= 1.05 * MAX_SPEED_M_S
     way = q[-1, 0:2] - q[0, 0:2]
     hand = travel[-1] - travel[0]
     assert np.dot(way, hand) > 0.9 * np.linalg.norm(way) * np.linalg.norm(hand)
@@ -310,3 +351,32 @@ def test_a_body_turning_on_the_spot_at_the_start_turns_its_feet(hop) -> None:
     q_turn[:, 3:7] = quat_mul(axis_angle_quat(np.array([0.0, 0.0, 1.0]), swing), q_in[:, 3:7])
     q = consistent_hops(h, q_turn, fps, lift, travel)
     _assert_feet_planted(h, q, fps, lift, first=1)  # every later stance planted, no foot under the floor
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.lists(st.tuples(st.integers(3, 50), st.integers(1, 90)), min_size=2, max_size=10),
+       st.integers(0, 60))
+def test_any_pattern_of_lifts_keeps_the_feet_planted_or_says_why(hop, pattern, start) -> None:
+    """Random flights and stances (3-50 and 1-90 frames): the fit either keeps every stance's feet
+    planted within the fit's tolerance (IK_FAIL_M) and out of the floor, or raises HopFitError naming
+    the time; nothing else. (The regular hop's stances hold to a millimetre, the tests above; random
+    patterns found up to 2 mm of drift in a deep crouch after a 0.1 s flight, 8.5 mm before the feet
+    went under the COM, and 1.1 mm in a long last stance; flights of a few frames put a toe 1.6 mm
+    into the floor before the body was raised clear of it.)"""
+    from simglove.body.hops import IK_FAIL_M
+    from simglove.errors import HopFitError
+
+    h, q_in, fps, _, travel, _ = hop
+    lift = np.zeros(q_in.shape[0])
+    f = start
+    for flight, stance in pattern:
+        lift[f:f + flight] = 0.05
+        f += flight + stance
+    try:
+        q = consistent_hops(h, q_in, fps, lift, travel)
+    except HopFitError as err:
+        assert " s (" in str(err)
+        return
+    assert np.all(np.isfinite(q))
+    if len(hop_phases(lift, fps)[0]) >= 2:
+        _assert_feet_planted(h, q, fps, lift, drift=IK_FAIL_M, rise=IK_FAIL_M)

@@ -9,14 +9,17 @@ like that; the simulated one kept its speed and slid its lightly loaded feet at 
 :func:`consistent_hops` rebuilds such a motion around what a hopping body must do:
 
 * **Flights** are where the input lifts the body (``lift`` above :data:`AIRBORNE_LIFT_M` for at least
-  :data:`MIN_FLIGHT_S`, gaps of up to :data:`GAP_S` closed, at most :data:`MAX_FLIGHT_S`). The pelvis flies
-  a free-fall arc as long as the flight (take-off speed ``g·T/2``); the legs are the mapped ones (the
+  :data:`MIN_FLIGHT_S`, gaps of up to :data:`GAP_S` closed, at most :data:`MAX_FLIGHT_S`). The body's
+  centre of mass flies a free-fall arc as long as the flight, at a constant horizontal speed (the
+  pelvis goes where that puts it: :mod:`simglove.body.hop_com`); the legs are the mapped ones (the
   tuck, the spread), eased in from the take-off pose and out into the landing pose over :data:`BLEND_S`.
-* **Stances** keep both feet flat and fixed, side by side under the pelvis's course at mid-stance. The
+* **Stances** keep both feet flat and fixed, side by side under the COM (on average over the stance;
+  a foot the legs cannot reach there stays under the pelvis's course at mid-stance). The
   pelvis dips on a curve whose end slopes are the landing and take-off speeds (depth about ``v·T/π``,
   at most what :data:`MIN_LEG` allows); a stance that cannot, or lasts much longer than the usual one
   (the hand rests), absorbs, stands, then crouches for the next push, and the body stops travelling
-  while it stands (:func:`stance_height`). The legs are solved to the feet: hip flexion, adduction and
+  while it stands (:func:`stance_height`); next to each flight the pelvis bends so that the COM leaves
+  and meets the arc at its speed. The legs are solved to the feet: hip flexion, adduction and
   knee by damped Gauss-Newton on the joint axes of MuJoCo's kinematics, the ankle keeping the sole
   flat, the heel rising about the ball of the foot where the ankle runs out of dorsiflexion, the toes
   flat, the hip's rotation taking the body's turn (a planted foot does not turn with it), a rolled sole
@@ -39,6 +42,12 @@ from scipy.ndimage import gaussian_filter1d
 
 from simglove.body.builder import Humanoid
 from simglove.body.footlock import AIRBORNE_LIFT_M
+from simglove.body.hop_com import (
+    COM_PASSES,
+    ballistic_flights,
+    com_and_support,
+    match_take_off_and_landing,
+)
 from simglove.body.leg_ik import FOOT_JOINTS, LEG_JOINTS, LegSolver
 from simglove.canonical import GRAVITY, JOINT_NAMES, SIDES
 from simglove.errors import HopFitError, ValidationError
@@ -75,6 +84,11 @@ IN_PHASE = 0.5
 _BENT = (0.4, 0.0, 0.8, 0.0, 0.0)
 #: A foot missed by more than this (m) after the solve fails the fit (:class:`HopFitError`).
 IK_FAIL_M = 0.01
+#: A stance whose feet, moved under the COM, the legs miss by more than this (m) keeps its feet where
+#: they last reached.
+SHIFT_TOL_M = 5e-4
+#: At most this many times a flight's legs are cleared of the floor again after its arc moved the body.
+FLOOR_ROUNDS = 3
 
 
 def _smoothstep(u: F) -> F:
@@ -214,6 +228,77 @@ def _yaw(quat: F) -> F:
     return np.unwrap(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
 
 
+def _mid(i: int, a: int, b: int, n: int) -> int:
+    """The frame of stance ``i`` (of ``n``, frames ``a:b``) whose heading and place the feet take: the
+    take's first stance faces its take-off, the last its landing (the body may turn on the spot before
+    it hops off: the heading starts at rest), the others mid-stance."""
+    return b - 1 if i == 0 else a if i == n - 1 else (a + b) // 2
+
+
+def _stance_legs(out: F, qpos: F, legs: LegSolver, stances: list[tuple[int, int]], centres: list[F],
+                 yaw: F, warm: bool = False, which: list[int] | None = None) -> list[tuple[float, int]]:
+    """Solve the stances' legs of ``out (T, nq)`` (its root set) in place: flat feet side by side about
+    ``centres[i] (2,)``, facing the stance's heading; ``warm``: from ``out``'s legs (a previous fit's);
+    ``which``: only these stances (all by default). Returns each stance's largest miss (m) and its
+    frame (``(0, 0)`` for those not solved)."""
+    misses = [(0.0, 0)] * len(stances)
+    for i, (a, b) in enumerate(stances):
+        if which is not None and i not in which:
+            continue
+        worst = (0.0, 0)
+        end = i in (0, len(stances) - 1)
+        mid = _mid(i, a, b, len(stances))
+        for k, s in enumerate(SIDES):
+            own = [legs.qadr[f"{s}_{n}"] for n in (*LEG_JOINTS, *FOOT_JOINTS)]
+            ball = _ball(legs, s, k, centres[i], float(yaw[mid]))
+            rot = legs.qadr[f"{s}_hip_rot"]
+            lo, hi = legs.range[f"{s}_hip_rot"]
+            for f in range(a, b):
+                # Start from the previous frame's solution, the first frame from a bent leg (a straight
+                # one is singular for the knee).
+                if not warm:
+                    out[f, own] = out[f - 1, own] if f > a else _BENT
+                # A foot on the floor does not turn with the body above it: the hip's rotation (about
+                # -z down the thigh, so a positive angle turns the leg clockwise) takes the pelvis's
+                # turn since mid-stance.
+                out[f, rot] = np.clip(qpos[f, rot] + (yaw[f] - yaw[mid]), lo, hi)
+                err = legs.solve(out[f], s, ball, float(yaw[mid]))
+                if err > IK_FAIL_M and end:
+                    # The take's first or last stance, the body turning on the spot further than the
+                    # hips' rotation reaches (the heading starts at rest): the feet turn with it.
+                    out[f, rot] = qpos[f, rot]
+                    err = legs.solve(out[f], s, _ball(legs, s, k, centres[i], float(yaw[f])), float(yaw[f]))
+                if err > worst[0]:
+                    worst = (err, f)
+        misses[i] = worst
+    return misses
+
+
+def _flight_legs(out: F, qpos: F, legs: LegSolver, flights: list[tuple[int, int]], fps: float) -> None:
+    """The flights' legs of ``out`` in place: the mapped ones (``qpos``'s), eased from the take-off pose
+    and into the landing pose over :data:`BLEND_S`, kept above the floor."""
+    leg_cols = [legs.qadr[f"{s}_{n}"] for s in SIDES for n in (*LEG_JOINTS, *FOOT_JOINTS, "hip_rot")]
+    n_blend = max(1, round(BLEND_S * fps))
+    for a, b in flights:
+        f = np.arange(a, b)
+        w_from = _smoothstep((f - a + 1) / (n_blend + 1))
+        w_to = _smoothstep((b - f) / (n_blend + 1))
+        lam = ((f - a + 1) / (b - a + 1))[:, None]  # from the take-off pose to the landing pose
+        src = (1.0 - lam) * out[a - 1, leg_cols] + lam * out[b, leg_cols]
+        w = np.minimum(w_from, w_to)
+        for i, fr in enumerate(f):
+            out[fr, leg_cols] = (1.0 - w[i]) * src[i] + w[i] * qpos[fr, leg_cols]
+            if w[i] > 0.0 and legs.lowest(out[fr]) < 0.0:
+                # The mapped legs reach under the floor here (extended while the body is still low):
+                # keep more of the stance pose, whose feet the rising body lifts clear (bisection).
+                lo, hi = 0.0, float(w[i])
+                for _ in range(8):
+                    mid_w = 0.5 * (lo + hi)
+                    out[fr, leg_cols] = (1.0 - mid_w) * src[i] + mid_w * qpos[fr, leg_cols]
+                    lo, hi = (mid_w, hi) if legs.lowest(out[fr]) >= 0.0 else (lo, mid_w)
+                out[fr, leg_cols] = (1.0 - lo) * src[i] + lo * qpos[fr, leg_cols]
+
+
 def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy: F) -> F:
     """``(T, nq)``: the two-footed hop ``qpos`` rebuilt as the module docstring says.
 
@@ -267,59 +352,49 @@ def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy:
         z[a:b] = z_touch + v0 * t - 0.5 * GRAVITY * t**2
     for (a, b), (v_in, v_out) in zip(stances, speeds, strict=True):
         z[a:b] = stance_height(b - a, fps, v_in, v_out, typical, z_touch, max_dip)
+    # -- the legs to the feet; then the COM (not the pelvis) flies the arcs, and stands over the feet ------
+    centres = [xy[_mid(i, a, b, len(stances))].copy() for i, (a, b) in enumerate(stances)]
     out[:, 0:2] = xy
     out[:, 2] = z
-    # -- stance legs: to flat feet side by side under the course's mid-stance point ----------------------
-    leg_cols = [legs.qadr[f"{s}_{n}"] for s in SIDES for n in (*LEG_JOINTS, *FOOT_JOINTS, "hip_rot")]
-    worst = (0.0, 0)  # the legs' largest miss of their feet (m) and its frame
-    for i, (a, b) in enumerate(stances):
-        # The feet are planted facing the body at mid-stance; the take's first stance faces its take-off
-        # and the last its landing (the body may turn on the spot before it hops off: the heading
-        # starts at rest).
-        end = i in (0, len(stances) - 1)
-        mid = b - 1 if i == 0 else a if i == len(stances) - 1 else (a + b) // 2
-        for k, s in enumerate(SIDES):
-            own = [legs.qadr[f"{s}_{n}"] for n in (*LEG_JOINTS, *FOOT_JOINTS)]
-            ball = _ball(legs, s, k, xy[mid], float(yaw[mid]))
-            rot = legs.qadr[f"{s}_hip_rot"]
-            for f in range(a, b):
-                # Start from the previous frame's solution, the first frame from a bent leg (a straight
-                # one is singular for the knee).
-                out[f, own] = out[f - 1, own] if f > a else _BENT
-                # A foot on the floor does not turn with the body above it: the hip's rotation (about
-                # -z down the thigh, so a positive angle turns the leg clockwise) takes the pelvis's
-                # turn since mid-stance.
-                lo, hi = legs.range[f"{s}_hip_rot"]
-                out[f, rot] = np.clip(qpos[f, rot] + (yaw[f] - yaw[mid]), lo, hi)
-                err = legs.solve(out[f], s, ball, float(yaw[mid]))
-                if err > IK_FAIL_M and end:
-                    # The take's first or last stance, the body turning on the spot further than the
-                    # hips' rotation reaches (the heading starts at rest): the feet turn with it.
-                    out[f, rot] = qpos[f, rot]
-                    err = legs.solve(out[f], s, _ball(legs, s, k, xy[mid], float(yaw[f])), float(yaw[f]))
-                if err > worst[0]:
-                    worst = (err, f)
+    good: list[tuple[float, F]] = []  # per stance: the best-reached centre so far (its miss, the centre)
+    for it in range(COM_PASSES + 1):
+        misses = _stance_legs(out, qpos, legs, stances, centres, yaw, warm=it > 0)
+        if it == 0:
+            good = [(e, c.copy()) for (e, _), c in zip(misses, centres, strict=True)]
+        else:
+            # A stance whose feet the shift under the COM put out of the legs' reach (a deep crouch:
+            # the ankle at its limit) keeps the centre its legs reached best.
+            back = [i for i, (e, _) in enumerate(misses) if e > max(SHIFT_TOL_M, good[i][0])]
+            for i in back:
+                centres[i] = good[i][1].copy()
+            if back:
+                fixed = _stance_legs(out, qpos, legs, stances, centres, yaw, which=back)
+                misses = [fixed[i] if i in back else m_ for i, m_ in enumerate(misses)]
+            good = [(e, c.copy()) if i not in back else g
+                    for i, ((e, _), c, g) in enumerate(zip(misses, centres, good, strict=True))]
+        _flight_legs(out, qpos, legs, flights, fps)
+        com, support = com_and_support(humanoid, out, stances, yaw)
+        out[:, 0:3] = ballistic_flights(com, out[:, 0:3], flights, fps)
+        if it == COM_PASSES:
+            break
+        out[:, 0:3] = match_take_off_and_landing(com, out[:, 0:3], flights, fps)
+        for i, (a, b) in enumerate(stances):  # the feet under the COM: its mean offset from the support
+            centres[i] = centres[i] + np.mean(com[a:b, :2] - support[i], axis=0)
+    for _ in range(FLOOR_ROUNDS):
+        # The COM's arc may lower the body's first or last frames in the air below where the flight legs
+        # were kept clear of the floor: clear them again at the new height, and fly the arc again.
+        air = [f for a, b in flights for f in range(a, b)]
+        if not air or min(legs.lowest(out[f]) for f in air) > -1e-4:
+            break
+        _flight_legs(out, qpos, legs, flights, fps)
+        com, _ = com_and_support(humanoid, out, [], yaw)
+        out[:, 0:3] = ballistic_flights(com, out[:, 0:3], flights, fps)
+    for f in (f for a, b in flights for f in range(a, b)):
+        # (a flight of a few frames whose legs, all stance pose, still reach under the floor: the body is
+        # raised clear, off its arc by as much, a millimetre or two)
+        out[f, 2] -= min(0.0, legs.lowest(out[f]))
+    worst = max(misses)
     if worst[0] > IK_FAIL_M:
         raise HopFitError(f"hops: the legs cannot reach their planted feet at {worst[1] / fps:.2f} s "
                           f"({worst[0] * 1000:.0f} mm short): the hop is not rebuilt")
-    # -- flight legs: the mapped ones, eased from the take-off pose and into the landing pose ------------
-    n_blend = max(1, round(BLEND_S * fps))
-    for a, b in flights:
-        f = np.arange(a, b)
-        w_from = _smoothstep((f - a + 1) / (n_blend + 1))
-        w_to = _smoothstep((b - f) / (n_blend + 1))
-        lam = ((f - a + 1) / (b - a + 1))[:, None]  # from the take-off pose to the landing pose
-        src = (1.0 - lam) * out[a - 1, leg_cols] + lam * out[b, leg_cols]
-        w = np.minimum(w_from, w_to)
-        for i, fr in enumerate(f):
-            out[fr, leg_cols] = (1.0 - w[i]) * src[i] + w[i] * qpos[fr, leg_cols]
-            if w[i] > 0.0 and legs.lowest(out[fr]) < 0.0:
-                # The mapped legs reach under the floor here (extended while the body is still low):
-                # keep more of the stance pose, whose feet the rising body lifts clear (bisection).
-                lo, hi = 0.0, float(w[i])
-                for _ in range(8):
-                    mid_w = 0.5 * (lo + hi)
-                    out[fr, leg_cols] = (1.0 - mid_w) * src[i] + mid_w * qpos[fr, leg_cols]
-                    lo, hi = (mid_w, hi) if legs.lowest(out[fr]) >= 0.0 else (lo, mid_w)
-                out[fr, leg_cols] = (1.0 - lo) * src[i] + lo * qpos[fr, leg_cols]
     return out

@@ -24,7 +24,7 @@ LEG_JOINTS = ("hip_flex", "hip_add", "knee")
 #: The joints that set the sole: ankle flexion (pitch) and the toe (kept flat).
 FOOT_JOINTS = ("ankle_flex", "toe")
 _IK_ITER = 20
-_HEEL_ITER = 8
+_HEEL_ITER = 16
 _IK_TOL_M = 1e-4
 
 
