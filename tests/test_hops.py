@@ -247,16 +247,17 @@ def test_feet_on_the_floor_do_not_turn_with_the_body(hop) -> None:
     _, stances = hop_phases(lift, fps)
     m = h.model
     d = mujoco.MjData(m)
-    foot = m.body("left_foot").id
-    for a, b in stances[1:-1]:
-        yaws = []
-        for f in range(a, b):
-            d.qpos[:] = q[f]
-            mujoco.mj_kinematics(m, d)
-            R = d.xmat[foot].reshape(3, 3)
-            yaws.append(np.arctan2(R[1, 0], R[0, 0]))
-        turned = np.radians(60.0) * (b - a) / fps  # the pelvis's turn in this stance (28-32 deg)
-        assert np.ptp(np.unwrap(yaws)) < 0.5 * turned  # measured 0.2-0.44 of it (0.9-1.0 before)
+    for side in ("left", "right"):  # (the right hip's rotation once turned its foot twice as far)
+        foot = m.body(f"{side}_foot").id
+        for a, b in stances[1:-1]:
+            yaws = []
+            for f in range(a, b):
+                d.qpos[:] = q[f]
+                mujoco.mj_kinematics(m, d)
+                R = d.xmat[foot].reshape(3, 3)
+                yaws.append(np.arctan2(R[1, 0], R[0, 0]))
+            turned = np.radians(60.0) * (b - a) / fps  # the pelvis's turn in this stance (28-32 deg)
+            assert np.ptp(np.unwrap(yaws)) < 0.5 * turned  # measured 0.2-0.44 of it (0.9-1.0 before)
 
 
 def test_the_fitted_hop_travels_the_hand_s_way_at_a_hop_s_speed(hop) -> None:

@@ -253,15 +253,16 @@ def _stance_legs(out: F, qpos: F, legs: LegSolver, stances: list[tuple[int, int]
             ball = _ball(legs, s, k, centres[i], float(yaw[mid]))
             rot = legs.qadr[f"{s}_hip_rot"]
             lo, hi = legs.range[f"{s}_hip_rot"]
+            # The hip rotation turns the foot about the thigh's axis: +z on one side, -z on the other.
+            turn = -1.0 / float(legs.m.jnt_axis[legs.jid[f"{s}_hip_rot"], 2])
             for f in range(a, b):
                 # Start from the previous frame's solution, the first frame from a bent leg (a straight
                 # one is singular for the knee).
                 if not warm:
                     out[f, own] = out[f - 1, own] if f > a else _BENT
-                # A foot on the floor does not turn with the body above it: the hip's rotation (about
-                # -z down the thigh, so a positive angle turns the leg clockwise) takes the pelvis's
-                # turn since mid-stance.
-                out[f, rot] = np.clip(qpos[f, rot] + (yaw[f] - yaw[mid]), lo, hi)
+                # A foot on the floor does not turn with the body above it: the hip's rotation takes
+                # the pelvis's turn since mid-stance, back.
+                out[f, rot] = np.clip(qpos[f, rot] + turn * (yaw[f] - yaw[mid]), lo, hi)
                 err = legs.solve(out[f], s, ball, float(yaw[mid]))
                 if err > IK_FAIL_M and end:
                     # The take's first or last stance, the body turning on the spot further than the
