@@ -12,7 +12,9 @@ floor — its Sec. 7 names foot contact as the main flaw. Here, frame by frame:
   instead of flicking by tens of degrees in a frame.
 * **Foot lock.** The supporting foot — the lowest of the feet that are not swinging — pivots on its
   lowest corner, and the root moves by minus that corner's displacement, so the legs set the speed.
-  Heading and orientation stay the input's (the wrist still steers); the height puts the lowest foot
+  Heading and orientation stay the input's (the wrist still steers), but a foot that is not swinging
+  keeps its heading, the hip's rotation taking the body's turn (:mod:`simglove.body.stance_yaw`); the
+  height puts the lowest foot
   on the floor (a swing foot the clearance fix could not lift raises the body rather than sink in),
   plus any lift the input asks for. While the input lifts the body (a hop's flight), the
   root carries on at its last velocity.
@@ -36,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simglove.body.builder import Humanoid
+from simglove.body.stance_yaw import hold_stance_yaw
 from simglove.canonical import GRAVITY, JOINT_NAMES, SIDES, joint
 from simglove.errors import ValidationError
 from simglove.metrics import runs
@@ -184,16 +187,18 @@ def ballistic_flights(root: F, lift: F, fps: float, *, min_lift_s: float = BALLI
 
 
 def foot_lock(humanoid: Humanoid, qpos: F, fps: float, lift: F | None = None, *,
-              clearance: float = CLEARANCE_M, ballistic: bool = False) -> F:
+              clearance: float = CLEARANCE_M, ballistic: bool = False, hold_yaw: bool = True) -> F:
     """``(T, nq)`` coordinates like ``qpos`` with swing clearance and the root's x, y, z from the feet.
 
     Args:
         qpos: input coordinates; their root x, y, z are ignored, orientation and hinges kept (but for
-            the clearance fix).
+            the clearance fix and the stance feet's heading).
         fps: frame rate, Hz.
         lift: ``(T,)`` metres the input raises the body off the floor (default none).
         clearance: swing-foot clearance, m (0 turns the fix off).
         ballistic: free-fall flights where the input lifts the body (:func:`ballistic_flights`).
+        hold_yaw: a foot that is not swinging keeps its heading: the hip's rotation takes the body's
+            turn (:func:`~simglove.body.stance_yaw.hold_stance_yaw`).
     """
     T = qpos.shape[0]
     m = humanoid.model
@@ -214,12 +219,18 @@ def foot_lock(humanoid: Humanoid, qpos: F, fps: float, lift: F | None = None, *,
     for t in range(T):
         rel[t] = _corners(m, d, humanoid, out[t])
         fwd[t] = d.xmat[pelvis].reshape(3, 3)[:, 0]
-    swing = np.zeros((T, 2), dtype=bool)
-    if clearance > 0 and T > 1:
+    moving = np.zeros((T, 2), dtype=bool)
+    if T > 1:
         # Forward speed of each foot relative to the pelvis, along the pelvis's heading.
         v = np.einsum("tkj,tj->tk", np.diff(rel.mean(axis=2), axis=0) * fps, fwd[1:])
-        swing[1:] = v > SWING_SPEED_M_S
-        swing = _lasting(swing, _min_swing_frames(fps))
+        moving[1:] = v > SWING_SPEED_M_S
+        moving = _lasting(moving, _min_swing_frames(fps))
+    if hold_yaw and T > 1:
+        out = hold_stance_yaw(humanoid, out, moving, fps)
+        for t in range(T):
+            rel[t] = _corners(m, d, humanoid, out[t])
+    swing = moving if clearance > 0 else np.zeros((T, 2), dtype=bool)
+    if clearance > 0 and T > 1:
         ramp = _swing_ramp(swing, _radius(fps))
         need = np.zeros((T, 2))  # knee flexion (rad) each frame needs for its swinging foot to clear
         for t in np.flatnonzero(swing.sum(axis=1) == 1):
