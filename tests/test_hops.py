@@ -115,11 +115,16 @@ def test_the_fitted_hop_flies_free_fall_arcs_and_never_jumps_in_speed(hop) -> No
     flights, _ = hop_phases(lift, fps)
     assert len(flights) >= 5
     com = play_kinematic(h, QposTrajectory(q, fps)).com
+    v_all = np.diff(com, axis=0) * fps  # row i: frame i to i + 1
     for a, b in flights:
-        t = np.arange(a, b) / fps
-        assert np.polyfit(t, com[a:b, 2], 2)[0] == pytest.approx(-0.5 * GRAVITY, rel=1e-6)
+        t = np.arange(a - 1, b + 1) / fps  # the arc runs through the take-off and landing frames
+        assert np.polyfit(t, com[a - 1:b + 1, 2], 2)[0] == pytest.approx(-0.5 * GRAVITY, rel=1e-6)
         v = np.diff(com[a - 1:b + 1, :2], axis=0) * fps
         assert np.ptp(v, axis=0).max() < 1e-6
+        # The stance leaves and meets the arc at its horizontal speed (the jump was 0.15-0.17 m/s at
+        # every take-off after the feet moved under the COM; one speed-match round left 0.1).
+        assert np.linalg.norm(v_all[a - 1, :2] - v_all[a - 2, :2]) < 0.03
+        assert np.linalg.norm(v_all[b, :2] - v_all[b - 1, :2]) < 0.03
     # Stance dips meet the flights' speeds: the COM's vertical acceleration stays bounded (a speed
     # jump of 0.5 m/s in one frame would read 30 m/s²).
     assert np.abs(np.diff(com[:, 2], 2)).max() * fps**2 < 3 * GRAVITY

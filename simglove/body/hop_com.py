@@ -11,8 +11,9 @@ it, a pose that tips over backwards.
 (the foot corners on the floor), from which the fit moves the planted feet under the COM;
 :func:`ballistic_flights` moves the pelvis in each flight so that the COM flies the free-fall arc
 between its take-off and landing places, at a constant horizontal speed. The stances keep the
-pelvis's designed dips: there the floor pushes. The fit does both :data:`COM_PASSES` times. Positions
-in metres, world frame.
+pelvis's designed dips: there the floor pushes, and :func:`match_take_off_and_landing` bends them next
+to each flight so that the COM meets its arc at its speed. The fit moves the feet :data:`COM_PASSES`
+times, then only matches the speeds (``hops.MATCH_ROUNDS``). Positions in metres, world frame.
 """
 
 from __future__ import annotations
@@ -104,17 +105,20 @@ def match_take_off_and_landing(com: F, root: F, flights: list[tuple[int, int]], 
             # the arc's speed through the edge frame vs the stance's (per frame, toward the flight)
             v_arc = (inner - com[edge]) * -step
             n = min(K - 1, before if step < 0 else after)
-            if n < 1:
-                continue
+            if n < MIN_MATCH_FRAMES:
+                continue  # (too short to bend smoothly: a jump inside the stance would be worse)
+            Kn = n + 1  # the window's far end (zero there)
             v_st = com[edge] - com[edge + step]
             v_st = v_st * -step
             mismatch = v_arc - v_st  # per frame
             k = np.arange(1, n + 1)
-            g = ((K - k) / (K - 1.0)) ** 2
+            g = ((Kn - k) / (Kn - 1.0)) ** 2
             out[edge + step * k] += (step * k * g)[:, None] * mismatch
     return out
 
 
 #: The stance time (s) next to a flight over which :func:`match_take_off_and_landing` bends the body.
 MATCH_S = 0.12
+#: The fewest stance frames (each side of a stance at most half of it) a speed match bends.
+MIN_MATCH_FRAMES = 3
 

@@ -89,6 +89,9 @@ IK_FAIL_M = 0.01
 SHIFT_TOL_M = 5e-4
 #: At most this many times a flight's legs are cleared of the floor again after its arc moved the body.
 FLOOR_ROUNDS = 3
+#: Fits after the feet's last move under the COM that only match the take-off and landing speeds (each
+#: refit of the stance legs undoes part of the previous match: one round leaves 0.1 m/s, two 0.01).
+MATCH_ROUNDS = 2
 
 
 def _smoothstep(u: F) -> F:
@@ -357,30 +360,43 @@ def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy:
     centres = [xy[_mid(i, a, b, len(stances))].copy() for i, (a, b) in enumerate(stances)]
     out[:, 0:2] = xy
     out[:, 2] = z
-    good: list[tuple[float, F]] = []  # per stance: the best-reached centre so far (its miss, the centre)
-    for it in range(COM_PASSES + 1):
-        misses = _stance_legs(out, qpos, legs, stances, centres, yaw, warm=it > 0)
-        if it == 0:
-            good = [(e, c.copy()) for (e, _), c in zip(misses, centres, strict=True)]
-        else:
-            # A stance whose feet the shift under the COM put out of the legs' reach (a deep crouch:
-            # the ankle at its limit) keeps the centre its legs reached best.
-            back = [i for i, (e, _) in enumerate(misses) if e > max(SHIFT_TOL_M, good[i][0])]
-            for i in back:
-                centres[i] = good[i][1].copy()
-            if back:
-                fixed = _stance_legs(out, qpos, legs, stances, centres, yaw, which=back)
-                misses = [fixed[i] if i in back else m_ for i, m_ in enumerate(misses)]
-            good = [(e, c.copy()) if i not in back else g
-                    for i, ((e, _), c, g) in enumerate(zip(misses, centres, good, strict=True))]
+    leg_cols = [legs.qadr[f"{s}_{n}"] for s in SIDES for n in (*LEG_JOINTS, *FOOT_JOINTS, "hip_rot")]
+    misses = _stance_legs(out, qpos, legs, stances, centres, yaw)
+    good = [(e, c.copy()) for (e, _), c in zip(misses, centres, strict=True)]  # per stance: miss, centre
+    kept: set[int] = set()  # stances whose feet stay where the legs last reached them
+    for it in range(COM_PASSES + MATCH_ROUNDS):
         _flight_legs(out, qpos, legs, flights, fps)
         com, support = com_and_support(humanoid, out, stances, yaw)
-        out[:, 0:3] = ballistic_flights(com, out[:, 0:3], flights, fps)
-        if it == COM_PASSES:
-            break
-        out[:, 0:3] = match_take_off_and_landing(com, out[:, 0:3], flights, fps)
-        for i, (a, b) in enumerate(stances):  # the feet under the COM: its mean offset from the support
-            centres[i] = centres[i] + np.mean(com[a:b, :2] - support[i], axis=0)
+        root = ballistic_flights(com, out[:, 0:3], flights, fps)
+        out[:, 0:3] = match_take_off_and_landing(com, root, flights, fps)
+        if it < COM_PASSES:
+            # The feet under the COM (moved with the pelvis by the match): its mean offset from the support.
+            com = com + (out[:, 0:3] - root)
+            for i, (a, b) in enumerate(stances):
+                if i not in kept:
+                    centres[i] = centres[i] + np.mean(com[a:b, :2] - support[i], axis=0)
+        before = {i: (out[a:b, leg_cols].copy(), centres[i].copy()) for i, (a, b) in enumerate(stances)}
+        misses = _stance_legs(out, qpos, legs, stances, centres, yaw, warm=True)
+        # A stance whose feet the shift under the COM put out of the legs' reach (a deep crouch: the ankle
+        # at its limit) goes back to the centre its legs reached best, if they reach it better now.
+        for i in [i for i, (e, _) in enumerate(misses) if e > max(SHIFT_TOL_M, good[i][0])]:
+            shifted, shifted_centre = misses[i], centres[i]
+            centres[i] = good[i][1].copy()
+            back = _stance_legs(out, qpos, legs, stances, centres, yaw, warm=True, which=[i])[i]
+            if back[0] < shifted[0]:
+                misses[i] = back
+                kept.add(i)
+            else:
+                a, b = stances[i]
+                out[a:b, leg_cols] = before[i][0]  # (the legs of the shifted fit, refitted warm below)
+                centres[i] = shifted_centre
+                misses[i] = _stance_legs(out, qpos, legs, stances, centres, yaw, warm=True, which=[i])[i]
+        good = [(e, c.copy()) if e <= max(SHIFT_TOL_M, g[0]) else g
+                for (e, _), c, g in zip(misses, centres, good, strict=True)]
+    # The last fit moved no feet and matched the speeds: the flights' legs and arcs on it.
+    _flight_legs(out, qpos, legs, flights, fps)
+    com, _ = com_and_support(humanoid, out, [], yaw)
+    out[:, 0:3] = ballistic_flights(com, out[:, 0:3], flights, fps)
     for _ in range(FLOOR_ROUNDS):
         # The COM's arc may lower the body's first or last frames in the air below where the flight legs
         # were kept clear of the floor: clear them again at the new height, and fly the arc again.
