@@ -48,7 +48,16 @@ from simglove.body.hop_com import (
     com_and_support,
     match_take_off_and_landing,
 )
-from simglove.body.leg_ik import FOOT_JOINTS, LEG_JOINTS, LegSolver
+from simglove.body.hop_legs import (  # BLEND_S, IK_FAIL_M: named in the docstring, imported from here
+    BLEND_S,  # noqa: F401
+    IK_FAIL_M,
+    flight_legs,
+    leg_columns,
+    smoothstep,
+    stance_frame,
+    stance_legs,
+)
+from simglove.body.leg_ik import LegSolver
 from simglove.canonical import GRAVITY, JOINT_NAMES, SIDES
 from simglove.errors import HopFitError, ValidationError
 from simglove.metrics import runs
@@ -71,8 +80,6 @@ LEG_REACH = 0.95
 #: The shortest the legs fold to in a stance's dip (hip to ankle, fraction of the straight leg; the knee
 #: near 120°): a dip deeper than ``(LEG_REACH - MIN_LEG)`` legs is capped (the virtual hop's are 0.28).
 MIN_LEG = 0.55
-#: Time (s) over which the legs ease from a stance pose into the mapped flight pose and back.
-BLEND_S = 0.07
 #: A stance longer than this many times the median stance stands up between landing and take-off.
 LONG_STANCE = 2.0
 #: Shortest time (s) a resting body takes to stand up from a landing's crouch, or to crouch for a push.
@@ -80,10 +87,6 @@ STAND_UP_S = 0.3
 #: Correlation of the two hips' flexion above which the legs move together (:func:`two_footed`; the
 #: virtual hop 0.92, the walks, zigzag, run and big strides -0.82 to -0.92).
 IN_PHASE = 0.5
-#: Start of each stance's leg solve: hip flexion, adduction, knee, ankle flexion, toe (rad).
-_BENT = (0.4, 0.0, 0.8, 0.0, 0.0)
-#: A foot missed by more than this (m) after the solve fails the fit (:class:`HopFitError`).
-IK_FAIL_M = 0.01
 #: A stance whose feet, moved under the COM, the legs miss by more than this (m) keeps its feet where
 #: they last reached.
 SHIFT_TOL_M = 5e-4
@@ -92,11 +95,6 @@ FLOOR_ROUNDS = 3
 #: Fits after the feet's last move under the COM that only match the take-off and landing speeds (each
 #: refit of the stance legs undoes part of the previous match: one round leaves 0.1 m/s, two 0.01).
 MATCH_ROUNDS = 2
-
-
-def _smoothstep(u: F) -> F:
-    u = np.clip(u, 0.0, 1.0)
-    return u * u * (3.0 - 2.0 * u)
 
 
 def hop_phases(lift: F, fps: float) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
@@ -179,17 +177,17 @@ def stance_height(n: int, fps: float, v_in: float, v_out: float, typical_s: floa
     if v_in > 0.0 and v_out > 0.0:
         up = min(up, 0.5 * between)
         if up + 1e-9 < max(h_in, h_out):  # no time to stand up: hold the crouch, easing between depths
-            z = z_touch - d_in - (d_out - d_in) * _smoothstep((t - h_in) / max(between, 1e-9))
+            z = z_touch - d_in - (d_out - d_in) * smoothstep((t - h_in) / max(between, 1e-9))
             z = np.where(t < h_in, z_touch - d_in * np.sin(0.5 * np.pi * t / h_in), z)
             return np.where(w < h_out, z_touch - d_out * np.sin(0.5 * np.pi * w / h_out), z)
     z = np.full(n, z_touch)
     if v_in > 0.0:  # (not where the take starts)
         z = np.where(t < h_in, z_touch - d_in * np.sin(0.5 * np.pi * t / h_in), z)
         rise = (t >= h_in) & (t < h_in + up)
-        z = np.where(rise, z_touch - d_in * (1.0 - _smoothstep((t - h_in) / up)), z)
+        z = np.where(rise, z_touch - d_in * (1.0 - smoothstep((t - h_in) / up)), z)
     if v_out > 0.0:  # (not where the take ends)
         crouch = (w >= h_out) & (w < h_out + up)
-        z = np.where(crouch, z_touch - d_out * _smoothstep((h_out + up - w) / up), z)
+        z = np.where(crouch, z_touch - d_out * smoothstep((h_out + up - w) / up), z)
         z = np.where(w < h_out, z_touch - d_out * np.sin(0.5 * np.pi * w / h_out), z)
     return z
 
@@ -207,100 +205,18 @@ def _moving(stances: list[tuple[int, int]], speeds: list[tuple[float, float]], T
         stop = np.zeros(b - a)
         if v_in > 0.0:  # a landing: slow down
             h = max(_half_dip(v_in, typical, max_dip)[1], 1.0 / fps)
-            stop = np.maximum(stop, 1.0 - _smoothstep(t / h))
+            stop = np.maximum(stop, 1.0 - smoothstep(t / h))
         if v_out > 0.0:  # a take-off: speed up
             h = max(_half_dip(v_out, typical, max_dip)[1], 1.0 / fps)
-            stop = np.maximum(stop, _smoothstep((t - ((b - a) / fps - h)) / h))
+            stop = np.maximum(stop, smoothstep((t - ((b - a) / fps - h)) / h))
         out[a:b] = stop
     return out
-
-
-def _ball(legs: LegSolver, s: str, k: int, center: F, yaw: float) -> F:
-    """``(3,)`` where the ball of foot ``s`` (side index ``k``) is planted: flat on the floor, half a hip
-    width left (``k = 0``) or right of ``center (2,)``, the foot pointing along ``yaw``."""
-    c, sn = np.cos(yaw), np.sin(yaw)
-    side = (1 - 2 * k) * legs.hip_half_width
-    bx, by, bz = legs.ball[s]
-    return np.array([center[0] + c * bx - sn * (by + side), center[1] + sn * bx + c * (by + side),
-                     legs.ankle_h + bz])
 
 
 def _yaw(quat: F) -> F:
     """``(T,)`` heading (rad, unwrapped) of wxyz root quaternions: their x axis on the floor."""
     w, x, y, z = quat.T
     return np.unwrap(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
-
-
-def _mid(i: int, a: int, b: int, n: int) -> int:
-    """The frame of stance ``i`` (of ``n``, frames ``a:b``) whose heading and place the feet take: the
-    take's first stance faces its take-off, the last its landing (the body may turn on the spot before
-    it hops off: the heading starts at rest), the others mid-stance."""
-    return b - 1 if i == 0 else a if i == n - 1 else (a + b) // 2
-
-
-def _stance_legs(out: F, qpos: F, legs: LegSolver, stances: list[tuple[int, int]], centres: list[F],
-                 yaw: F, warm: bool = False, which: list[int] | None = None) -> list[tuple[float, int]]:
-    """Solve the stances' legs of ``out (T, nq)`` (its root set) in place: flat feet side by side about
-    ``centres[i] (2,)``, facing the stance's heading; ``warm``: from ``out``'s legs (a previous fit's);
-    ``which``: only these stances (all by default). Returns each stance's largest miss (m) and its
-    frame (``(0, 0)`` for those not solved)."""
-    misses = [(0.0, 0)] * len(stances)
-    for i, (a, b) in enumerate(stances):
-        if which is not None and i not in which:
-            continue
-        worst = (0.0, 0)
-        end = i in (0, len(stances) - 1)
-        mid = _mid(i, a, b, len(stances))
-        for k, s in enumerate(SIDES):
-            own = [legs.qadr[f"{s}_{n}"] for n in (*LEG_JOINTS, *FOOT_JOINTS)]
-            ball = _ball(legs, s, k, centres[i], float(yaw[mid]))
-            rot = legs.qadr[f"{s}_hip_rot"]
-            lo, hi = legs.range[f"{s}_hip_rot"]
-            # The hip rotation turns the foot about the thigh's axis: +z on one side, -z on the other.
-            turn = -1.0 / float(legs.m.jnt_axis[legs.jid[f"{s}_hip_rot"], 2])
-            for f in range(a, b):
-                # Start from the previous frame's solution, the first frame from a bent leg (a straight
-                # one is singular for the knee).
-                if not warm:
-                    out[f, own] = out[f - 1, own] if f > a else _BENT
-                # A foot on the floor does not turn with the body above it: the hip's rotation takes
-                # the pelvis's turn since mid-stance, back.
-                out[f, rot] = np.clip(qpos[f, rot] + turn * (yaw[f] - yaw[mid]), lo, hi)
-                err = legs.solve(out[f], s, ball, float(yaw[mid]))
-                if err > IK_FAIL_M and end:
-                    # The take's first or last stance, the body turning on the spot further than the
-                    # hips' rotation reaches (the heading starts at rest): the feet turn with it.
-                    out[f, rot] = qpos[f, rot]
-                    err = legs.solve(out[f], s, _ball(legs, s, k, centres[i], float(yaw[f])), float(yaw[f]))
-                if err > worst[0]:
-                    worst = (err, f)
-        misses[i] = worst
-    return misses
-
-
-def _flight_legs(out: F, qpos: F, legs: LegSolver, flights: list[tuple[int, int]], fps: float) -> None:
-    """The flights' legs of ``out`` in place: the mapped ones (``qpos``'s), eased from the take-off pose
-    and into the landing pose over :data:`BLEND_S`, kept above the floor."""
-    leg_cols = [legs.qadr[f"{s}_{n}"] for s in SIDES for n in (*LEG_JOINTS, *FOOT_JOINTS, "hip_rot")]
-    n_blend = max(1, round(BLEND_S * fps))
-    for a, b in flights:
-        f = np.arange(a, b)
-        w_from = _smoothstep((f - a + 1) / (n_blend + 1))
-        w_to = _smoothstep((b - f) / (n_blend + 1))
-        lam = ((f - a + 1) / (b - a + 1))[:, None]  # from the take-off pose to the landing pose
-        src = (1.0 - lam) * out[a - 1, leg_cols] + lam * out[b, leg_cols]
-        w = np.minimum(w_from, w_to)
-        for i, fr in enumerate(f):
-            out[fr, leg_cols] = (1.0 - w[i]) * src[i] + w[i] * qpos[fr, leg_cols]
-            if w[i] > 0.0 and legs.lowest(out[fr]) < 0.0:
-                # The mapped legs reach under the floor here (extended while the body is still low):
-                # keep more of the stance pose, whose feet the rising body lifts clear (bisection).
-                lo, hi = 0.0, float(w[i])
-                for _ in range(8):
-                    mid_w = 0.5 * (lo + hi)
-                    out[fr, leg_cols] = (1.0 - mid_w) * src[i] + mid_w * qpos[fr, leg_cols]
-                    lo, hi = (mid_w, hi) if legs.lowest(out[fr]) >= 0.0 else (lo, mid_w)
-                out[fr, leg_cols] = (1.0 - lo) * src[i] + lo * qpos[fr, leg_cols]
 
 
 def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy: F) -> F:
@@ -357,15 +273,15 @@ def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy:
     for (a, b), (v_in, v_out) in zip(stances, speeds, strict=True):
         z[a:b] = stance_height(b - a, fps, v_in, v_out, typical, z_touch, max_dip)
     # -- the legs to the feet; then the COM (not the pelvis) flies the arcs, and stands over the feet ------
-    centres = [xy[_mid(i, a, b, len(stances))].copy() for i, (a, b) in enumerate(stances)]
+    centres = [xy[stance_frame(i, a, b, len(stances))].copy() for i, (a, b) in enumerate(stances)]
     out[:, 0:2] = xy
     out[:, 2] = z
-    leg_cols = [legs.qadr[f"{s}_{n}"] for s in SIDES for n in (*LEG_JOINTS, *FOOT_JOINTS, "hip_rot")]
-    misses = _stance_legs(out, qpos, legs, stances, centres, yaw)
+    leg_cols = leg_columns(legs)
+    misses = stance_legs(out, qpos, legs, stances, centres, yaw)
     good = [(e, c.copy()) for (e, _), c in zip(misses, centres, strict=True)]  # per stance: miss, centre
     kept: set[int] = set()  # stances whose feet stay where the legs last reached them
     for it in range(COM_PASSES + MATCH_ROUNDS):
-        _flight_legs(out, qpos, legs, flights, fps)
+        flight_legs(out, qpos, legs, flights, fps)
         com, support = com_and_support(humanoid, out, stances, yaw)
         root = ballistic_flights(com, out[:, 0:3], flights, fps)
         out[:, 0:3] = match_take_off_and_landing(com, root, flights, fps)
@@ -376,13 +292,13 @@ def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy:
                 if i not in kept:
                     centres[i] = centres[i] + np.mean(com[a:b, :2] - support[i], axis=0)
         before = {i: (out[a:b, leg_cols].copy(), centres[i].copy()) for i, (a, b) in enumerate(stances)}
-        misses = _stance_legs(out, qpos, legs, stances, centres, yaw, warm=True)
+        misses = stance_legs(out, qpos, legs, stances, centres, yaw, warm=True)
         # A stance whose feet the shift under the COM put out of the legs' reach (a deep crouch: the ankle
         # at its limit) goes back to the centre its legs reached best, if they reach it better now.
         for i in [i for i, (e, _) in enumerate(misses) if e > max(SHIFT_TOL_M, good[i][0])]:
             shifted, shifted_centre = misses[i], centres[i]
             centres[i] = good[i][1].copy()
-            back = _stance_legs(out, qpos, legs, stances, centres, yaw, warm=True, which=[i])[i]
+            back = stance_legs(out, qpos, legs, stances, centres, yaw, warm=True, which=[i])[i]
             if back[0] < shifted[0]:
                 misses[i] = back
                 kept.add(i)
@@ -390,11 +306,11 @@ def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy:
                 a, b = stances[i]
                 out[a:b, leg_cols] = before[i][0]  # (the legs of the shifted fit, refitted warm below)
                 centres[i] = shifted_centre
-                misses[i] = _stance_legs(out, qpos, legs, stances, centres, yaw, warm=True, which=[i])[i]
+                misses[i] = stance_legs(out, qpos, legs, stances, centres, yaw, warm=True, which=[i])[i]
         good = [(e, c.copy()) if e <= max(SHIFT_TOL_M, g[0]) else g
                 for (e, _), c, g in zip(misses, centres, good, strict=True)]
     # The last fit moved no feet and matched the speeds: the flights' legs and arcs on it.
-    _flight_legs(out, qpos, legs, flights, fps)
+    flight_legs(out, qpos, legs, flights, fps)
     com, _ = com_and_support(humanoid, out, [], yaw)
     out[:, 0:3] = ballistic_flights(com, out[:, 0:3], flights, fps)
     for _ in range(FLOOR_ROUNDS):
@@ -403,7 +319,7 @@ def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy:
         air = [f for a, b in flights for f in range(a, b)]
         if not air or min(legs.lowest(out[f]) for f in air) > -1e-4:
             break
-        _flight_legs(out, qpos, legs, flights, fps)
+        flight_legs(out, qpos, legs, flights, fps)
         com, _ = com_and_support(humanoid, out, [], yaw)
         out[:, 0:3] = ballistic_flights(com, out[:, 0:3], flights, fps)
     for f in (f for a, b in flights for f in range(a, b)):
