@@ -9,7 +9,7 @@ it, a pose that tips over backwards.
 
 :func:`com_and_support` measures, on a fitted pose, the COM and the centre of each stance's support
 (the foot corners on the floor), from which the fit moves the planted feet under the COM;
-:func:`ballistic_flights` moves the pelvis in each flight so that the COM flies the free-fall arc
+:func:`com_arcs` moves the pelvis in each flight so that the COM flies the free-fall arc
 between its take-off and landing places, at a constant horizontal speed. The stances keep the
 pelvis's designed dips: there the floor pushes, and :func:`match_take_off_and_landing` bends them next
 to each flight so that the COM meets its arc at its speed. The fit moves the feet :data:`COM_PASSES`
@@ -64,7 +64,7 @@ def com_and_support(humanoid: Humanoid, qpos: F, stances: list[tuple[int, int]],
     return com, [centre[a:b].mean(axis=0) for a, b in stances]
 
 
-def ballistic_flights(com: F, root: F, flights: list[tuple[int, int]], fps: float) -> F:
+def com_arcs(com: F, root: F, flights: list[tuple[int, int]], fps: float) -> F:
     """``(T, 3)`` root positions: ``root``'s, moved in each flight ``(a, b)`` so that the COM ``com
     (T, 3)`` (of the same poses: moving the root moves it as much) flies from its place at the take-off
     (frame ``a - 1``) to its place at the landing (frame ``b``) on the free-fall arc through both, at a
@@ -100,7 +100,7 @@ def match_take_off_and_landing(com: F, root: F, flights: list[tuple[int, int]], 
             continue
         before = (a - edges[2 * i]) // 2  # at most half of each neighbouring stance
         after = (edges[2 * i + 3] - b) // 2
-        arc = ballistic_flights(com, root, [(a, b)], fps) - root + com  # the arc's COM in the flight
+        arc = com_arcs(com, root, [(a, b)], fps) - root + com  # the arc's COM in the flight
         for edge, step, inner in ((a - 1, -1, arc[a]), (b, +1, arc[b - 1])):
             # the arc's speed through the edge frame vs the stance's (per frame, toward the flight)
             v_arc = (inner - com[edge]) * -step

@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simglove.body.leg_ik import FOOT_JOINTS, LEG_JOINTS, LegSolver
+from simglove.body.stance_yaw import hip_turn_sign
 from simglove.canonical import SIDES
 
 F = NDArray[np.float64]
@@ -67,8 +68,7 @@ def stance_legs(out: F, qpos: F, legs: LegSolver, stances: list[tuple[int, int]]
             ball = ball_at(legs, s, k, centres[i], float(yaw[mid]))
             rot = legs.qadr[f"{s}_hip_rot"]
             lo, hi = legs.range[f"{s}_hip_rot"]
-            # The hip rotation turns the foot about the thigh's axis: +z on one side, -z on the other.
-            turn = -1.0 / float(legs.m.jnt_axis[legs.jid[f"{s}_hip_rot"], 2])
+            turn = hip_turn_sign(legs.humanoid, s)
             for f in range(a, b):
                 # Start from the previous frame's solution, the first frame from a bent leg (a straight
                 # one is singular for the knee).

@@ -44,8 +44,8 @@ from simglove.body.builder import Humanoid
 from simglove.body.footlock import AIRBORNE_LIFT_M
 from simglove.body.hop_com import (
     COM_PASSES,
-    ballistic_flights,
     com_and_support,
+    com_arcs,
     match_take_off_and_landing,
 )
 from simglove.body.hop_legs import (  # BLEND_S, IK_FAIL_M: named in the docstring, imported from here
@@ -58,6 +58,7 @@ from simglove.body.hop_legs import (  # BLEND_S, IK_FAIL_M: named in the docstri
     stance_legs,
 )
 from simglove.body.leg_ik import LegSolver
+from simglove.body.stance_yaw import pelvis_yaw
 from simglove.canonical import GRAVITY, JOINT_NAMES, SIDES
 from simglove.errors import HopFitError, ValidationError
 from simglove.metrics import runs
@@ -213,12 +214,6 @@ def _moving(stances: list[tuple[int, int]], speeds: list[tuple[float, float]], T
     return out
 
 
-def _yaw(quat: F) -> F:
-    """``(T,)`` heading (rad, unwrapped) of wxyz root quaternions: their x axis on the floor."""
-    w, x, y, z = quat.T
-    return np.unwrap(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
-
-
 def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy: F) -> F:
     """``(T, nq)``: the two-footed hop ``qpos`` rebuilt as the module docstring says.
 
@@ -249,7 +244,7 @@ def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy:
     if len(flights) < 2:
         return out
     legs = LegSolver(humanoid)
-    yaw = _yaw(qpos[:, 3:7])
+    yaw = pelvis_yaw(qpos)
     typical = float(np.median([(b - a) / fps for a, b in stances[1:-1]]))
     takeoff = [GRAVITY * (b - a) / fps / 2.0 for a, b in flights]
     speeds = [(takeoff[i - 1] if i > 0 else 0.0, takeoff[i] if i < len(takeoff) else 0.0)
@@ -283,7 +278,7 @@ def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy:
     for it in range(COM_PASSES + MATCH_ROUNDS):
         flight_legs(out, qpos, legs, flights, fps)
         com, support = com_and_support(humanoid, out, stances, yaw)
-        root = ballistic_flights(com, out[:, 0:3], flights, fps)
+        root = com_arcs(com, out[:, 0:3], flights, fps)
         out[:, 0:3] = match_take_off_and_landing(com, root, flights, fps)
         if it < COM_PASSES:
             # The feet under the COM (moved with the pelvis by the match): its mean offset from the support.
@@ -291,28 +286,25 @@ def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy:
             for i, (a, b) in enumerate(stances):
                 if i not in kept:
                     centres[i] = centres[i] + np.mean(com[a:b, :2] - support[i], axis=0)
-        before = {i: (out[a:b, leg_cols].copy(), centres[i].copy()) for i, (a, b) in enumerate(stances)}
         misses = stance_legs(out, qpos, legs, stances, centres, yaw, warm=True)
         # A stance whose feet the shift under the COM put out of the legs' reach (a deep crouch: the ankle
         # at its limit) goes back to the centre its legs reached best, if they reach it better now.
         for i in [i for i, (e, _) in enumerate(misses) if e > max(SHIFT_TOL_M, good[i][0])]:
-            shifted, shifted_centre = misses[i], centres[i]
+            a, b = stances[i]
+            shifted = (misses[i], centres[i], out[a:b, leg_cols].copy())
             centres[i] = good[i][1].copy()
             back = stance_legs(out, qpos, legs, stances, centres, yaw, warm=True, which=[i])[i]
-            if back[0] < shifted[0]:
+            if back[0] < shifted[0][0]:
                 misses[i] = back
                 kept.add(i)
-            else:
-                a, b = stances[i]
-                out[a:b, leg_cols] = before[i][0]  # (the legs of the shifted fit, refitted warm below)
-                centres[i] = shifted_centre
-                misses[i] = stance_legs(out, qpos, legs, stances, centres, yaw, warm=True, which=[i])[i]
+            else:  # the shifted fit stands
+                misses[i], centres[i], out[a:b, leg_cols] = shifted
         good = [(e, c.copy()) if e <= max(SHIFT_TOL_M, g[0]) else g
                 for (e, _), c, g in zip(misses, centres, good, strict=True)]
     # The last fit moved no feet and matched the speeds: the flights' legs and arcs on it.
     flight_legs(out, qpos, legs, flights, fps)
     com, _ = com_and_support(humanoid, out, [], yaw)
-    out[:, 0:3] = ballistic_flights(com, out[:, 0:3], flights, fps)
+    out[:, 0:3] = com_arcs(com, out[:, 0:3], flights, fps)
     for _ in range(FLOOR_ROUNDS):
         # The COM's arc may lower the body's first or last frames in the air below where the flight legs
         # were kept clear of the floor: clear them again at the new height, and fly the arc again.
@@ -321,7 +313,7 @@ def consistent_hops(humanoid: Humanoid, qpos: F, fps: float, lift: F, travel_xy:
             break
         flight_legs(out, qpos, legs, flights, fps)
         com, _ = com_and_support(humanoid, out, [], yaw)
-        out[:, 0:3] = ballistic_flights(com, out[:, 0:3], flights, fps)
+        out[:, 0:3] = com_arcs(com, out[:, 0:3], flights, fps)
     for f in (f for a, b in flights for f in range(a, b)):
         # (a flight of a few frames whose legs, all stance pose, still reach under the floor: the body is
         # raised clear, off its arc by as much, a millimetre or two)

@@ -33,6 +33,15 @@ def pelvis_yaw(qpos: F) -> F:
     return np.unwrap(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
 
 
+def hip_turn_sign(humanoid: Humanoid, side: str) -> float:
+    """The hip-rotation angle per radian of the pelvis's turn that keeps the ``side`` foot's heading
+    (the hips' rotation axes point +z on one side, -z on the other)."""
+    m = humanoid.model
+    col = int(humanoid.hinge_qpos[JOINT_NAMES.index(f"{side}_hip_rot")])
+    jid = int(np.flatnonzero(m.jnt_qposadr == col)[0])
+    return -1.0 / float(m.jnt_axis[jid, 2])
+
+
 def stance_turn(yaw: F, stance: NDArray[np.bool_], ahead: int, ease: int) -> F:
     """``(T,)`` the pelvis's turn (rad) away from each foot's reference heading: in a run of ``stance (T,)``
     the heading ``ahead`` frames after its touch-down (or at its last frame, if sooner); through a swing
@@ -61,12 +70,10 @@ def hold_stance_yaw(humanoid: Humanoid, qpos: F, swing: NDArray[np.bool_], fps: 
     out = qpos.copy()
     yaw = pelvis_yaw(qpos)
     ahead, ease = round(AHEAD_S * fps), round(EASE_S * fps)
-    m = humanoid.model
     for k, s in enumerate(SIDES):
         name = f"{s}_hip_rot"
         col = int(humanoid.hinge_qpos[JOINT_NAMES.index(name)])
-        jid = int(np.flatnonzero(m.jnt_qposadr == col)[0])
-        turn = -1.0 / float(m.jnt_axis[jid, 2])  # the hips' rotation axes: +z on one side, -z on the other
         lo, hi = joint(name).range
-        out[:, col] = np.clip(qpos[:, col] + turn * stance_turn(yaw, ~swing[:, k], ahead, ease), lo, hi)
+        turn = hip_turn_sign(humanoid, s) * stance_turn(yaw, ~swing[:, k], ahead, ease)
+        out[:, col] = np.clip(qpos[:, col] + turn, lo, hi)
     return out
