@@ -14,6 +14,7 @@ controller and its :class:`BalanceConfig` fields.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -26,6 +27,7 @@ from simglove.motion.gait import builtin_walk
 from simglove.sim.assist import AssistConfig
 from simglove.sim.balance import BalanceConfig
 from simglove.sim.physical import physics_model, play_physical
+from simglove.sim.sampling import SamplingConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_physics import bare_loop_s
@@ -61,7 +63,7 @@ def motions(duration: float = DURATION_S):
     base = prepare_base(builtin_walk(duration=duration))
     out.append(("built-in walk", base.humanoid, base.trajectory))
     cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
-    for sc in ("walk", "zigzag"):
+    for sc in ("walk", "zigzag", "turn", "hop", "run"):
         ed = edit(base, cap.mapping, glove_take(f"virtual:{sc}"))
         out.append((f"edited {sc} (virtual hand)", base.humanoid, ed.trajectory))
     for p in sorted(MOCAP.glob("*.bvh")):
@@ -151,16 +153,23 @@ def push(balance: bool = True, force: float = 200.0, at: float = 2.0) -> dict:
     return {"push_at_s": at, "fell": ft is not None, "fall_s": ft}
 
 
-def balance_config(argv: list[str]) -> BalanceConfig:
-    """``--mode simbicon|wrench`` and ``--set k=v,k=v`` (BalanceConfig fields) from the command line."""
+def balance_config(argv: list[str]) -> BalanceConfig | SamplingConfig:
+    """``--mode simbicon|wrench|sampling`` and ``--set k=v,k=v`` (fields of :class:`BalanceConfig`, or
+    of :class:`SamplingConfig` with ``sampling``) from the command line."""
     kw: dict = {}
-    if "--mode" in argv:
-        kw["mode"] = argv[argv.index("--mode") + 1]
+    mode = argv[argv.index("--mode") + 1] if "--mode" in argv else None
+    cls = SamplingConfig if mode == "sampling" else BalanceConfig
+    if mode is not None and cls is BalanceConfig:
+        kw["mode"] = mode
+    kinds = {f.name: f.type for f in dataclasses.fields(cls)}
     if "--set" in argv:
         for item in argv[argv.index("--set") + 1].split(","):
             k, v = item.split("=")
-            kw[k] = v.lower() == "true" if v.lower() in ("true", "false") else float(v)
-    return BalanceConfig(**kw)
+            if v.lower() in ("true", "false"):
+                kw[k] = v.lower() == "true"
+            else:
+                kw[k] = int(v) if kinds.get(k) in ("int", int) else float(v)
+    return cls(**kw)
 
 
 def main(argv: list[str]) -> None:

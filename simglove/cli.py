@@ -22,14 +22,19 @@ Handler = Callable[[argparse.Namespace], int]
 _PLUGINS = ("simglove.cli_glove", "simglove.cli_hand", "simglove.cli_mapping", "simglove.cli_sim")
 
 
-#: ``--balance MODE`` choices (:data:`simglove.sim.balance.BALANCE_MODES`; a copy keeps --help fast).
-_BALANCE_MODES = ("simbicon", "wrench")
+#: ``--balance MODE`` choices: ``sampling`` (:mod:`simglove.sim.sampling`) and
+#: :data:`simglove.sim.balance.BALANCE_MODES` (a copy keeps --help fast).
+_BALANCE_MODES = ("sampling", "simbicon", "wrench")
 
 
 def _balance(mode: str | None) -> Any:
     """``--balance``'s value as ``play_physical``'s ``balance`` argument (False when not given)."""
     if mode is None:
         return False
+    if mode == "sampling":
+        from simglove.sim.sampling import SamplingConfig
+
+        return SamplingConfig()
     from simglove.sim.balance import BalanceConfig
 
     return BalanceConfig(mode=mode)
@@ -110,9 +115,10 @@ def build_parser() -> argparse.ArgumentParser:
                       help="what the hand performs (default: hop)")
     demo.add_argument("--assist", choices=("off", "auto", "full"), default="auto",
                       help="root assist of the physical playback (default: auto)")
-    demo.add_argument("--balance", nargs="?", const="wrench", choices=_BALANCE_MODES, metavar="MODE",
-                      help="add the (experimental) balance layer to the physical playback: wrench (the "
-                           "default when MODE is left out: contact forces) or simbicon")
+    demo.add_argument("--balance", nargs="?", const="sampling", choices=_BALANCE_MODES, metavar="MODE",
+                      help="balance the physical playback without help (use with --assist off): "
+                           "sampling (the default when MODE is left out: model-predictive, slower than "
+                           "real time), or the per-tick layers wrench and simbicon (experimental)")
     demo.add_argument("--seconds", type=seconds_arg,
                       help="length of the performance (default: the scenario's)")
     demo.set_defaults(func=_cmd_demo)
@@ -123,9 +129,11 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--mode", choices=("kinematic", "physical"), default="kinematic")
     play.add_argument("--assist", choices=("off", "auto", "full"), default="auto",
                       help="root assist for physical playback (default: auto)")
-    play.add_argument("--balance", nargs="?", const="wrench", choices=_BALANCE_MODES, metavar="MODE",
-                      help="physical playback: add the balance layer (experimental; docs/physics.md): "
-                           "wrench (the default when MODE is left out: contact forces) or simbicon")
+    play.add_argument("--balance", nargs="?", const="sampling", choices=_BALANCE_MODES, metavar="MODE",
+                      help="physical playback: balance without help (use with --assist off; "
+                           "docs/physics.md): sampling (the default when MODE is left out: "
+                           "model-predictive, slower than real time), or the per-tick layers wrench and "
+                           "simbicon (experimental)")
     play.add_argument("--seconds", type=seconds_arg, help="play only the first S seconds")
     play.add_argument("--unit", help="BVH length unit (m, cm, mm, inch, cmu or metres per unit); "
                       "inferred from the skeleton's height when omitted")

@@ -84,7 +84,7 @@ def test_play_physical_balance_modes(tmp_path, capsys) -> None:
     from simglove.cli import _BALANCE_MODES
     from simglove.sim.balance import BALANCE_MODES
 
-    assert _BALANCE_MODES == BALANCE_MODES
+    assert ("sampling", *BALANCE_MODES) == _BALANCE_MODES
     metrics = tmp_path / "w.json"
     assert main(["play", "--motion", "builtin:walk", "--mode", "physical", "--assist", "off", "--balance",
                  "wrench", "--seconds", "1", "--metrics", str(metrics)]) == 0

@@ -59,6 +59,7 @@ from simglove.sim.balance_ref import (  # noqa: F401 (re-exported)
     BalanceReference,
     balance_reference,
     smooth_reference,
+    smooth_start,
     support_weights,
 )
 from simglove.sim.balance_sole import sole_level_offsets
@@ -181,18 +182,7 @@ class BalanceController(WrenchMode, ClockWarp, SwingPlacement):
         clip's first frame, vertical COM velocity of the course (``mj_forward`` after). Called at the
         first tick with ``smooth_start`` unless the caller did it before (``play_physical`` does)."""
         self._started = True
-        r = self.ref
-        if r.qtgt is None or r.smooth_s <= 0 or r.qtgt.shape[0] < 3:
-            return
-        from simglove.sim.reference import reference_velocities
-
-        n = min(r.qtgt.shape[0], max(3, int(np.ceil(8 * r.smooth_s * r.fps))))
-        qs = smooth_reference(r.qtgt[:n], r.fps, r.smooth_s)
-        qv = reference_velocities(self.m, qs, r.fps)[0]
-        d.qvel[6:] = qv[6:]
-        d.qvel[3:6] = qv[3:6]
-        d.qvel[2] = float(r.com_vel[0, 2])
-        mujoco.mj_forward(self.m, d)
+        smooth_start(self.m, self.ref, d)
 
     # --- parts shared by both modes -----------------------------------------------------------------
 

@@ -192,6 +192,21 @@ def balance_reference(humanoid: Humanoid, qtgt: F, fps: float, fi: F,
                             _lerp_rows(fwd, fi), _lerp_rows(pitch, fi))
 
 
+def smooth_start(m: mujoco.MjModel, ref: BalanceReference, d: mujoco.MjData) -> None:
+    """Start velocities from the smoothed reference (in place, ``mj_forward`` after): hinge and root
+    angular velocities of the smoothed clip's first frame, vertical COM velocity of the course. Nothing
+    without a smoothed reference (``ref.smooth_s`` 0) or with fewer than 3 frames."""
+    if ref.qtgt is None or ref.smooth_s <= 0 or ref.qtgt.shape[0] < 3:
+        return
+    from simglove.sim.reference import reference_velocities
+
+    n = min(ref.qtgt.shape[0], max(3, int(np.ceil(8 * ref.smooth_s * ref.fps))))
+    qv = reference_velocities(m, smooth_reference(ref.qtgt[:n], ref.fps, ref.smooth_s), ref.fps)[0]
+    d.qvel[3:] = qv[3:]
+    d.qvel[2] = float(ref.com_vel[0, 2])
+    mujoco.mj_forward(m, d)
+
+
 #: The support weight (:func:`support_weights`) fades from full to none over this much of the foot's
 #: forward speed relative to the pelvis (m/s), ending at ``BalanceConfig.support_fwd_v``.
 SUPPORT_RAMP_V = 0.4

@@ -21,6 +21,7 @@ from simglove.sim.falls import MAX_SPEED, FallDetector, check_numerics, tilt_fro
 from simglove.sim.impact import IMPACT_SUBSTEPS, ImpactSteps
 from simglove.sim.record import Recording
 from simglove.sim.reference import CONTACT_TOUCH_M, feet_from, foot_geometry
+from simglove.sim.sampling import SamplingController
 
 F = NDArray[np.float64]
 
@@ -32,7 +33,7 @@ def simulate(
     humanoid: Humanoid, m: mujoco.MjModel, d: mujoco.MjData, cfg: AssistConfig, bounds: NDArray[np.int64],
     U: F, root_q: F, root_v: F, tilt_ref: F, rec_step: NDArray[np.int64], fps: float,
     stop_on_fall: bool, progress: bool, floor: F, t_start: float,
-    ctl: BalanceController | SwingFeedback | None = None,
+    ctl: BalanceController | SamplingController | SwingFeedback | None = None,
     push: tuple[float, float, tuple[float, float, float]] | None = None,
     impact_substeps: int = IMPACT_SUBSTEPS,
 ) -> Recording:
@@ -193,5 +194,5 @@ def simulate(
         "fine_covered": ex_cov[:n],
     }
     if ex_bal is not None:
-        extras["balance_offset" if isinstance(ctl, BalanceController) else "clearance_offset"] = ex_bal[:n]
+        extras["clearance_offset" if isinstance(ctl, SwingFeedback) else "balance_offset"] = ex_bal[:n]
     return Recording(out_q[:n], fps, out_x[:n], feet, out_com[:n], "physical", extras)

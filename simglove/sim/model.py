@@ -26,7 +26,7 @@ NOSLIP_ITERATIONS = 3
 
 
 def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False,
-                  gains: dict[str, Gains] | None = None) -> mujoco.MjModel:
+                  gains: dict[str, Gains] | None = None, sensors: bool = False) -> mujoco.MjModel:
     """A fresh model of ``humanoid`` for physical playback (compiled once per humanoid and assist
     limits, then copied).
 
@@ -43,6 +43,8 @@ def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False,
       strike sink a centimetre or more).
     * Without ``balance``, friction acts in an elliptic (Coulomb) cone, :data:`CONTACT_CONE`, with
       :data:`NOSLIP_ITERATIONS` of the no-slip pass.
+    * ``sensors``: the sampling controller's sensors are appended
+      (:data:`simglove.sim.sampling.SENSORS_XML`); they change nothing of the physics.
     """
     mass = humanoid.total_mass
     limits = (cfg.max_force_frac * mass * GRAVITY, cfg.max_torque_per_kg * mass,
@@ -53,13 +55,14 @@ def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False,
         gains = BALANCE_GAINS if balance else PLAYBACK_GAINS
     key = (*limits, *(x for g in sorted(gains) for x in (g, gains[g].kp, gains[g].torque_limit))) \
         if gains else limits
-    key = (*key, balance)
+    key = (*key, balance, sensors)
     return _cached(humanoid, key, lambda: _build_physics_model(humanoid, *limits, gains=gains,
-                                                                coulomb=not balance))
+                                                                coulomb=not balance, sensors=sensors))
 
 
 def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: float, down_limit: float,
-                         gains: dict[str, Gains] | None = None, coulomb: bool = True) -> mujoco.MjModel:
+                         gains: dict[str, Gains] | None = None, coulomb: bool = True,
+                         sensors: bool = False) -> mujoco.MjModel:
     import xml.etree.ElementTree as ET
 
     from simglove.canonical import joint
@@ -85,6 +88,11 @@ def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: f
                       gaintype="fixed", gainprm=f"{kp:.9g}", biastype="affine",
                       biasprm=f"0 {-kp:.9g} {-kv:.9g}", forcerange=f"{lo:.9g} {hi:.9g}")
     xml = add_assist_actuators(ET.tostring(root, encoding="unicode"), force_limit, torque_limit, down_limit)
+    if sensors:
+        from simglove.sim.sampling import SENSORS_XML
+
+        end = xml.rfind("</mujoco>")
+        xml = xml[:end] + SENSORS_XML + xml[end:]
     try:
         m = mujoco.MjModel.from_xml_string(xml)
     except ValueError as exc:  # pragma: no cover - the humanoid compiled before

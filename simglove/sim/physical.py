@@ -36,6 +36,7 @@ from simglove.errors import SimulationError, ValidationError, unknown_choice
 from simglove.metrics import CONTACT_HEIGHT_M, physical_metrics  # noqa: F401 (re-exported)
 from simglove.sim.assist import ASSIST_PARTS, AssistConfig
 from simglove.sim.balance import BALANCE_DT, BalanceConfig, BalanceController, balance_reference
+from simglove.sim.balance_ref import REF_SMOOTH_S, BalanceReference, smooth_start
 from simglove.sim.condition import SwingClearance, SwingFeedback, swing_mask, swing_offsets
 from simglove.sim.gains import Gains
 from simglove.sim.impact import IMPACT_SUBSTEPS
@@ -52,6 +53,7 @@ from simglove.sim.reference import (
     reference_kinematics,
     reference_velocities,
 )
+from simglove.sim.sampling import SamplingConfig, SamplingController
 
 F = NDArray[np.float64]
 
@@ -93,7 +95,7 @@ def play_physical(
     assist_config: AssistConfig | None = None,
     stop_on_fall: bool = True,
     reground: bool = True,
-    balance: bool | BalanceConfig = False,
+    balance: bool | BalanceConfig | SamplingConfig = False,
     push: tuple[float, float, tuple[float, float, float]] | None = None,
     swing_clearance: bool | SwingClearance = True,
     gains: dict[str, Gains] | None = None,
@@ -119,7 +121,9 @@ def play_physical(
         stop_on_fall: stop :data:`AFTER_FALL_S` after a detected fall (the recording is then shorter).
         balance: run the balance layer (:mod:`simglove.sim.balance`; ``True`` or a
             :class:`~simglove.sim.balance.BalanceConfig`): target offsets at every
-            :data:`~simglove.sim.balance.BALANCE_DT` tick; ``extras["balance_offset"]`` logs them.
+            :data:`~simglove.sim.balance.BALANCE_DT` tick; ``extras["balance_offset"]`` logs them. A
+            :class:`~simglove.sim.sampling.SamplingConfig` runs the predictive-sampling controller
+            instead (:mod:`simglove.sim.sampling`), at the same ticks, logged the same way.
         push: ``(start s, duration s, (fx, fy, fz) N)``: an external force on the pelvis (world
             frame), switched at control ticks; a robustness test.
         swing_clearance: lift each swing of the servo targets by extra knee and hip flexion
@@ -161,7 +165,8 @@ def play_physical(
         raise ValidationError(unknown_choice("feedforward", feedforward, FEEDFORWARD_MODES))
     base = assist_config or AssistConfig()
     cfg = replace(base, mode=assist, parts=tuple(assist_parts))
-    m = physics_model(humanoid, cfg, balance=bool(balance), gains=gains)
+    sampling = isinstance(balance, SamplingConfig)
+    m = physics_model(humanoid, cfg, balance=bool(balance), gains=gains, sensors=sampling)
     d = mujoco.MjData(m)
     fps = float(reference.fps)
     dt = float(m.opt.timestep)
@@ -249,21 +254,34 @@ def play_physical(
     d.act[:nh] = U[0]
     mujoco.mj_forward(m, d)
     ctl = None
-    if balance:
+    if sampling:
+        bref = balance_reference(humanoid, qtgt, fps, fi, smooth_s=REF_SMOOTH_S)
+        _start_at_course(m, d, bref)
+        smooth_start(m, bref, d)
+        ctl = SamplingController(humanoid, m, bref, U, bounds, balance)
+    elif balance:
         bcfg = balance if isinstance(balance, BalanceConfig) else None
         bref = balance_reference(humanoid, qtgt, fps, fi)
         ff_act = np.zeros_like(tau_ff)
         ff_act[:, act] = tau_ff  # actuator order, N·m (the wrench mode replaces it on the legs)
         ctl = BalanceController(humanoid, m, bref, bcfg, tau_ff=ff_act)
-        # Start at the course's speed, not the clip's intra-step root velocity.
-        mujoco.mj_subtreeVel(m, d)
-        d.qvel[:2] += bref.com_vel[0, :2] - d.subtree_linvel[0, :2]
-        mujoco.mj_forward(m, d)
+        _start_at_course(m, d, bref)
         if ctl.cfg.smooth_start:
             ctl.start_state(d)  # joint and turning velocities of the smoothed clip (balance.py)
     elif sc is not None and sc.feedback_deg > 0:
         at = np.clip(np.rint(fi).astype(np.int64), 0, T - 1)  # the frame of each control bound
         ctl = SwingFeedback(humanoid, m, swing_mask(feet_z, fps, sc)[at],
                             swing_mask(feet_z, fps, sc, end=0.0)[at], sc)
-    return simulate(humanoid, m, d, cfg, bounds, U, root_q, root_v, tilt_ref, rec_step, fps,
-                     stop_on_fall, progress, floor, t_start, ctl, push, impact_substeps)
+    try:
+        return simulate(humanoid, m, d, cfg, bounds, U, root_q, root_v, tilt_ref, rec_step, fps,
+                        stop_on_fall, progress, floor, t_start, ctl, push, impact_substeps)
+    finally:
+        if isinstance(ctl, SamplingController):
+            ctl.close()
+
+
+def _start_at_course(m: mujoco.MjModel, d: mujoco.MjData, ref: BalanceReference) -> None:
+    """Start at the COM course's horizontal speed, not the clip's intra-step root velocity (in place)."""
+    mujoco.mj_subtreeVel(m, d)
+    d.qvel[:2] += ref.com_vel[0, :2] - d.subtree_linvel[0, :2]
+    mujoco.mj_forward(m, d)

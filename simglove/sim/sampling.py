@@ -1,0 +1,323 @@
+"""Balance by predictive sampling: a model-predictive controller over the servo targets (issue 7).
+
+Every :attr:`SamplingConfig.replan_s` the controller rolls the physics model out from the body's
+current state over a short horizon, once per candidate, and keeps the candidate whose rollout stays
+closest to the reference (Howell et al. 2022, *Predictive Sampling: Real-time Behaviour Synthesis with
+MuJoCo*; MJPC). A candidate is a piecewise-linear offset on the hinge targets of the legs and the
+trunk, :attr:`~SamplingConfig.knots` knots over the horizon: the last plan shifted in time, that plan
+with Gaussian noise added, and no offset at all (the mapped targets alone). Nothing is learned and the
+mapped targets stay the servo's reference: the offsets are what balance needs, logged as
+``extras["balance_offset"]`` like the balance layer's.
+
+The rollouts run in C on all cores (:mod:`mujoco.rollout`) and reproduce the playback loop's control
+exactly: targets reset to the mapped target plus the offset at each 8 ms tick and ramped at the mapped
+target's rate in between (:func:`simglove.sim.loop.simulate`); a rollout of the kept candidate and the
+played segment agree to rounding (tested). The physics model carries the sensors the cost reads
+(:data:`SENSORS_XML`).
+
+Cost per physics step of a rollout, averaged over the horizon (``w_*`` the weights; the reference the
+smoothed clip of :func:`~simglove.sim.balance_ref.balance_reference`): the whole-body COM against the
+clip's COM course (horizontal, height, horizontal velocity), the torso's up axis and the pelvis's
+forward axis against the clip's (upright, heading), each foot's position relative to the COM against
+the clip's (the stepping pattern: stride, width, lift) and the squared offsets (stay on the mapped
+targets).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, fields
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+from numpy.typing import NDArray
+
+from simglove.body.builder import Humanoid
+from simglove.errors import ValidationError, unknown_choice
+from simglove.sim.balance_ref import BalanceReference
+
+F = NDArray[np.float64]
+
+#: Sensors the cost reads, appended to the physics model (``physics_model(..., sensors=True)``), in
+#: this order: whole-body COM (3, m), its linear velocity (3, m/s), the torso's z axis (3), the pelvis's
+#: x axis (3), the left and right foot bodies' positions (3 + 3, m) and velocities (3 + 3, m/s).
+#: :data:`SENSOR_SLICES` names them.
+SENSORS_XML = """<sensor>
+  <subtreecom name="sp_com" body="pelvis"/>
+  <subtreelinvel name="sp_com_vel" body="pelvis"/>
+  <framezaxis name="sp_torso_up" objtype="xbody" objname="torso"/>
+  <framexaxis name="sp_pelvis_fwd" objtype="xbody" objname="pelvis"/>
+  <framepos name="sp_left_foot" objtype="xbody" objname="left_foot"/>
+  <framepos name="sp_right_foot" objtype="xbody" objname="right_foot"/>
+  <framelinvel name="sp_left_foot_vel" objtype="xbody" objname="left_foot"/>
+  <framelinvel name="sp_right_foot_vel" objtype="xbody" objname="right_foot"/>
+</sensor>"""
+SENSOR_SLICES = {"com": slice(0, 3), "com_vel": slice(3, 6), "torso_up": slice(6, 9),
+                 "pelvis_fwd": slice(9, 12), "feet": slice(12, 18), "feet_vel": slice(18, 24)}
+N_SENSORS = 24
+#: Joint groups (:data:`simglove.sim.gains.GAINS`) whose targets the candidates may offset.
+OFFSET_GROUPS = ("spine", "hip_flex", "hip_other", "knee", "ankle", "toe", "neck", "shoulder", "elbow")
+
+
+@dataclass(frozen=True)
+class SamplingConfig:
+    """The predictive-sampling controller (``play_physical(balance=SamplingConfig(...))``; ``--balance
+    sampling``). Defaults measured on the five-motion grid (``docs/physics.md``, *Balance by predictive
+    sampling*).
+
+    Attributes:
+        horizon_s: rollout length (s); 0.3 s fell where 0.5 s stood.
+        knots: knots of the piecewise-linear offset over the horizon (>= 2).
+        samples: candidates per plan (>= 2): the shifted plan, ``samples - 2`` noisy ones, no offset
+            (16 let two of the grid's five motions fall where 32 stood all five).
+        sigma: standard deviation of the knot noise (rad).
+        replan_s: time between plans (s; rounded up to the playback's 8 ms ticks).
+        groups: joint groups whose targets are offset (:data:`OFFSET_GROUPS`).
+        threads: rollout threads (0: all cores).
+        seed: of the noise; a playback is deterministic for a given seed and thread count.
+        w_com, w_com_z, w_com_vel: COM against the course: horizontal (1/m²), height (1/m²), horizontal
+            velocity (s²/m²).
+        w_upright, w_heading: torso up axis and pelvis forward axis against the clip's (squared norm of
+            the axis difference).
+        w_feet: feet relative to the COM against the clip's (1/m²).
+        w_offset: squared offsets (1/rad²).
+        w_joint: squared error of the offset groups' hinge angles against the clip's (1/rad², summed).
+        w_slip: squared horizontal speed of each foot body, times the clip's stance weight of that
+            foot (s²/m²): a planted foot stays where it is.
+    """
+
+    horizon_s: float = 0.5
+    knots: int = 3
+    samples: int = 32
+    sigma: float = 0.1
+    replan_s: float = 0.02
+    groups: tuple[str, ...] = ("spine", "hip_flex", "hip_other", "knee", "ankle")
+    threads: int = 0
+    seed: int = 0
+    w_com: float = 10.0
+    w_com_z: float = 30.0
+    w_com_vel: float = 1.0
+    w_upright: float = 10.0
+    w_heading: float = 2.0
+    w_feet: float = 5.0
+    w_offset: float = 0.3
+    w_joint: float = 0.0
+    w_slip: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not (np.isfinite(v) and v >= 0):
+                raise ValidationError(f"SamplingConfig.{f.name} must be finite and >= 0, got {v}")
+        if self.horizon_s <= 0 or self.replan_s <= 0:
+            raise ValidationError(f"SamplingConfig horizon_s and replan_s must be > 0, got "
+                                  f"{self.horizon_s} and {self.replan_s}")
+        if self.knots < 2 or self.samples < 2 or self.threads < 0:
+            raise ValidationError(f"SamplingConfig needs knots >= 2, samples >= 2 and threads >= 0, got "
+                                  f"{self.knots}, {self.samples}, {self.threads}")
+        for g in self.groups:
+            if g not in OFFSET_GROUPS:
+                raise ValidationError(unknown_choice("SamplingConfig group", g, OFFSET_GROUPS))
+
+
+def _per_step(values: F, bound_t: F, step_t: F) -> F:
+    """Rows of ``values (B, ...)`` at the bounds' times, linearly interpolated to ``step_t (S,)``."""
+    flat = values.reshape(values.shape[0], -1)
+    out = np.empty((step_t.shape[0], flat.shape[1]))
+    for i in range(flat.shape[1]):
+        out[:, i] = np.interp(step_t, bound_t, flat[:, i])
+    return out.reshape(step_t.shape[0], *values.shape[1:])
+
+
+def reference_axes(m: mujoco.MjModel, qpos: F) -> tuple[F, F]:
+    """``(T, 3)`` torso up (z) axis and ``(T, 3)`` pelvis forward (x) axis of the poses ``qpos (T, nq)``."""
+    d = mujoco.MjData(m)
+    torso, pelvis = m.body("torso").id, m.body("pelvis").id
+    up = np.empty((qpos.shape[0], 3))
+    fwd = np.empty((qpos.shape[0], 3))
+    for t, q in enumerate(qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        up[t] = d.xmat[torso][[2, 5, 8]]
+        fwd[t] = d.xmat[pelvis][[0, 3, 6]]
+    return up, fwd
+
+
+class SamplingController:
+    """Plans and returns the hinge target offsets (actuator order, rad) at each playback tick
+    (:meth:`offsets`, the loop's controller interface).
+
+    Args:
+        humanoid: the humanoid (joint groups).
+        m: the physics model with :data:`SENSORS_XML` (``physics_model(..., sensors=True)``).
+        ref: the reference at the playback's bounds (``fi``), with ``qtgt`` and ``fps``.
+        U: ``(B, nh)`` mapped hinge targets at the bounds (actuator order, rad), as the loop plays them.
+        bounds: ``(B,)`` physics step of each bound.
+        cfg: the configuration.
+    """
+
+    def __init__(self, humanoid: Humanoid, m: mujoco.MjModel, ref: BalanceReference, U: F,
+                 bounds: NDArray[np.int64], cfg: SamplingConfig | None = None) -> None:
+        from simglove.canonical import joint
+
+        self.cfg = c = cfg or SamplingConfig()
+        if m.nsensordata != N_SENSORS:
+            raise ValidationError(f"the sampling controller needs the physics model's {N_SENSORS} sensors "
+                                  f"(physics_model(..., sensors=True)); this one has {m.nsensordata}")
+        if ref.qtgt is None or ref.fi is None:
+            raise ValidationError("the sampling controller needs a reference made with qtgt and fi")
+        self.m = m
+        self.dt = dt = float(m.opt.timestep)
+        self.nh = nh = U.shape[1]
+        self.bounds = np.asarray(bounds, dtype=np.int64)
+        self.U = U
+        self.n_steps = n = int(self.bounds[-1])
+        seg = np.diff(self.bounds)
+        rate = np.zeros_like(U)
+        rate[:-1] = (U[1:] - U[:-1]) / (np.maximum(seg, 1)[:, None] * dt)
+        # The loop's per-step target rate: that of the segment each step is in.
+        self.seg_of_step = np.searchsorted(self.bounds, np.arange(n), side="right") - 1
+        self.step_rate = rate[self.seg_of_step]
+        self.is_bound = np.zeros(n + 1, dtype=bool)
+        self.is_bound[self.bounds] = True
+        bt, st = self.bounds * dt, np.arange(n + 1) * dt
+        up, fwd = reference_axes(m, ref.qtgt)
+        from simglove.sim.reference import _lerp_rows
+
+        self.ref_com = _per_step(ref.com, bt, st)
+        self.ref_com_vel = _per_step(ref.com_vel[:, :2], bt, st)
+        self.ref_up = _per_step(_lerp_rows(up, ref.fi), bt, st)
+        self.ref_fwd = _per_step(_lerp_rows(fwd, ref.fi)[:, :2], bt, st)
+        self.ref_feet = _per_step(ref.foot - ref.com[:, None, :], bt, st).reshape(n + 1, 6)
+        self.ref_stance = _per_step(ref.stance, bt, st)
+        hq = np.asarray(humanoid.hinge_qpos)
+        self.ref_hinge = _per_step(_lerp_rows(ref.qtgt[:, hq], ref.fi), bt, st)  # hinge order
+        self.mask = np.array([1.0 if joint(_joint_of(m, a)).group in c.groups else 0.0 for a in range(nh)])
+        # The offset groups' hinges, in hinge order, and their place in the full physics state.
+        act = np.asarray(humanoid.actuator_of_hinge)
+        self.track = np.flatnonzero(self.mask[act] > 0)
+        self.track_q = 1 + hq[self.track]
+        self.H = max(2, int(np.ceil(c.horizon_s / dt)))
+        self.knot_s = np.linspace(0.0, self.H * dt, c.knots)
+        self.knots = np.zeros((c.knots, nh))
+        self.plan_t = 0.0
+        self.next_plan = 0.0
+        self.rng = np.random.default_rng(c.seed)
+        threads = c.threads or os.cpu_count() or 1
+        self.threads = threads
+        self.datas = [mujoco.MjData(m) for _ in range(threads)]
+        self.pool = rollout.Rollout(nthread=threads) if threads > 1 else None
+        self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.state = np.empty(mujoco.mj_stateSize(m, self.spec))
+        self.act0 = 1 + m.nq + m.nv  # the activations' place in the full physics state
+        self.n_plans = 0
+        self.last_cost = np.nan
+
+    def close(self) -> None:
+        """Stop the rollout threads (also at interpreter exit)."""
+        if self.pool is not None:
+            self.pool.close()
+            self.pool = None
+
+    # --- the candidates' controls ---------------------------------------------------------------------
+
+    def offset_at(self, knots: F, tau: F) -> F:
+        """``(..., n, nh)`` offsets of ``knots (..., K, nh)`` at times ``tau (n,)`` after the plan (s);
+        held at the last knot beyond the horizon."""
+        ks = self.knot_s
+        tau = np.clip(tau, 0.0, ks[-1])
+        i = np.clip(np.searchsorted(ks, tau, side="right") - 1, 0, ks.shape[0] - 2)
+        a = ((tau - ks[i]) / (ks[i + 1] - ks[i]))[:, None]
+        return knots[..., i, :] * (1.0 - a) + knots[..., i + 1, :] * a
+
+    def controls(self, knots: F, k0: int, n: int) -> tuple[F, F]:
+        """Rollout controls ``(R, n, nu)`` of candidates ``knots (R, K, nh)`` from physics step ``k0``
+        (a bound) over ``n`` steps, and ``(R, nh)`` the targets they start at, as the loop plays them:
+        the target reset to ``U + offset`` at each bound (the offset of the bound's time) and ramped at
+        ``U``'s rate in between."""
+        R = knots.shape[0]
+        ks = np.arange(k0, k0 + n)
+        inside = ks < self.n_steps
+        rate = np.zeros((R, n, self.m.nu))
+        rate[:, inside, :self.nh] = self.step_rate[ks[inside]]
+        # A bound at step k + 1 changes the offset: the step before it carries the jump.
+        nxt = ks + 1
+        jump = np.flatnonzero((nxt <= self.n_steps) & self.is_bound[np.minimum(nxt, self.n_steps)])
+        bound_steps = np.concatenate([[0], jump + 1])
+        off = self.offset_at(knots, bound_steps * self.dt)  # (R, nb, nh)
+        rate[:, jump, :self.nh] += (off[:, 1:] - off[:, :-1]) / self.dt
+        s0 = int(np.searchsorted(self.bounds, k0))
+        return rate, self.U[min(s0, self.U.shape[0] - 1)] + off[:, 0]
+
+    def cost(self, sens: F, knots: F, k0: int, state: F | None = None) -> F:
+        """``(R,)`` mean cost per step of rollouts ``sens (R, n, N_SENSORS)`` from step ``k0``; ``state (R,
+        n, nstate)``, the full physics states, for ``w_joint``."""
+        c = self.cfg
+        n = sens.shape[1]
+        k = np.minimum(np.arange(k0 + 1, k0 + 1 + n), self.n_steps)
+        com, vel = sens[..., 0:3], sens[..., 3:5]
+        up, fwd, feet = sens[..., 6:9], sens[..., 9:11], sens[..., 12:18]
+        e_xy = np.sum((com[..., :2] - self.ref_com[k, :2]) ** 2, axis=-1)
+        e_z = (com[..., 2] - self.ref_com[k, 2]) ** 2
+        e_v = np.sum((vel - self.ref_com_vel[k]) ** 2, axis=-1)
+        e_up = np.sum((up - self.ref_up[k]) ** 2, axis=-1)
+        e_fwd = np.sum((fwd - self.ref_fwd[k]) ** 2, axis=-1)
+        rel = feet - np.concatenate([com, com], axis=-1)
+        e_feet = np.sum((rel - self.ref_feet[k]) ** 2, axis=-1)
+        per_step = (c.w_com * e_xy + c.w_com_z * e_z + c.w_com_vel * e_v + c.w_upright * e_up
+                    + c.w_heading * e_fwd + c.w_feet * e_feet)
+        if c.w_slip > 0:
+            fv = sens[..., 18:24].reshape(*sens.shape[:2], 2, 3)[..., :2]
+            per_step = per_step + c.w_slip * np.sum(self.ref_stance[k] * np.sum(fv ** 2, axis=-1), axis=-1)
+        if c.w_joint > 0 and state is not None:
+            e_q = state[..., self.track_q] - self.ref_hinge[k][:, self.track]
+            per_step = per_step + c.w_joint * np.sum(e_q ** 2, axis=-1)
+        tau = (np.arange(n) + 1) * self.dt
+        e_off = np.sum(self.offset_at(knots, tau) ** 2, axis=-1)
+        return per_step.mean(axis=1) + c.w_offset * e_off.mean(axis=1)
+
+    # --- planning -------------------------------------------------------------------------------------
+
+    def rollout(self, d: mujoco.MjData, knots: F, k0: int, n: int) -> tuple[F, F]:
+        """Full physics states ``(R, n, nstate)`` and sensor data ``(R, n, N_SENSORS)`` of the candidates
+        ``knots (R, K, nh)`` rolled out from ``d`` (at physics step ``k0``, a bound) for ``n`` steps; the
+        assist's controls held."""
+        mujoco.mj_getState(self.m, d, self.state, self.spec)
+        rate, start = self.controls(knots, k0, n)
+        rate[:, :, self.nh:] = d.ctrl[self.nh:]
+        init = np.repeat(self.state[None], knots.shape[0], axis=0)
+        init[:, self.act0:self.act0 + self.nh] = start
+        if self.pool is not None:
+            return self.pool.rollout(self.m, self.datas, init, rate, nstep=n)
+        return rollout.rollout(self.m, self.datas[0], init, rate, nstep=n)
+
+    def plan(self, d: mujoco.MjData, k0: int) -> int:
+        """One plan from ``d`` at physics step ``k0`` (a bound); returns the kept candidate's index
+        (0 the shifted plan, ``samples - 1`` no offset)."""
+        c = self.cfg
+        t = k0 * self.dt
+        shifted = self.offset_at(self.knots, self.knot_s + (t - self.plan_t))
+        K = np.repeat(shifted[None], c.samples, axis=0)
+        K[1:-1] += c.sigma * self.rng.standard_normal(K[1:-1].shape) * self.mask
+        K[-1] = 0.0
+        state, sens = self.rollout(d, K, k0, self.H)
+        cost = self.cost(sens, K, k0, state)
+        best = int(np.argmin(cost))
+        self.knots, self.plan_t, self.last_cost = K[best], t, float(cost[best])
+        self.n_plans += 1
+        return best
+
+    def offsets(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
+        """The offsets ``(nh,)`` at bound ``s`` (planning first when a plan is due)."""
+        k0 = int(self.bounds[s])
+        t = k0 * self.dt
+        if t >= self.next_plan - 1e-9 and k0 < self.n_steps:
+            self.plan(d, k0)
+            self.next_plan = t + self.cfg.replan_s
+        return self.offset_at(self.knots, np.array([t - self.plan_t]))[0]
+
+
+def _joint_of(m: mujoco.MjModel, actuator: int) -> str:
+    """The name of the joint that actuator ``actuator`` drives."""
+    return m.joint(int(m.actuator_trnid[actuator, 0])).name
