@@ -4,7 +4,8 @@
 playback with the balance layer, and its cost against a bare ``mj_step`` loop over the same trajectory,
 as ``bench/bench_physics.py`` measures it); ``--figures`` the motion table (fell / fall time, skate,
 hip and knee tracking RMS against the mapped targets, lean ratio, assist RMS, RTF); ``--seeds N`` the
-seed-robustness fall rate (walk, zigzag, turn, cadence and stride varied ±30 %); ``--push`` the 200 N,
+seed-robustness fall rate (walk, zigzag, turn, cadence and stride varied ±30 %; ``--first K``: seeds
+from K on); ``--push`` the 200 N,
 0.2 s pelvis push mid-walk. ``--grid``: the figures of the five-motion grid only (:data:`GRID`);
 ``--starts 0,5,10,15``: each motion also started that many frames in (the fall time depends on the
 start phase; the grid's mean is over all starts); ``--only "label;label"``: those motions only (e.g.
@@ -36,8 +37,25 @@ DURATION_S = 20.0
 MOCAP = Path("/work/shared/mocap")
 
 
-def run(balance: bool | BalanceConfig = True) -> list[dict]:
-    h, ref = retarget_motion(builtin_walk(duration=DURATION_S))
+def run(balance: bool | BalanceConfig | SamplingConfig | None = None) -> list[dict]:
+    """The benchmark rows: the per-tick balance layer (``wrench``) on the 20 s built-in walk and the
+    predictive-sampling controller on its first :data:`SAMPLING_BENCH_S` s, each against a bare
+    ``mj_step`` loop over the same trajectory (one mode only when ``balance`` is given)."""
+    rows: list[dict] = []
+    for label, cfg, duration in (("balance on", True, DURATION_S),
+                                 ("sampling", SamplingConfig(), SAMPLING_BENCH_S)):
+        if balance is not None and isinstance(cfg, SamplingConfig) != isinstance(balance, SamplingConfig):
+            continue  # the other controller
+        rows += _cost_rows(label, balance if balance is not None else cfg, duration)
+    return rows
+
+
+#: Length (s) of the sampling controller's benchmark clip (it runs near real time, not at 30×).
+SAMPLING_BENCH_S = 6.0
+
+
+def _cost_rows(label: str, balance: bool | BalanceConfig | SamplingConfig, duration: float) -> list[dict]:
+    h, ref = retarget_motion(builtin_walk(duration=duration))
     t0 = time.perf_counter()
     rec = play_physical(h, ref, assist="off", balance=balance, stop_on_fall=False)
     wall = time.perf_counter() - t0
@@ -46,9 +64,9 @@ def run(balance: bool | BalanceConfig = True) -> list[dict]:
                            len(h.hinge_qpos))[0]
                for _ in range(2))
     return [
-        {"name": "physical playback, balance on, assist off: real-time factor", "value": sim_s / wall,
+        {"name": f"physical playback, {label}, assist off: real-time factor", "value": sim_s / wall,
          "unit": "x", "target": ">= 30"},
-        {"name": "physical playback, balance on, assist off: cost / bare mj_step loop",
+        {"name": f"physical playback, {label}, assist off: cost / bare mj_step loop",
          "value": wall / bare, "unit": "x", "target": "<= 1.3"},
     ]
 
@@ -125,10 +143,12 @@ def seed_motion(kind: str, seed: int, duration: float = DURATION_S):
     return bend_path(walk, k)
 
 
-def seeds(n: int, duration: float = DURATION_S, balance: bool | BalanceConfig = True) -> dict:
-    """Fall rate over ``n`` seeds (walk / turn / zigzag in turn, :func:`seed_motion`), assist off."""
+def seeds(n: int, duration: float = DURATION_S, balance: bool | BalanceConfig | SamplingConfig = True,
+          first: int = 0) -> dict:
+    """Fall rate over ``n`` seeds from ``first`` on (walk / zigzag / turn in turn, :func:`seed_motion`),
+    assist off."""
     falls, errors, times = 0, 0, []
-    for i in range(n):
+    for i in range(first, first + n):
         kind = ("walk", "zigzag", "turn")[i % 3]
         try:
             h, ref = retarget_motion(seed_motion(kind, i, duration))
@@ -145,7 +165,8 @@ def seeds(n: int, duration: float = DURATION_S, balance: bool | BalanceConfig = 
             "min_fall_s": float(np.min(times)) if times else None}
 
 
-def push(balance: bool = True, force: float = 200.0, at: float = 2.0) -> dict:
+def push(balance: bool | BalanceConfig | SamplingConfig = True, force: float = 200.0,
+         at: float = 2.0) -> dict:
     h, ref = retarget_motion(builtin_walk(duration=at + 3.0))
     rec = play_physical(h, ref, assist="off", balance=balance, push=(at, 0.2, (force, 0.0, 0.0)))
     f = rec.extras["fallen"]
@@ -188,9 +209,10 @@ def main(argv: list[str]) -> None:
         print(f"mean fall (length if standing): {np.mean(held):.2f} s; "
               f"standing: {sum(r['fall_s'] is None for r in rows)} of {len(rows)}")
     elif "--seeds" in argv:
-        print(seeds(int(argv[argv.index("--seeds") + 1]), balance=balance_config(argv)))
+        first = int(argv[argv.index("--first") + 1]) if "--first" in argv else 0
+        print(seeds(int(argv[argv.index("--seeds") + 1]), balance=balance_config(argv), first=first))
     elif "--push" in argv:
-        print(push())
+        print(push(balance_config(argv)))
     else:
         for r in run(balance_config(argv)):
             print(f"{r['name']}: {r['value']:.2f} {r['unit']} (target {r['target']})")

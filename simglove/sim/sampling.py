@@ -41,7 +41,8 @@ F = NDArray[np.float64]
 
 #: Sensors the cost reads, appended to the physics model (``physics_model(..., sensors=True)``), in
 #: this order: whole-body COM (3, m), its linear velocity (3, m/s), the torso's z axis (3), the pelvis's
-#: x axis (3), the left and right foot bodies' positions (3 + 3, m) and velocities (3 + 3, m/s).
+#: x axis (3), the left and right foot bodies' positions (3 + 3, m) and velocities (3 + 3, m/s), the
+#: left and right toe bodies' positions (3 + 3, m) and velocities (3 + 3, m/s).
 #: :data:`SENSOR_SLICES` names them.
 SENSORS_XML = """<sensor>
   <subtreecom name="sp_com" body="pelvis"/>
@@ -52,10 +53,17 @@ SENSORS_XML = """<sensor>
   <framepos name="sp_right_foot" objtype="xbody" objname="right_foot"/>
   <framelinvel name="sp_left_foot_vel" objtype="xbody" objname="left_foot"/>
   <framelinvel name="sp_right_foot_vel" objtype="xbody" objname="right_foot"/>
+  <framepos name="sp_left_toes" objtype="xbody" objname="left_toes"/>
+  <framepos name="sp_right_toes" objtype="xbody" objname="right_toes"/>
+  <framelinvel name="sp_left_toes_vel" objtype="xbody" objname="left_toes"/>
+  <framelinvel name="sp_right_toes_vel" objtype="xbody" objname="right_toes"/>
 </sensor>"""
 SENSOR_SLICES = {"com": slice(0, 3), "com_vel": slice(3, 6), "torso_up": slice(6, 9),
-                 "pelvis_fwd": slice(9, 12), "feet": slice(12, 18), "feet_vel": slice(18, 24)}
-N_SENSORS = 24
+                 "pelvis_fwd": slice(9, 12), "feet": slice(12, 18), "feet_vel": slice(18, 24),
+                 "toes": slice(24, 30), "toes_vel": slice(30, 36)}
+N_SENSORS = 36
+#: ``w_drag``'s band (m): a foot or toe body this close to its flat height counts fully.
+DRAG_BAND_M = 0.01
 #: Joint groups (:data:`simglove.sim.gains.GAINS`) whose targets the candidates may offset.
 OFFSET_GROUPS = ("spine", "hip_flex", "hip_other", "knee", "ankle", "toe", "neck", "shoulder", "elbow")
 
@@ -80,11 +88,17 @@ class SamplingConfig:
             velocity (s²/m²).
         w_upright, w_heading: torso up axis and pelvis forward axis against the clip's (squared norm of
             the axis difference).
-        w_feet: feet relative to the COM against the clip's (1/m²).
+        w_feet: feet relative to the COM against the clip's (1/m²): the left foot relative to the right,
+            and their midpoint relative to the COM along the heading and in height.
+        w_feet_side: the feet's midpoint relative to the COM across the heading (1/m²): a body that
+            turns leans its COM over its feet; the clip's (kinematic) lean is not the physical one.
         w_offset: squared offsets (1/rad²).
         w_joint: squared error of the offset groups' hinge angles against the clip's (1/rad², summed).
         w_slip: squared horizontal speed of each foot body, times the clip's stance weight of that
             foot (s²/m²): a planted foot stays where it is.
+        w_drag: squared horizontal speed of each simulated foot and toe body near the floor (s²/m²;
+            full within :data:`DRAG_BAND_M` of its flat height, none 2 cm above that): whatever the
+            clip does, what touches the floor does not slide.
     """
 
     horizon_s: float = 0.5
@@ -101,9 +115,11 @@ class SamplingConfig:
     w_upright: float = 10.0
     w_heading: float = 2.0
     w_feet: float = 5.0
+    w_feet_side: float = 5.0
     w_offset: float = 0.3
     w_joint: float = 0.0
     w_slip: float = 0.0
+    w_drag: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -130,18 +146,22 @@ def _per_step(values: F, bound_t: F, step_t: F) -> F:
     return out.reshape(step_t.shape[0], *values.shape[1:])
 
 
-def reference_axes(m: mujoco.MjModel, qpos: F) -> tuple[F, F]:
-    """``(T, 3)`` torso up (z) axis and ``(T, 3)`` pelvis forward (x) axis of the poses ``qpos (T, nq)``."""
+def reference_axes(m: mujoco.MjModel, qpos: F) -> tuple[F, F, F]:
+    """``(T, 3)`` torso up (z) axis, ``(T, 3)`` pelvis forward (x) axis and ``(T, 2)`` left / right toe
+    body heights (m) of the poses ``qpos (T, nq)``."""
     d = mujoco.MjData(m)
     torso, pelvis = m.body("torso").id, m.body("pelvis").id
+    toes = [m.body(f"{sd}_toes").id for sd in ("left", "right")]
     up = np.empty((qpos.shape[0], 3))
     fwd = np.empty((qpos.shape[0], 3))
+    toes_z = np.empty((qpos.shape[0], 2))
     for t, q in enumerate(qpos):
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
         up[t] = d.xmat[torso][[2, 5, 8]]
         fwd[t] = d.xmat[pelvis][[0, 3, 6]]
-    return up, fwd
+        toes_z[t] = d.xpos[toes, 2]
+    return up, fwd, toes_z
 
 
 class SamplingController:
@@ -182,7 +202,9 @@ class SamplingController:
         self.is_bound = np.zeros(n + 1, dtype=bool)
         self.is_bound[self.bounds] = True
         bt, st = self.bounds * dt, np.arange(n + 1) * dt
-        up, fwd = reference_axes(m, ref.qtgt)
+        up, fwd, toes_z = reference_axes(m, ref.qtgt)
+        # Flat heights (m) of the left / right foot and toe bodies: the clip's 5th percentile.
+        self.flat_z = np.concatenate([ref.foot_z0, np.percentile(toes_z, 5, axis=0)])
         from simglove.sim.reference import _lerp_rows
 
         self.ref_com = _per_step(ref.com, bt, st)
@@ -191,6 +213,9 @@ class SamplingController:
         self.ref_fwd = _per_step(_lerp_rows(fwd, ref.fi)[:, :2], bt, st)
         self.ref_feet = _per_step(ref.foot - ref.com[:, None, :], bt, st).reshape(n + 1, 6)
         self.ref_stance = _per_step(ref.stance, bt, st)
+        # The clip's across-the-heading horizontal unit vector (left of the pelvis's forward axis).
+        f = self.ref_fwd / np.maximum(np.linalg.norm(self.ref_fwd, axis=1, keepdims=True), 1e-9)
+        self.ref_side = np.stack([-f[:, 1], f[:, 0]], axis=1)
         hq = np.asarray(humanoid.hinge_qpos)
         self.ref_hinge = _per_step(_lerp_rows(ref.qtgt[:, hq], ref.fi), bt, st)  # hinge order
         self.mask = np.array([1.0 if joint(_joint_of(m, a)).group in c.groups else 0.0 for a in range(nh)])
@@ -263,13 +288,25 @@ class SamplingController:
         e_v = np.sum((vel - self.ref_com_vel[k]) ** 2, axis=-1)
         e_up = np.sum((up - self.ref_up[k]) ** 2, axis=-1)
         e_fwd = np.sum((fwd - self.ref_fwd[k]) ** 2, axis=-1)
-        rel = feet - np.concatenate([com, com], axis=-1)
-        e_feet = np.sum((rel - self.ref_feet[k]) ** 2, axis=-1)
+        # Feet relative to the COM, split: the feet's own pattern (left minus right: stride, width), the
+        # feet's midpoint under the COM along the heading and in height (w_feet), and across the heading
+        # (w_feet_side: where the COM leans over its feet in a turn).
+        dl = feet[..., 0:3] - com - self.ref_feet[k, 0:3]
+        dr = feet[..., 3:6] - com - self.ref_feet[k, 3:6]
+        mid = 0.5 * (dl + dr)
+        side = mid[..., 0] * self.ref_side[k, 0] + mid[..., 1] * self.ref_side[k, 1]
+        e_feet = 0.5 * np.sum((dl - dr) ** 2, axis=-1) + 2.0 * (np.sum(mid ** 2, axis=-1) - side ** 2)
+        e_feet = e_feet + (c.w_feet_side / max(c.w_feet, 1e-12)) * 2.0 * side ** 2
         per_step = (c.w_com * e_xy + c.w_com_z * e_z + c.w_com_vel * e_v + c.w_upright * e_up
                     + c.w_heading * e_fwd + c.w_feet * e_feet)
         if c.w_slip > 0:
             fv = sens[..., 18:24].reshape(*sens.shape[:2], 2, 3)[..., :2]
             per_step = per_step + c.w_slip * np.sum(self.ref_stance[k] * np.sum(fv ** 2, axis=-1), axis=-1)
+        if c.w_drag > 0:
+            z = np.concatenate([feet[..., 2::3], sens[..., 26:30:3]], axis=-1)  # (R, n, 4)
+            low = np.clip((self.flat_z + DRAG_BAND_M + 0.02 - z) / 0.02, 0.0, 1.0)
+            v = np.concatenate([sens[..., 18:24], sens[..., 30:36]], axis=-1).reshape(*z.shape, 3)
+            per_step = per_step + c.w_drag * np.sum(low * np.sum(v[..., :2] ** 2, axis=-1), axis=-1)
         if c.w_joint > 0 and state is not None:
             e_q = state[..., self.track_q] - self.ref_hinge[k][:, self.track]
             per_step = per_step + c.w_joint * np.sum(e_q ** 2, axis=-1)
