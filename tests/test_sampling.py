@@ -28,20 +28,27 @@ def _fall_time(rec) -> float | None:
     return fall_metrics(rec.extras, rec.fps)["fall_time_s"]
 
 
-def _controller(h, ref, cfg=None, every=4):
-    """A controller on ``ref`` with bounds every ``every`` physics steps and the clip's hinges as U."""
+def _controller(h, ref, cfg=None, every=4, frames=False):
+    """A single-threaded controller on ``ref`` with bounds every ``every`` physics steps (and at the
+    clip's frames too with ``frames``, as the playback cuts them) and the clip's hinges as U."""
     m = physics_model(h, AssistConfig(mode="off"), balance=True, sensors=True)
     dt = m.opt.timestep
     q = np.asarray(ref.qpos)
     n_steps = round((ref.n_frames - 1) / ref.fps / dt)
     bounds = np.arange(0, n_steps + 1, every)
+    if frames:
+        rec = np.rint(np.arange(ref.n_frames) / ref.fps / dt).astype(np.int64)
+        bounds = np.unique(np.concatenate([bounds, rec, [n_steps]]))
     fi = bounds * dt * ref.fps
     from simglove.sim.reference import _lerp_rows
 
     U = np.empty((bounds.shape[0], len(h.hinge_qpos)))
     U[:, h.actuator_of_hinge] = _lerp_rows(q[:, h.hinge_qpos], fi)
     bref = balance_reference(h, q, ref.fps, fi, smooth_s=REF_SMOOTH_S)
-    return m, SamplingController(h, m, bref, U, bounds, cfg), U, bounds
+    from dataclasses import replace
+
+    ctl = SamplingController(h, m, bref, U, bounds, replace(cfg or SamplingConfig(), threads=1))
+    return m, ctl, U, bounds
 
 
 def test_config_rejects_bad_values() -> None:
@@ -53,6 +60,9 @@ def test_config_rejects_bad_values() -> None:
         SamplingConfig(knots=1)
     with pytest.raises(ValidationError, match="hip_flex"):  # the message lists the valid groups
         SamplingConfig(groups=("legs",))
+    for bad in ({"w_com": -1}, {"sigma": -1}, {"replan_s": True}, {"seed": -3}, {"w_offset": "1"}):
+        with pytest.raises(ValidationError, match=next(iter(bad))):
+            SamplingConfig(**bad)
 
 
 def test_model_without_sensors_is_refused(walk) -> None:
@@ -93,31 +103,56 @@ def test_offsets_are_piecewise_linear_in_time(walk) -> None:
 
 def test_rollouts_reproduce_the_playback_control(walk) -> None:
     """The controls of a candidate, rolled out, equal MuJoCo stepping the loop's control law: the target
-    reset to U + offset at every bound, ramped at U's rate between bounds."""
+    reset to U + offset at every bound (8 ms ticks mixed with the clip's 60 Hz frames, as the playback
+    cuts them), ramped at U's rate between bounds, held after the clip's end."""
     h, ref = walk
-    m, ctl, U, _ = _controller(h, ref, SamplingConfig(threads=1), every=4)
+    m, ctl, U, bounds = _controller(h, ref, every=4, frames=True)
+    assert len(set(np.diff(bounds).tolist())) > 1  # irregular bounds
     rng = np.random.default_rng(3)
     knots = 0.05 * rng.standard_normal((2, ctl.cfg.knots, ctl.nh))
-    d = mujoco.MjData(m)
-    d.qpos[:] = np.asarray(ref.qpos)[0]
-    d.act[:ctl.nh] = U[0]
-    mujoco.mj_forward(m, d)
-    n = 60
-    _, sens = ctl.rollout(d, knots, 0, n)
-    assert sens.shape == (2, n, N_SENSORS)
     dt = m.opt.timestep
-    for r in range(2):
-        e = mujoco.MjData(m)
-        e.qpos[:], e.qvel[:] = d.qpos, d.qvel
-        out = np.empty((n, N_SENSORS))
-        for k in range(n):
-            s = k // 4
-            if k % 4 == 0:  # a bound: the loop's target reset
-                e.act[:ctl.nh] = U[s] + ctl.offset_at(knots[r], np.array([k * dt]))[0]
-            e.ctrl[:ctl.nh] = (U[s + 1] - U[s]) / (4 * dt)
-            mujoco.mj_step(m, e)
-            out[k] = e.sensordata
-        np.testing.assert_allclose(sens[r], out, atol=1e-8)
+    for s0, n in ((0, 60), (bounds.shape[0] - 12, 80)):  # the start, and a horizon past the end
+        k0 = int(bounds[s0])
+        d = mujoco.MjData(m)
+        d.qpos[:] = np.asarray(ref.qpos)[min(round(k0 * dt * ref.fps), ref.n_frames - 1)]
+        d.act[:ctl.nh] = U[s0]
+        mujoco.mj_forward(m, d)
+        state, sens = ctl.rollout(d, knots, k0, n)
+        assert sens.shape == (2, n, N_SENSORS) and state.shape[:2] == (2, n)
+        for r in range(2):
+            e = mujoco.MjData(m)
+            e.qpos[:], e.qvel[:] = d.qpos, d.qvel
+            q_after = np.empty((n, m.nq))
+            s_before = np.empty((n, N_SENSORS))
+            s = s0
+            for i in range(n):
+                k = k0 + i
+                if s < bounds.shape[0] and k == bounds[s]:  # a bound: the loop's target reset
+                    e.act[:ctl.nh] = U[s] + ctl.offset_at(knots[r], np.array([(k - k0) * dt]))[0]
+                    s += 1
+                seg = s - 1
+                e.ctrl[:ctl.nh] = ((U[seg + 1] - U[seg]) / ((bounds[seg + 1] - bounds[seg]) * dt)
+                                   if seg + 1 < bounds.shape[0] else 0.0)
+                mujoco.mj_forward(m, e)
+                s_before[i] = e.sensordata
+                mujoco.mj_step(m, e)
+                q_after[i] = e.qpos
+            np.testing.assert_allclose(state[r, :, 1:1 + m.nq], q_after, atol=1e-8)
+            np.testing.assert_allclose(sens[r], s_before, atol=1e-8)
+    ctl.close()
+
+
+def _exact(ctl, k0: int, n: int) -> np.ndarray:
+    """Sensor rows that are the reference itself at steps ``k0 .. k0 + n - 1``."""
+    k = np.arange(k0, k0 + n)
+    exact = np.zeros((1, n, N_SENSORS))
+    exact[0, :, 0:3] = ctl.ref_com[k]
+    exact[0, :, 3:5] = ctl.ref_com_vel[k]
+    exact[0, :, 6:9] = ctl.ref_up[k]
+    exact[0, :, 9:11] = ctl.ref_fwd[k]
+    exact[0, :, 12:18] = ctl.ref_feet[k] + np.tile(ctl.ref_com[k], 2)
+    exact[0, :, 26:30:3] = 1.0  # the toes high above the floor
+    return exact
 
 
 def test_cost_by_hand(walk) -> None:
@@ -125,13 +160,7 @@ def test_cost_by_hand(walk) -> None:
     cfg = SamplingConfig(horizon_s=0.1, w_offset=2.0)
     _, ctl, _, _ = _controller(h, ref, cfg)
     n, k0 = 10, 20
-    k = np.arange(k0 + 1, k0 + 1 + n)
-    exact = np.zeros((1, n, N_SENSORS))
-    exact[0, :, 0:3] = ctl.ref_com[k]
-    exact[0, :, 3:5] = ctl.ref_com_vel[k]
-    exact[0, :, 6:9] = ctl.ref_up[k]
-    exact[0, :, 9:11] = ctl.ref_fwd[k]
-    exact[0, :, 12:18] = ctl.ref_feet[k] + np.tile(ctl.ref_com[k], 2)
+    exact = _exact(ctl, k0, n)
     zero = np.zeros((1, cfg.knots, ctl.nh))
     assert ctl.cost(exact, zero, k0)[0] == pytest.approx(0.0, abs=1e-20)
     # A COM 0.1 m to the side throughout, feet with it: w_com * 0.01 (and the feet unchanged).
@@ -142,6 +171,41 @@ def test_cost_by_hand(walk) -> None:
     # A constant offset of 0.1 rad on every hinge: w_offset * nh * 0.01.
     const = np.full((1, cfg.knots, ctl.nh), 0.1)
     assert ctl.cost(exact, const, k0)[0] == pytest.approx(cfg.w_offset * ctl.nh * 0.01)
+    ctl.close()
+
+
+def test_optional_cost_terms_by_hand(walk) -> None:
+    h, ref = walk
+    n, k0 = 10, 20
+    zero = np.zeros((1, 3, len(h.hinge_qpos)))
+    # Both feet 0.1 m across the clip's heading (left of the pelvis): only w_feet_side counts, even with
+    # w_feet 0 (2 * side**2 for the feet's midpoint).
+    _, ctl, _, _ = _controller(h, ref, SamplingConfig(w_feet=0.0, w_feet_side=5.0))
+    e = _exact(ctl, k0, n)
+    k = np.arange(k0, k0 + n)
+    e[0, :, 12:14] += 0.1 * ctl.ref_side[k]
+    e[0, :, 15:17] += 0.1 * ctl.ref_side[k]
+    assert ctl.cost(e, zero, k0)[0] == pytest.approx(5.0 * 2 * 0.01)
+    # w_slip: a foot sliding at 1 m/s counts by the clip's stance weight of that foot.
+    _, ctl, _, _ = _controller(h, ref, SamplingConfig(w_slip=2.0))
+    e = _exact(ctl, k0, n)
+    e[0, :, 18] = 1.0  # the left foot's x velocity
+    assert ctl.cost(e, zero, k0)[0] == pytest.approx(2.0 * ctl.ref_stance[k, 0].mean())
+    # w_drag: the right toes at their flat height sliding at 0.5 m/s; raised 3 cm or more, nothing.
+    _, ctl, _, _ = _controller(h, ref, SamplingConfig(w_drag=4.0, w_feet=0.0, w_feet_side=0.0))
+    e = _exact(ctl, k0, n)
+    e[0, :, 14] = e[0, :, 17] = 1.0  # the feet bodies high too
+    e[0, :, 29] = ctl.flat_z[3]
+    e[0, :, 33] = 0.5
+    assert ctl.cost(e, zero, k0)[0] == pytest.approx(4.0 * 0.25)
+    e[0, :, 29] = ctl.flat_z[3] + 0.03
+    assert ctl.cost(e, zero, k0)[0] == pytest.approx(0.0, abs=1e-12)
+    # w_joint: the states' tracked hinges 0.1 rad off the clip's, a step after the sensors' row.
+    _, ctl, _, _ = _controller(h, ref, SamplingConfig(w_joint=3.0))
+    e = _exact(ctl, k0, n)
+    state = np.zeros((1, n, ctl.act0 + ctl.nh))
+    state[0][:, ctl.track_q] = ctl.ref_hinge[k + 1][:, ctl.track] + 0.1
+    assert ctl.cost(e, zero, k0, state)[0] == pytest.approx(3.0 * ctl.track.shape[0] * 0.01)
 
 
 def test_sampling_keeps_the_walk_up_where_plain_servos_fall(walk) -> None:
@@ -165,7 +229,9 @@ def test_sampling_is_deterministic_for_a_seed(walk) -> None:
     h, ref = walk
     a = play_physical(h, ref, assist="off", balance=SamplingConfig(seed=4), seconds=0.4)
     b = play_physical(h, ref, assist="off", balance=SamplingConfig(seed=4), seconds=0.4)
+    c = play_physical(h, ref, assist="off", balance=SamplingConfig(seed=5), seconds=0.4)
     np.testing.assert_array_equal(a.qpos, b.qpos)
+    assert np.abs(a.qpos - c.qpos).max() > 1e-6
 
 
 @pytest.mark.parametrize("force", [(200.0, 0.0, 0.0), (-200.0, 0.0, 0.0), (0.0, 200.0, 0.0)])

@@ -1,6 +1,6 @@
 """Balance by predictive sampling: a model-predictive controller over the servo targets (issue 7).
 
-Every :attr:`SamplingConfig.replan_s` the controller rolls the physics model out from the body's
+About every :attr:`SamplingConfig.replan_s` the controller rolls the physics model out from the body's
 current state over a short horizon, once per candidate, and keeps the candidate whose rollout stays
 closest to the reference (Howell et al. 2022, *Predictive Sampling: Real-time Behaviour Synthesis with
 MuJoCo*; MJPC). A candidate is a piecewise-linear offset on the hinge targets of the legs and the
@@ -11,9 +11,11 @@ mapped targets stay the servo's reference: the offsets are what balance needs, l
 
 The rollouts run in C on all cores (:mod:`mujoco.rollout`) and reproduce the playback loop's control
 exactly: targets reset to the mapped target plus the offset at each 8 ms tick and ramped at the mapped
-target's rate in between (:func:`simglove.sim.loop.simulate`); a rollout of the kept candidate and the
-played segment agree to rounding (tested). The physics model carries the sensors the cost reads
-(:data:`SENSORS_XML`).
+target's rate in between (:func:`simglove.sim.loop.simulate`; tested against MuJoCo stepping that
+control law). What they do not copy is the loop's impact sub-steps (finer steps, stiffer contact while
+a foot strikes): there the played segment departs from the kept rollout by up to ~1 cm in 24 ms;
+with ``play_physical(impact_substeps=1)`` the two agree to rounding. The physics model carries the
+sensors the cost reads (:data:`SENSORS_XML`).
 
 Cost per physics step of a rollout, averaged over the horizon (``w_*`` the weights; the reference the
 smoothed clip of :func:`~simglove.sim.balance_ref.balance_reference`): the whole-body COM against the
@@ -35,7 +37,7 @@ from numpy.typing import NDArray
 
 from simglove.body.builder import Humanoid
 from simglove.errors import ValidationError, unknown_choice
-from simglove.sim.balance_ref import BalanceReference
+from simglove.sim.balance_ref import BalanceReference, smooth_reference
 
 F = NDArray[np.float64]
 
@@ -80,7 +82,8 @@ class SamplingConfig:
         samples: candidates per plan (>= 2): the shifted plan, ``samples - 2`` noisy ones, no offset
             (16 let two of the grid's five motions fall where 32 stood all five).
         sigma: standard deviation of the knot noise (rad).
-        replan_s: time between plans (s; rounded up to the playback's 8 ms ticks).
+        replan_s: a plan at the first playback tick at least this long after the last plan (s; with
+            20 ms and the 8 ms ticks mixed with 60 Hz frame records: every 24-25 ms).
         groups: joint groups whose targets are offset (:data:`OFFSET_GROUPS`).
         threads: rollout threads (0: all cores).
         seed: of the noise; a playback is deterministic for a given seed and thread count.
@@ -124,8 +127,9 @@ class SamplingConfig:
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, float) and not (np.isfinite(v) and v >= 0):
-                raise ValidationError(f"SamplingConfig.{f.name} must be finite and >= 0, got {v}")
+            if f.type in ("float", "int") and (isinstance(v, bool) or not isinstance(v, (int, float))
+                                               or not (np.isfinite(v) and v >= 0)):
+                raise ValidationError(f"SamplingConfig.{f.name} must be a finite number >= 0, got {v!r}")
         if self.horizon_s <= 0 or self.replan_s <= 0:
             raise ValidationError(f"SamplingConfig horizon_s and replan_s must be > 0, got "
                                   f"{self.horizon_s} and {self.replan_s}")
@@ -202,7 +206,9 @@ class SamplingController:
         self.is_bound = np.zeros(n + 1, dtype=bool)
         self.is_bound[self.bounds] = True
         bt, st = self.bounds * dt, np.arange(n + 1) * dt
-        up, fwd, toes_z = reference_axes(m, ref.qtgt)
+        # The clip as the course, feet and stance were taken from: smoothed by ref.smooth_s.
+        qs = smooth_reference(ref.qtgt, ref.fps, ref.smooth_s) if ref.smooth_s > 0 else ref.qtgt
+        up, fwd, toes_z = reference_axes(m, qs)
         # Flat heights (m) of the left / right foot and toe bodies: the clip's 5th percentile.
         self.flat_z = np.concatenate([ref.foot_z0, np.percentile(toes_z, 5, axis=0)])
         from simglove.sim.reference import _lerp_rows
@@ -217,7 +223,7 @@ class SamplingController:
         f = self.ref_fwd / np.maximum(np.linalg.norm(self.ref_fwd, axis=1, keepdims=True), 1e-9)
         self.ref_side = np.stack([-f[:, 1], f[:, 0]], axis=1)
         hq = np.asarray(humanoid.hinge_qpos)
-        self.ref_hinge = _per_step(_lerp_rows(ref.qtgt[:, hq], ref.fi), bt, st)  # hinge order
+        self.ref_hinge = _per_step(_lerp_rows(qs[:, hq], ref.fi), bt, st)  # hinge order
         self.mask = np.array([1.0 if joint(_joint_of(m, a)).group in c.groups else 0.0 for a in range(nh)])
         # The offset groups' hinges, in hinge order, and their place in the full physics state.
         act = np.asarray(humanoid.actuator_of_hinge)
@@ -235,12 +241,14 @@ class SamplingController:
         self.pool = rollout.Rollout(nthread=threads) if threads > 1 else None
         self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.state = np.empty(mujoco.mj_stateSize(m, self.spec))
-        self.act0 = 1 + m.nq + m.nv  # the activations' place in the full physics state
+        # The activations' place in the full physics state: after time, qpos and qvel.
+        self.act0 = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME | mujoco.mjtState.mjSTATE_QPOS
+                                        | mujoco.mjtState.mjSTATE_QVEL)
         self.n_plans = 0
         self.last_cost = np.nan
 
     def close(self) -> None:
-        """Stop the rollout threads (also at interpreter exit)."""
+        """Stop the rollout threads (``play_physical`` does when it returns or raises)."""
         if self.pool is not None:
             self.pool.close()
             self.pool = None
@@ -280,7 +288,10 @@ class SamplingController:
         n, nstate)``, the full physics states, for ``w_joint``."""
         c = self.cfg
         n = sens.shape[1]
-        k = np.minimum(np.arange(k0 + 1, k0 + 1 + n), self.n_steps)
+        # Row i of the sensors is the state at step k0 + i (mj_rollout records them before it steps); row
+        # i of the states is the state after that step.
+        k = np.minimum(np.arange(k0, k0 + n), self.n_steps)
+        k1 = np.minimum(k + 1, self.n_steps)
         com, vel = sens[..., 0:3], sens[..., 3:5]
         up, fwd, feet = sens[..., 6:9], sens[..., 9:11], sens[..., 12:18]
         e_xy = np.sum((com[..., :2] - self.ref_com[k, :2]) ** 2, axis=-1)
@@ -296,9 +307,8 @@ class SamplingController:
         mid = 0.5 * (dl + dr)
         side = mid[..., 0] * self.ref_side[k, 0] + mid[..., 1] * self.ref_side[k, 1]
         e_feet = 0.5 * np.sum((dl - dr) ** 2, axis=-1) + 2.0 * (np.sum(mid ** 2, axis=-1) - side ** 2)
-        e_feet = e_feet + (c.w_feet_side / max(c.w_feet, 1e-12)) * 2.0 * side ** 2
         per_step = (c.w_com * e_xy + c.w_com_z * e_z + c.w_com_vel * e_v + c.w_upright * e_up
-                    + c.w_heading * e_fwd + c.w_feet * e_feet)
+                    + c.w_heading * e_fwd + c.w_feet * e_feet + c.w_feet_side * 2.0 * side ** 2)
         if c.w_slip > 0:
             fv = sens[..., 18:24].reshape(*sens.shape[:2], 2, 3)[..., :2]
             per_step = per_step + c.w_slip * np.sum(self.ref_stance[k] * np.sum(fv ** 2, axis=-1), axis=-1)
@@ -308,7 +318,7 @@ class SamplingController:
             v = np.concatenate([sens[..., 18:24], sens[..., 30:36]], axis=-1).reshape(*z.shape, 3)
             per_step = per_step + c.w_drag * np.sum(low * np.sum(v[..., :2] ** 2, axis=-1), axis=-1)
         if c.w_joint > 0 and state is not None:
-            e_q = state[..., self.track_q] - self.ref_hinge[k][:, self.track]
+            e_q = state[..., self.track_q] - self.ref_hinge[k1][:, self.track]
             per_step = per_step + c.w_joint * np.sum(e_q ** 2, axis=-1)
         tau = (np.arange(n) + 1) * self.dt
         e_off = np.sum(self.offset_at(knots, tau) ** 2, axis=-1)
