@@ -15,7 +15,7 @@ from simglove.motion.gait import builtin_walk
 from simglove.sim.assist import AssistConfig
 from simglove.sim.balance_ref import REF_SMOOTH_S, balance_reference
 from simglove.sim.physical import physics_model, play_physical
-from simglove.sim.sampling import N_SENSORS, SamplingConfig, SamplingController
+from simglove.sim.sampling import N_SENSORS, SENSOR_SLICES, SamplingConfig, SamplingController
 
 
 @pytest.fixture(scope="module")
@@ -78,6 +78,14 @@ def test_sensors_change_nothing_of_the_physics(walk) -> None:
     a = physics_model(h, AssistConfig(mode="off"), balance=True)
     b = physics_model(h, AssistConfig(mode="off"), balance=True, sensors=True)
     assert a.nsensordata == 0 and b.nsensordata == N_SENSORS
+    # The cost's named slices start where the model puts each (first) sensor of that name.
+    first = {"com": "sp_com", "com_vel": "sp_com_vel", "torso_up": "sp_torso_up",
+             "pelvis_fwd": "sp_pelvis_fwd", "feet": "sp_left_foot", "feet_vel": "sp_left_foot_vel",
+             "toes": "sp_left_toes", "toes_vel": "sp_left_toes_vel"}
+    assert set(first) == set(SENSOR_SLICES)
+    for key, name in first.items():
+        assert int(b.sensor(name).adr[0]) == SENSOR_SLICES[key].start
+    assert max(sl.stop for sl in SENSOR_SLICES.values()) == N_SENSORS
     da, db = mujoco.MjData(a), mujoco.MjData(b)
     for m, d in ((a, da), (b, db)):
         d.qpos[:] = np.asarray(ref.qpos)[0]

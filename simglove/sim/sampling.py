@@ -36,7 +36,7 @@ from mujoco import rollout
 from numpy.typing import NDArray
 
 from simglove.body.builder import Humanoid
-from simglove.errors import ValidationError, unknown_choice
+from simglove.errors import ValidationError, check_nonnegative, unknown_choice
 from simglove.sim.balance_ref import BalanceReference, smooth_reference
 
 F = NDArray[np.float64]
@@ -125,11 +125,8 @@ class SamplingConfig:
     w_drag: float = 0.0
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.type in ("float", "int") and (isinstance(v, bool) or not isinstance(v, (int, float))
-                                               or not (np.isfinite(v) and v >= 0)):
-                raise ValidationError(f"SamplingConfig.{f.name} must be a finite number >= 0, got {v!r}")
+        numbers = [f.name for f in fields(self) if f.type in ("float", "int")]
+        check_nonnegative("SamplingConfig", self, numbers)
         if self.horizon_s <= 0 or self.replan_s <= 0:
             raise ValidationError(f"SamplingConfig horizon_s and replan_s must be > 0, got "
                                   f"{self.horizon_s} and {self.replan_s}")
@@ -292,8 +289,10 @@ class SamplingController:
         # i of the states is the state after that step.
         k = np.minimum(np.arange(k0, k0 + n), self.n_steps)
         k1 = np.minimum(k + 1, self.n_steps)
-        com, vel = sens[..., 0:3], sens[..., 3:5]
-        up, fwd, feet = sens[..., 6:9], sens[..., 9:11], sens[..., 12:18]
+        S = SENSOR_SLICES
+        com, vel = sens[..., S["com"]], sens[..., S["com_vel"]][..., :2]
+        up, fwd, feet = sens[..., S["torso_up"]], sens[..., S["pelvis_fwd"]][..., :2], sens[..., S["feet"]]
+        feet_vel, toes, toes_vel = sens[..., S["feet_vel"]], sens[..., S["toes"]], sens[..., S["toes_vel"]]
         e_xy = np.sum((com[..., :2] - self.ref_com[k, :2]) ** 2, axis=-1)
         e_z = (com[..., 2] - self.ref_com[k, 2]) ** 2
         e_v = np.sum((vel - self.ref_com_vel[k]) ** 2, axis=-1)
@@ -310,12 +309,12 @@ class SamplingController:
         per_step = (c.w_com * e_xy + c.w_com_z * e_z + c.w_com_vel * e_v + c.w_upright * e_up
                     + c.w_heading * e_fwd + c.w_feet * e_feet + c.w_feet_side * 2.0 * side ** 2)
         if c.w_slip > 0:
-            fv = sens[..., 18:24].reshape(*sens.shape[:2], 2, 3)[..., :2]
+            fv = feet_vel.reshape(*sens.shape[:2], 2, 3)[..., :2]
             per_step = per_step + c.w_slip * np.sum(self.ref_stance[k] * np.sum(fv ** 2, axis=-1), axis=-1)
         if c.w_drag > 0:
-            z = np.concatenate([feet[..., 2::3], sens[..., 26:30:3]], axis=-1)  # (R, n, 4)
+            z = np.concatenate([feet[..., 2::3], toes[..., 2::3]], axis=-1)  # (R, n, 4)
             low = np.clip((self.flat_z + DRAG_BAND_M + 0.02 - z) / 0.02, 0.0, 1.0)
-            v = np.concatenate([sens[..., 18:24], sens[..., 30:36]], axis=-1).reshape(*z.shape, 3)
+            v = np.concatenate([feet_vel, toes_vel], axis=-1).reshape(*z.shape, 3)
             per_step = per_step + c.w_drag * np.sum(low * np.sum(v[..., :2] ** 2, axis=-1), axis=-1)
         if c.w_joint > 0 and state is not None:
             e_q = state[..., self.track_q] - self.ref_hinge[k1][:, self.track]
