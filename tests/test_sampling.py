@@ -58,6 +58,9 @@ def test_config_rejects_bad_values() -> None:
         SamplingConfig(sigma=float("nan"))
     with pytest.raises(ValidationError, match="knots >= 2"):
         SamplingConfig(knots=1)
+    for bad in (0, 33):
+        with pytest.raises(ValidationError, match=r"elite must be in 1\.\.samples"):
+            SamplingConfig(elite=bad)
     with pytest.raises(ValidationError, match="hip_flex"):  # the message lists the valid groups
         SamplingConfig(groups=("legs",))
     for bad in ({"w_com": -1}, {"sigma": -1}, {"replan_s": True}, {"seed": -3}, {"w_offset": "1"}):
@@ -214,6 +217,40 @@ def test_optional_cost_terms_by_hand(walk) -> None:
     state = np.zeros((1, n, ctl.act0 + ctl.nh))
     state[0][:, ctl.track_q] = ctl.ref_hinge[k + 1][:, ctl.track] + 0.1
     assert ctl.cost(e, zero, k0, state)[0] == pytest.approx(3.0 * ctl.track.shape[0] * 0.01)
+
+
+def test_select_keeps_the_cheapest_or_the_mean_of_the_elite(walk) -> None:
+    h, ref = walk
+    rng = np.random.default_rng(1)
+    K = rng.standard_normal((6, 3, 28))
+    cost = np.array([5.0, 1.0, 4.0, 0.5, 3.0, 1.0])
+    _, one, _, _ = _controller(h, ref, SamplingConfig(samples=6))
+    np.testing.assert_array_equal(one.select(K, cost), K[3])
+    _, three, _, _ = _controller(h, ref, SamplingConfig(samples=6, elite=3))
+    # The three cheapest by hand: 0.5 (3), then the tie at 1.0 (1 and 5).
+    np.testing.assert_allclose(three.select(K, cost), (K[3] + K[1] + K[5]) / 3.0, atol=1e-15)
+
+
+def test_plan_keeps_the_mean_of_its_elite_candidates(walk) -> None:
+    h, ref = walk
+    m, ctl, _, bounds = _controller(h, ref, SamplingConfig(samples=8, elite=3))
+    seen = {}
+    cost = ctl.cost
+
+    def spy(sens, knots, k0, state=None):
+        seen["K"], seen["c"] = knots.copy(), cost(sens, knots, k0, state)
+        return seen["c"]
+
+    ctl.cost = spy
+    d = mujoco.MjData(m)
+    d.qpos[:] = np.asarray(ref.qpos)[0]
+    mujoco.mj_forward(m, d)
+    best = ctl.plan(d, int(bounds[0]))
+    order = np.argsort(seen["c"], kind="stable")
+    assert best == order[0]
+    np.testing.assert_allclose(ctl.knots, seen["K"][order[:3]].mean(axis=0), atol=1e-15)
+    # The noise is not what the cheapest candidate alone carries.
+    assert np.abs(ctl.knots - seen["K"][best]).max() > 1e-6
 
 
 def test_sampling_keeps_the_walk_up_where_plain_servos_fall(walk) -> None:

@@ -81,6 +81,10 @@ class SamplingConfig:
         knots: knots of the piecewise-linear offset over the horizon (>= 2).
         samples: candidates per plan (>= 2): the shifted plan, ``samples - 2`` noisy ones, no offset
             (16 let two of the grid's five motions fall where 32 stood all five).
+        elite: candidates averaged into the kept plan (1 to ``samples``): 1 keeps the cheapest alone
+            (predictive sampling); k the mean of the k cheapest (the cross-entropy method's mean update,
+            without its variance update). The mean averages away the noise in the directions the cost
+            does not see, so the offsets stay smaller: closer tracking, less skate.
         sigma: standard deviation of the knot noise (rad).
         replan_s: a plan at the first playback tick at least this long after the last plan (s; with
             20 ms and the 8 ms ticks mixed with 60 Hz frame records: every 24-25 ms).
@@ -107,6 +111,7 @@ class SamplingConfig:
     horizon_s: float = 0.5
     knots: int = 3
     samples: int = 32
+    elite: int = 1
     sigma: float = 0.1
     replan_s: float = 0.02
     groups: tuple[str, ...] = ("spine", "hip_flex", "hip_other", "knee", "ankle")
@@ -133,6 +138,9 @@ class SamplingConfig:
         if self.knots < 2 or self.samples < 2 or self.threads < 0:
             raise ValidationError(f"SamplingConfig needs knots >= 2, samples >= 2 and threads >= 0, got "
                                   f"{self.knots}, {self.samples}, {self.threads}")
+        if not 1 <= self.elite <= self.samples:
+            raise ValidationError(f"SamplingConfig elite must be in 1..samples ({self.samples}), got "
+                                  f"{self.elite}")
         for g in self.groups:
             if g not in OFFSET_GROUPS:
                 raise ValidationError(unknown_choice("SamplingConfig group", g, OFFSET_GROUPS))
@@ -339,8 +347,8 @@ class SamplingController:
         return rollout.rollout(self.m, self.datas[0], init, rate, nstep=n)
 
     def plan(self, d: mujoco.MjData, k0: int) -> int:
-        """One plan from ``d`` at physics step ``k0`` (a bound); returns the kept candidate's index
-        (0 the shifted plan, ``samples - 1`` no offset)."""
+        """One plan from ``d`` at physics step ``k0`` (a bound); returns the cheapest candidate's index
+        (0 the shifted plan, ``samples - 1`` no offset; the kept plan is :meth:`select`'s)."""
         c = self.cfg
         t = k0 * self.dt
         shifted = self.offset_at(self.knots, self.knot_s + (t - self.plan_t))
@@ -350,9 +358,16 @@ class SamplingController:
         state, sens = self.rollout(d, K, k0, self.H)
         cost = self.cost(sens, K, k0, state)
         best = int(np.argmin(cost))
-        self.knots, self.plan_t, self.last_cost = K[best], t, float(cost[best])
+        self.knots, self.plan_t, self.last_cost = self.select(K, cost), t, float(cost[best])
         self.n_plans += 1
         return best
+
+    def select(self, K: F, cost: F) -> F:
+        """The kept plan ``(K, nh)`` from candidates ``K (R, K, nh)`` of costs ``cost (R,)``: the mean of
+        the :attr:`~SamplingConfig.elite` cheapest (ties in candidate order)."""
+        if self.cfg.elite == 1:
+            return K[int(np.argmin(cost))]
+        return K[np.argsort(cost, kind="stable")[:self.cfg.elite]].mean(axis=0)
 
     def offsets(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
         """The offsets ``(nh,)`` at bound ``s`` (planning first when a plan is due)."""
