@@ -224,7 +224,7 @@ def test_select_keeps_the_cheapest_or_the_mean_of_the_elite(walk) -> None:
     rng = np.random.default_rng(1)
     K = rng.standard_normal((6, 3, 28))
     cost = np.array([5.0, 1.0, 4.0, 0.5, 3.0, 1.0])
-    _, one, _, _ = _controller(h, ref, SamplingConfig(samples=6))
+    _, one, _, _ = _controller(h, ref, SamplingConfig(samples=6, elite=1))
     np.testing.assert_array_equal(one.select(K, cost), K[3])
     _, three, _, _ = _controller(h, ref, SamplingConfig(samples=6, elite=3))
     # The three cheapest by hand: 0.5 (3), then the tie at 1.0 (1 and 5).

@@ -1,11 +1,13 @@
 """Balance by predictive sampling: a model-predictive controller over the servo targets (issue 7).
 
 About every :attr:`SamplingConfig.replan_s` the controller rolls the physics model out from the body's
-current state over a short horizon, once per candidate, and keeps the candidate whose rollout stays
-closest to the reference (Howell et al. 2022, *Predictive Sampling: Real-time Behaviour Synthesis with
-MuJoCo*; MJPC). A candidate is a piecewise-linear offset on the hinge targets of the legs and the
-trunk, :attr:`~SamplingConfig.knots` knots over the horizon: the last plan shifted in time, that plan
-with Gaussian noise added, and no offset at all (the mapped targets alone). Nothing is learned and the
+current state over a short horizon, once per candidate, and keeps the mean of the few candidates
+whose rollouts stay closest to the reference (predictive sampling, Howell et al. 2022, *Predictive
+Sampling: Real-time Behaviour Synthesis with MuJoCo*, MJPC, which keeps the closest alone; the mean of
+an elite is the cross-entropy method's update, :attr:`SamplingConfig.elite`). A candidate is a
+piecewise-linear offset on the hinge targets of the legs and the trunk, :attr:`~SamplingConfig.knots`
+knots over the horizon: the last plan shifted in time, that plan with Gaussian noise added, and no
+offset at all (the mapped targets alone). Nothing is learned and the
 mapped targets stay the servo's reference: the offsets are what balance needs, logged as
 ``extras["balance_offset"]`` like the balance layer's.
 
@@ -84,7 +86,8 @@ class SamplingConfig:
         elite: candidates averaged into the kept plan (1 to ``samples``): 1 keeps the cheapest alone
             (predictive sampling); k the mean of the k cheapest (the cross-entropy method's mean update,
             without its variance update). The mean averages away the noise in the directions the cost
-            does not see, so the offsets stay smaller: closer tracking, less skate.
+            does not see, so the offsets stay smaller: closer tracking, less skate (4: the grid's 20
+            runs stand, as with 1; 8: 18 of 20; 16: none).
         sigma: standard deviation of the knot noise (rad).
         replan_s: a plan at the first playback tick at least this long after the last plan (s; with
             20 ms and the 8 ms ticks mixed with 60 Hz frame records: every 24-25 ms).
@@ -111,7 +114,7 @@ class SamplingConfig:
     horizon_s: float = 0.5
     knots: int = 3
     samples: int = 32
-    elite: int = 1
+    elite: int = 4
     sigma: float = 0.1
     replan_s: float = 0.02
     groups: tuple[str, ...] = ("spine", "hip_flex", "hip_other", "knee", "ankle")
