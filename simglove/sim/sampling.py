@@ -7,9 +7,9 @@ Sampling: Real-time Behaviour Synthesis with MuJoCo*, MJPC, which keeps the clos
 an elite is the cross-entropy method's update, :attr:`SamplingConfig.elite`). A candidate is a
 piecewise-linear offset on the hinge targets of the legs and the trunk, :attr:`~SamplingConfig.knots`
 knots over the horizon: the last plan shifted in time, that plan with Gaussian noise added, and no
-offset at all (the mapped targets alone). Nothing is learned and the
-mapped targets stay the servo's reference: the offsets are what balance needs, logged as
-``extras["balance_offset"]`` like the balance layer's.
+offset at all (the mapped targets alone). Nothing is learned and the mapped targets stay the servo's
+reference: the offsets are what balance needs, logged as ``extras["balance_offset"]`` like the balance
+layer's.
 
 The rollouts run in C on all cores (:mod:`mujoco.rollout`) and reproduce the playback loop's control
 exactly: targets reset to the mapped target plus the offset at each 8 ms tick and ramped at the mapped
@@ -87,7 +87,7 @@ class SamplingConfig:
             (predictive sampling); k the mean of the k cheapest (the cross-entropy method's mean update,
             without its variance update). The mean averages away the noise in the directions the cost
             does not see, so the offsets stay smaller: closer tracking, less skate (4: the grid's 20
-            runs stand, as with 1; 8: 18 of 20; 16: none).
+            runs stand, as with 1; 8: 18 of 20; 16: none of the five from the first frame).
         sigma: standard deviation of the knot noise (rad).
         replan_s: a plan at the first playback tick at least this long after the last plan (s; with
             20 ms and the 8 ms ticks mixed with 60 Hz frame records: every 24-25 ms).
@@ -366,8 +366,8 @@ class SamplingController:
         return best
 
     def select(self, K: F, cost: F) -> F:
-        """The kept plan ``(K, nh)`` from candidates ``K (R, K, nh)`` of costs ``cost (R,)``: the mean of
-        the :attr:`~SamplingConfig.elite` cheapest (ties in candidate order)."""
+        """The kept plan ``(knots, nh)`` from the candidates ``K (R, knots, nh)`` of costs ``cost (R,)``:
+        the mean of the :attr:`~SamplingConfig.elite` cheapest (ties in candidate order)."""
         if self.cfg.elite == 1:
             return K[int(np.argmin(cost))]
         return K[np.argsort(cost, kind="stable")[:self.cfg.elite]].mean(axis=0)
