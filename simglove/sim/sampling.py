@@ -97,7 +97,8 @@ class SamplingConfig:
         w_com, w_com_z, w_com_vel: COM against the course: horizontal (1/m²), height (1/m²), horizontal
             velocity (s²/m²).
         w_upright, w_heading: torso up axis and pelvis forward axis against the clip's (squared norm of
-            the axis difference).
+            the axis difference; ``w_upright`` 3 against 10: skate, hip and knee tracking lower on the
+            grid, which stands as before).
         w_feet: feet relative to the COM against the clip's (1/m²): the left foot relative to the right,
             and their midpoint relative to the COM along the heading and in height.
         w_feet_side: the feet's midpoint relative to the COM across the heading (1/m²): a body that
@@ -123,7 +124,7 @@ class SamplingConfig:
     w_com: float = 10.0
     w_com_z: float = 30.0
     w_com_vel: float = 1.0
-    w_upright: float = 10.0
+    w_upright: float = 3.0
     w_heading: float = 2.0
     w_feet: float = 5.0
     w_feet_side: float = 5.0
