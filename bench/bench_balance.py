@@ -214,7 +214,8 @@ def main(argv: list[str]) -> None:
     elif "--push" in argv:
         print(push(balance_config(argv)))
     else:
-        for r in run(balance_config(argv)):
+        # Without --mode / --set: both controllers' rows.
+        for r in run(balance_config(argv) if "--mode" in argv or "--set" in argv else None):
             print(f"{r['name']}: {r['value']:.2f} {r['unit']} (target {r['target']})")
 
 

@@ -368,9 +368,8 @@ class SamplingController:
 
     def select(self, K: F, cost: F) -> F:
         """The kept plan ``(knots, nh)`` from the candidates ``K (R, knots, nh)`` of costs ``cost (R,)``:
-        the mean of the :attr:`~SamplingConfig.elite` cheapest (ties in candidate order)."""
-        if self.cfg.elite == 1:
-            return K[int(np.argmin(cost))]
+        the mean of the :attr:`~SamplingConfig.elite` cheapest (ties in candidate order; with 1 the
+        cheapest itself, exactly)."""
         return K[np.argsort(cost, kind="stable")[:self.cfg.elite]].mean(axis=0)
 
     def offsets(self, d: mujoco.MjData, s: int, tick_s: float) -> F:
