@@ -105,7 +105,7 @@ def cmd_capture(args: argparse.Namespace) -> int:
     return 0
 
 
-#: ``perform --hops`` -> :func:`simglove.pipeline.edit`'s ``hops``.
+#: ``perform --hops`` / ``--runs`` -> :func:`simglove.pipeline.edit`'s ``hops`` / ``runs``.
 HOPS_CHOICES: dict[str, bool | None] = {"auto": None, "on": True, "off": False}
 
 
@@ -117,7 +117,7 @@ def cmd_perform(args: argparse.Namespace) -> int:
     take = _take(args, base, args.seconds)
     smooth = None if args.smooth_hz == 0 else args.smooth_hz
     ed = edit(base, mapping, take, seconds=args.seconds, block=None,  # per-frame latency, as live
-              smooth_hz=smooth, hops=HOPS_CHOICES[args.hops])
+              smooth_hz=smooth, hops=HOPS_CHOICES[args.hops], runs=HOPS_CHOICES[args.runs])
     write_bvh(ed.motion, args.out)
     lat = ed.performance.latency_s * 1e6
     print(f"edited motion ({ed.motion.n_frames} frames, {ed.motion.duration:.1f} s) -> {args.out}; "
@@ -175,6 +175,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--hops", choices=tuple(HOPS_CHOICES), default="auto",
                    help="two-footed hops rebuilt around a ballistic body over fixed feet: auto (default: "
                    "where the legs move together and the wrist lifts the body), on, off")
+    p.add_argument("--runs", choices=tuple(HOPS_CHOICES), default="auto",
+                   help="runs rebuilt around alternating single-leg stances and ballistic flights: auto "
+                   "(default: where the legs alternate at a run's stride frequency), on, off")
     p.set_defaults(func=cmd_perform)
     register_regress(sub)
     register_live(sub)

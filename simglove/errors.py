@@ -84,6 +84,10 @@ class HopFitError(MappingError):
     """A two-footed hop could not be rebuilt physically (``simglove.body.hops``); the message names when."""
 
 
+class RunFitError(MappingError):
+    """A run could not be rebuilt physically (``simglove.body.runs``); the message names the leg and when."""
+
+
 class SimulationError(SimgloveError):
     """Physics went wrong: NaN, instability, MuJoCo warnings."""
 

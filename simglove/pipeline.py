@@ -147,7 +147,7 @@ class Edit:
 def edit(
     base: Base, mapping: Mapping, take: GloveTake, *, seconds: float | None = None, root: str = "feet",
     block: int | None = PERFORM_BLOCK, smooth_hz: float | None = SMOOTH_HZ, ballistic: bool = False,
-    hops: bool | None = None,
+    hops: bool | None = None, runs: bool | None = None,
 ) -> Edit:
     """The reproduction stage: ``take`` through ``mapping`` onto ``base``'s humanoid.
 
@@ -165,10 +165,14 @@ def edit(
     :func:`~simglove.body.hops.two_footed` finds one (legs in phase, real flights; a hop the legs
     cannot be solved for keeps the foot-locked edit, with a warning), ``True`` always (raising
     :class:`~simglove.errors.HopFitError` there), ``False`` never.
+    ``runs``: likewise, rebuild a run around alternating single-leg stances and ballistic flights
+    (:func:`~simglove.body.runs.consistent_runs`), by default where :func:`~simglove.body.runs.running`
+    finds one (legs in anti-phase at a run's stride frequency); a hop is never a run.
     """
     from simglove.body.footlock import foot_lock
     from simglove.body.hops import consistent_hops, two_footed
-    from simglove.errors import HopFitError, ValidationError, unknown_choice
+    from simglove.body.runs import consistent_runs, running
+    from simglove.errors import HopFitError, RunFitError, ValidationError, unknown_choice
 
     if root not in ROOT_MODES:
         raise ValidationError(unknown_choice("root mode", root, ROOT_MODES))
@@ -193,11 +197,19 @@ def edit(
     if root == "feet":
         lift = np.interp(t_u, perf.t, perf.lift)
         locked = foot_lock(base.humanoid, wrist.qpos, fps, lift, ballistic=ballistic)
-        if hops or (hops is None and two_footed(base.humanoid, locked, fps, lift)):
+        hopping = bool(hops or (hops is None and two_footed(base.humanoid, locked, fps, lift)))
+        if hopping:
             try:
                 locked = consistent_hops(base.humanoid, locked, fps, lift, wrist.qpos[:, 0:2])
             except HopFitError as err:
                 if hops:
+                    raise
+                warnings.warn(f"{err}; the foot-locked edit is kept", stacklevel=2)
+        elif runs or (runs is None and running(base.humanoid, locked, fps)):
+            try:
+                locked = consistent_runs(base.humanoid, locked, fps)
+            except RunFitError as err:
+                if runs:
                     raise
                 warnings.warn(f"{err}; the foot-locked edit is kept", stacklevel=2)
         traj = QposTrajectory(qpos=locked, fps=fps)

@@ -1,4 +1,5 @@
-"""Shared test fixtures: the read-only ``../shared`` folder (CMU clips, protocol notes)."""
+"""Shared test fixtures: the read-only ``../shared`` folder (CMU clips, protocol notes) and the captured
+built-in walk."""
 
 from __future__ import annotations
 
@@ -27,3 +28,14 @@ def mocap_dir() -> Path:
 def cmu_clip(request: pytest.FixtureRequest, mocap_dir: Path) -> Path:
     """Each shared CMU walk in turn."""
     return mocap_dir / request.param
+
+
+@pytest.fixture(scope="session")
+def walk_capture():
+    """``(base, capture)``: the built-in walk prepared as a base and captured with the virtual hand's mimic
+    take (the mapping most edit tests play through; built once per session)."""
+    from simglove.motion.gait import builtin_walk
+    from simglove.pipeline import CAPTURE_SECONDS, capture_stage, glove_take, prepare_base
+
+    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
+    return base, capture_stage(base, glove_take("virtual:mimic-walk", base=base))

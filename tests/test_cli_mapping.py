@@ -66,15 +66,18 @@ def test_capture_keeps_or_leaves_out_the_data_residual(mapping_file, tmp_path, c
     assert "data_residual" not in json.loads(out.read_text())
 
 
-def test_perform_rebuilds_a_hop_unless_told_not_to(mapping_file, tmp_path, capsys) -> None:
-    """``--hops auto`` (the default) rebuilds the virtual hop as ``on`` does; ``off`` keeps the mapping's
-    foot-locked legs."""
-    out = {k: tmp_path / f"hop_{k}.bvh" for k in ("auto", "on", "off")}
-    base = ["perform", "--mapping", mapping_file, "--glove", "virtual:hop", "--seconds", "4"]
+@pytest.mark.parametrize(("flag", "scenario"), [("--hops", "hop"), ("--runs", "run")])
+def test_perform_rebuilds_hops_and_runs_unless_told_not_to(mapping_file, tmp_path, capsys, flag: str,
+                                                           scenario: str) -> None:
+    """``--hops auto`` (the default) rebuilds the virtual hop as ``on`` does, ``--runs auto`` the virtual
+    run; ``off`` keeps the mapping's foot-locked legs (the root differs); a value that is not a choice
+    names the valid ones."""
+    out = {k: tmp_path / f"{scenario}_{k}.bvh" for k in ("auto", "on", "off")}
+    base = ["perform", "--mapping", mapping_file, "--glove", f"virtual:{scenario}", "--seconds", "4"]
     for k, path in out.items():
-        assert main([*base, "--out", str(path), *([] if k == "auto" else ["--hops", k])]) == 0
+        assert main([*base, "--out", str(path), *([] if k == "auto" else [flag, k])]) == 0
     motion = {k: read_bvh(p).motion for k, p in out.items()}
     assert np.array_equal(motion["auto"].root_pos, motion["on"].root_pos)
     assert not np.allclose(motion["on"].root_pos, motion["off"].root_pos)
-    assert main([*base, "--out", str(out["on"]), "--hops", "sometimes"]) == 2
+    assert main([*base, "--out", str(out["on"]), flag, "sometimes"]) == 2
     assert "auto" in capsys.readouterr().err

@@ -8,8 +8,7 @@ import pytest
 from simglove.canonical import JOINT_NAMES
 from simglove.errors import ValidationError
 from simglove.metrics import foot_metrics
-from simglove.motion.gait import builtin_walk
-from simglove.pipeline import CAPTURE_SECONDS, capture_stage, edit, glove_take, lowpass, prepare_base
+from simglove.pipeline import edit, glove_take, lowpass
 from simglove.sim.kinematic import play_kinematic
 
 
@@ -50,12 +49,6 @@ def test_lowpass_edge_cases() -> None:
         lowpass(long, 60.0, 0.0)
 
 
-@pytest.fixture(scope="module")
-def capture():
-    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
-    return base, capture_stage(base, glove_take("virtual:mimic-walk", base=base))
-
-
 def _figures(base, ed) -> dict[str, float]:
     h, q, fps = base.humanoid, ed.trajectory.qpos, ed.trajectory.fps
     knees = [h.hinge_qpos[JOINT_NAMES.index(f"{s}_knee")] for s in ("left", "right")]
@@ -66,8 +59,8 @@ def _figures(base, ed) -> dict[str, float]:
             "skate": feet["foot_skate_touch_mm_per_frame"], "pen": feet["penetration_max_mm"]}
 
 
-def test_the_edited_walk_is_smooth_and_keeps_its_feet(capture) -> None:
-    base, cap = capture
+def test_the_edited_walk_is_smooth_and_keeps_its_feet(walk_capture) -> None:
+    base, cap = walk_capture
     take = glove_take("virtual:walk", duration_s=8.0)
     raw = _figures(base, edit(base, cap.mapping, take, smooth_hz=None))
     smooth = _figures(base, edit(base, cap.mapping, take))
@@ -78,8 +71,8 @@ def test_the_edited_walk_is_smooth_and_keeps_its_feet(capture) -> None:
 
 
 @pytest.mark.parametrize("scenario", ["big-strides", "hop"])
-def test_smoothing_keeps_the_edit(capture, scenario: str) -> None:
-    base, cap = capture
+def test_smoothing_keeps_the_edit(walk_capture, scenario: str) -> None:
+    base, cap = walk_capture
     # hops=False: the low-pass is under test (the hop fit re-solves the stance legs: tests/test_hops.py)
     ed = edit(base, cap.mapping, glove_take(f"virtual:{scenario}", duration_s=8.0), hops=False)
     h = base.humanoid
@@ -96,9 +89,9 @@ def test_smoothing_keeps_the_edit(capture, scenario: str) -> None:
         assert rom(exported) > 0.9 * rom(raw.trajectory.qpos[:, col]), j  # the low-pass keeps the range
 
 
-def test_a_take_shorter_than_the_mapper_delay_is_refused(capture) -> None:
+def test_a_take_shorter_than_the_mapper_delay_is_refused(walk_capture) -> None:
     from simglove.errors import MappingError
 
-    base, cap = capture
+    base, cap = walk_capture
     with pytest.raises(MappingError, match="too short to edit"):
         edit(base, cap.mapping, glove_take("virtual:walk", duration_s=2.0), seconds=0.1)

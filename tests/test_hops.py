@@ -23,21 +23,14 @@ from simglove.body.hops import (
 from simglove.body.retarget import QposTrajectory
 from simglove.canonical import GRAVITY, JOINT_NAMES
 from simglove.errors import ValidationError
-from simglove.motion.gait import builtin_walk
-from simglove.pipeline import CAPTURE_SECONDS, capture_stage, edit, glove_take, prepare_base
+from simglove.pipeline import edit, glove_take
 from simglove.sim.kinematic import play_kinematic
 
 
 @pytest.fixture(scope="module")
-def capture():
-    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
-    return base, capture_stage(base, glove_take("virtual:mimic-walk", base=base))
-
-
-@pytest.fixture(scope="module")
-def hop(capture):
+def hop(walk_capture):
     """The foot-locked edited hop (8 s), its lift and wrist course, and the fitted hop."""
-    base, cap = capture
+    base, cap = walk_capture
     e = edit(base, cap.mapping, glove_take("virtual:hop", duration_s=8.0), hops=False)
     fps = e.trajectory.fps
     T = e.trajectory.qpos.shape[0]
@@ -278,8 +271,8 @@ def test_the_fitted_hop_travels_the_hand_s_way_at_a_hop_s_speed(hop) -> None:
     assert np.dot(way, hand) > 0.9 * np.linalg.norm(way) * np.linalg.norm(hand)
 
 
-def test_edit_fits_the_hop_and_leaves_gaits_alone(capture, hop) -> None:
-    base, cap = capture
+def test_edit_fits_the_hop_and_leaves_gaits_alone(walk_capture, hop) -> None:
+    base, cap = walk_capture
     h, q_in, fps, lift, _, _ = hop
     assert two_footed(h, q_in, fps, lift)
     walk = glove_take("virtual:walk", duration_s=6.0)
@@ -304,14 +297,14 @@ def test_consistent_hops_names_bad_input(hop) -> None:
         consistent_hops(h, q_in, fps, bad, travel)
 
 
-def test_the_fitted_hop_plays_physically_without_sliding_its_feet(capture) -> None:
+def test_the_fitted_hop_plays_physically_without_sliding_its_feet(walk_capture) -> None:
     """End to end (issue 6): the glove-edited hop, foot-locked, slid its lightly loaded feet at 5-7
     mm/frame in physical playback (the mapped legs flex on the floor and extend in the air); rebuilt
     around a ballistic body over fixed feet it skates 1.2-1.4 (10 s take), with real flights."""
     from simglove.metrics import physical_metrics
     from simglove.sim.physical import play_physical
 
-    base, cap = capture
+    base, cap = walk_capture
     h = base.humanoid
     take = glove_take("virtual:hop", duration_s=10.0)
     figures = {}
@@ -326,13 +319,13 @@ def test_the_fitted_hop_plays_physically_without_sliding_its_feet(capture) -> No
     assert fitted["flight_time_mean_ms"] > 150.0
 
 
-def test_a_hop_the_legs_cannot_be_solved_for_keeps_the_foot_locked_edit(capture, monkeypatch) -> None:
+def test_a_hop_the_legs_cannot_be_solved_for_keeps_the_foot_locked_edit(walk_capture, monkeypatch) -> None:
     """Where the legs cannot reach their planted feet (here: any miss at all counts), ``edit`` warns and
     keeps the foot-locked motion; forced with ``hops=True`` the error names the time."""
     import simglove.body.hops as hops_module
     from simglove.errors import HopFitError
 
-    base, cap = capture
+    base, cap = walk_capture
     take = glove_take("virtual:hop", duration_s=4.0)
     locked = edit(base, cap.mapping, take, hops=False).trajectory.qpos
     monkeypatch.setattr(hops_module, "IK_FAIL_M", -1.0)
