@@ -106,7 +106,7 @@ class LegSolver:
                 if done:
                     break
             self._clip(q, f"{s}_toe", heel)
-            low = self._low(q, k)
+            low = self.foot_lowest(q, k)
             if low > -1e-4:
                 break
             aim = aim + np.array([0.0, 0.0, -low])
@@ -115,7 +115,8 @@ class LegSolver:
         R = self.d.xmat[self.foot[s]].reshape(3, 3)
         return float(np.linalg.norm((self.d.xpos[self.foot[s]] + R @ self.ball[s] - ball)[:2]))
 
-    def _low(self, q: F, k: int) -> float:
+    def foot_lowest(self, q: F, k: int) -> float:
+        """Height (m) of the lowest corner of foot ``k`` (0 left, 1 right) of pose ``q``."""
         self._fk(q)
         return float(foot_corners(self.m, self.d, self.humanoid)[k, :, 2].min())
 

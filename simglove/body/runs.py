@@ -213,7 +213,7 @@ def _clear_floor(q: F, legs: LegSolver, s: str, k: int, clear: float) -> None:
     """Leg ``s`` of pose ``q`` (in place) ``clear`` m above the floor: where a corner of its foot is
     lower (the mapped legs were made for the foot-locked pelvis, higher than a runner's), the knee flexes
     further, just enough (bisection), as a swing leg clears the ground."""
-    if legs._low(q, k) >= clear:
+    if legs.foot_lowest(q, k) >= clear:
         return
     knee = legs.qadr[f"{s}_knee"]
     base, top = q[knee], legs.range[f"{s}_knee"][1]
@@ -221,7 +221,7 @@ def _clear_floor(q: F, legs: LegSolver, s: str, k: int, clear: float) -> None:
     for _ in range(12):
         mid = 0.5 * (lo + hi)
         q[knee] = base + mid
-        lo, hi = (lo, mid) if legs._low(q, k) >= clear else (mid, hi)
+        lo, hi = (lo, mid) if legs.foot_lowest(q, k) >= clear else (mid, hi)
     q[knee] = base + hi
 
 
