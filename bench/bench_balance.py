@@ -82,7 +82,7 @@ def motions(duration: float = DURATION_S):
     out.append(("built-in walk", base.humanoid, base.trajectory))
     cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
     for sc in ("walk", "zigzag", "turn", "hop", "run"):
-        ed = edit(base, cap.mapping, glove_take(f"virtual:{sc}"))
+        ed = edit(base, cap.mapping, glove_take(f"virtual:{sc}"), runs=None)  # assist-free: runs rebuilt
         out.append((f"edited {sc} (virtual hand)", base.humanoid, ed.trajectory))
     for p in sorted(MOCAP.glob("*.bvh")):
         b = prepare_base(read_bvh(p).motion.slice(1))

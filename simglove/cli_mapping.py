@@ -175,9 +175,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--hops", choices=tuple(HOPS_CHOICES), default="auto",
                    help="two-footed hops rebuilt around a ballistic body over fixed feet: auto (default: "
                    "where the legs move together and the wrist lifts the body), on, off")
-    p.add_argument("--runs", choices=tuple(HOPS_CHOICES), default="auto",
-                   help="runs rebuilt around alternating single-leg stances and ballistic flights: auto "
-                   "(default: where the legs alternate at a run's stride frequency), on, off")
+    p.add_argument("--runs", choices=tuple(HOPS_CHOICES), default="off",
+                   help="runs rebuilt around alternating single-leg stances and ballistic flights, for "
+                   "assist-free physical playback: auto (where the legs alternate at a run's stride "
+                   "frequency), on, off (default: the foot-locked run, which plays best with the assist)")
     p.set_defaults(func=cmd_perform)
     register_regress(sub)
     register_live(sub)

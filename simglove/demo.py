@@ -126,7 +126,9 @@ def run_demo(out: str | Path = "videos/demo", scenario: str = "hop", *, progress
         perf = synthesize_take(name, record_states=True, duration_s=seconds)
         save_take(perf.take, folder / "takes" / f"{name}.npz")
         render_performance(perf, sub / "hand.mp4", progress=progress)
-        ed = edit(base, cap.mapping, perf.take, block=None)  # per-frame latency, as live
+        # Assist-free (balance on), a run is rebuilt physically; with the assist, the foot-locked one.
+        ed = edit(base, cap.mapping, perf.take, block=None,  # per-frame latency, as live
+                  runs=None if balance else False)
         write_bvh(ed.motion, sub / "edited.bvh")
         figures.append(fig_trajectories(base.signals, ed.performance.t, ed.performance.poses,
                                         sub / f"fig9-{name}.png", title=name))

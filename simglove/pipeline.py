@@ -147,7 +147,7 @@ class Edit:
 def edit(
     base: Base, mapping: Mapping, take: GloveTake, *, seconds: float | None = None, root: str = "feet",
     block: int | None = PERFORM_BLOCK, smooth_hz: float | None = SMOOTH_HZ, ballistic: bool = False,
-    hops: bool | None = None, runs: bool | None = None,
+    hops: bool | None = None, runs: bool | None = False,
 ) -> Edit:
     """The reproduction stage: ``take`` through ``mapping`` onto ``base``'s humanoid.
 
@@ -165,9 +165,13 @@ def edit(
     :func:`~simglove.body.hops.two_footed` finds one (legs in phase, real flights; a hop the legs
     cannot be solved for keeps the foot-locked edit, with a warning), ``True`` always (raising
     :class:`~simglove.errors.HopFitError` there), ``False`` never.
-    ``runs``: likewise, rebuild a run around alternating single-leg stances and ballistic flights
-    (:func:`~simglove.body.runs.consistent_runs`), by default where :func:`~simglove.body.runs.running`
-    finds one (legs in anti-phase at a run's stride frequency); a hop is never a run.
+    ``runs``: rebuild a run around alternating single-leg stances and ballistic flights
+    (:func:`~simglove.body.runs.consistent_runs`): ``None`` where :func:`~simglove.body.runs.running`
+    finds one (legs in anti-phase at a run's stride frequency; a hop is never a run), ``True`` always,
+    ``False`` (the default) never. The rebuilt run is what assist-free playback needs (the foot-locked
+    one falls within 3 s); with the root assist on (``auto``) the foot-locked run measures better,
+    because the assist carries it through flights of 91-94 ms against the rebuilt one's 44-50
+    (``docs/physics.md``, *Runs rebuilt physically*).
     """
     from simglove.body.footlock import foot_lock
     from simglove.body.hops import consistent_hops, two_footed

@@ -66,18 +66,20 @@ def test_capture_keeps_or_leaves_out_the_data_residual(mapping_file, tmp_path, c
     assert "data_residual" not in json.loads(out.read_text())
 
 
-@pytest.mark.parametrize(("flag", "scenario"), [("--hops", "hop"), ("--runs", "run")])
-def test_perform_rebuilds_hops_and_runs_unless_told_not_to(mapping_file, tmp_path, capsys, flag: str,
-                                                           scenario: str) -> None:
+@pytest.mark.parametrize(("flag", "scenario", "default"),
+                         [("--hops", "hop", "auto"), ("--runs", "run", "off")])
+def test_perform_rebuilds_hops_and_runs_as_told(mapping_file, tmp_path, capsys, flag: str, scenario: str,
+                                                default: str) -> None:
     """``--hops auto`` (the default) rebuilds the virtual hop as ``on`` does, ``--runs auto`` the virtual
-    run; ``off`` keeps the mapping's foot-locked legs (the root differs); a value that is not a choice
-    names the valid ones."""
-    out = {k: tmp_path / f"{scenario}_{k}.bvh" for k in ("auto", "on", "off")}
+    run (by default runs stay foot-locked); ``off`` keeps the mapping's foot-locked legs (the root
+    differs); a value that is not a choice names the valid ones."""
+    out = {k: tmp_path / f"{scenario}_{k}.bvh" for k in ("default", "auto", "on", "off")}
     base = ["perform", "--mapping", mapping_file, "--glove", f"virtual:{scenario}", "--seconds", "4"]
     for k, path in out.items():
-        assert main([*base, "--out", str(path), *([] if k == "auto" else [flag, k])]) == 0
+        assert main([*base, "--out", str(path), *([] if k == "default" else [flag, k])]) == 0
     motion = {k: read_bvh(p).motion for k, p in out.items()}
     assert np.array_equal(motion["auto"].root_pos, motion["on"].root_pos)
     assert not np.allclose(motion["on"].root_pos, motion["off"].root_pos)
+    assert np.array_equal(motion["default"].root_pos, motion[default].root_pos)
     assert main([*base, "--out", str(out["on"]), flag, "sometimes"]) == 2
     assert "auto" in capsys.readouterr().err

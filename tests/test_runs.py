@@ -151,14 +151,17 @@ def test_the_rebuilt_run_keeps_course_speed_cap_and_everything_above_the_legs(ru
     assert np.array_equal(q[:, keep], q_in[:, keep])
 
 
-def test_edit_rebuilds_runs_only(walk_capture, run) -> None:
+def test_edit_rebuilds_runs_only_when_asked(walk_capture, run) -> None:
+    """``runs=None`` rebuilds what :func:`running` finds and nothing else; the default keeps the
+    foot-locked run (which plays best with the assist)."""
     base, cap = walk_capture
-    q = run[3]
+    q_in, q = run[1], run[3]
     take = glove_take("virtual:run", duration_s=6.0)
-    assert np.array_equal(edit(base, cap.mapping, take).trajectory.qpos, q)
+    assert np.array_equal(edit(base, cap.mapping, take, runs=None).trajectory.qpos, q)
+    assert np.array_equal(edit(base, cap.mapping, take).trajectory.qpos, q_in)
     walk = glove_take("virtual:walk", duration_s=6.0)
-    assert np.array_equal(edit(base, cap.mapping, walk).trajectory.qpos,
-                          edit(base, cap.mapping, walk, runs=False).trajectory.qpos)
+    assert np.array_equal(edit(base, cap.mapping, walk, runs=None).trajectory.qpos,
+                          edit(base, cap.mapping, walk).trajectory.qpos)
 
 
 def test_an_unsolvable_run_keeps_the_foot_locked_edit(walk_capture, run, monkeypatch) -> None:
@@ -169,7 +172,7 @@ def test_an_unsolvable_run_keeps_the_foot_locked_edit(walk_capture, run, monkeyp
     take = glove_take("virtual:run", duration_s=6.0)
     monkeypatch.setattr(runs_module, "IK_FAIL_M", -1.0)
     with pytest.warns(UserWarning, match="the foot-locked edit is kept"):
-        auto = edit(base, cap.mapping, take)
+        auto = edit(base, cap.mapping, take, runs=None)
     assert np.array_equal(auto.trajectory.qpos, q_in)
     with pytest.raises(RunFitError, match=r"the (left|right) leg .* at \d+\.\d\d s"):
         edit(base, cap.mapping, take, runs=True)

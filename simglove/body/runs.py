@@ -68,6 +68,8 @@ MAX_SPEED_M_S = 3.0
 #: A swing foot is kept this high (m) above the floor, less over the blend next to its take-off and
 #: touch-down.
 SWING_CLEAR_M = 0.03
+#: ... reached over this long (s) after a take-off and before a touch-down.
+CLEAR_RAMP_S = 0.07
 #: Each foot lands this far (m) to its side of the course (the feet's centres 10 cm apart: runners put
 #: their feet nearly on one line, walkers at hip width).
 STEP_HALF_WIDTH_M = 0.05
@@ -197,13 +199,14 @@ def _swing_legs(out: F, qpos: F, legs: LegSolver, on_floor: dict[str, NDArray[np
                 src = (1.0 - lam) * ends[0] + lam * ends[1]
             else:
                 src = np.broadcast_to(ends[0] if ends else qpos[a, cols], (b - a, len(cols)))
-            # The clearance wanted: SWING_CLEAR_M, ramped from 0 over the blend at a take-off and a
+            # The clearance wanted: SWING_CLEAR_M, ramped from 0 over CLEAR_RAMP_S at a take-off and a
             # touch-down (a foot leaves and meets the floor at a finite speed).
+            n_ramp = max(1, round(CLEAR_RAMP_S * fps))
             ramp = np.ones(b - a)
             if a > 0:
-                ramp = np.minimum(ramp, (f - a + 1) / (n_blend + 1))
+                ramp = np.minimum(ramp, (f - a + 1) / (n_ramp + 1))
             if b < T:
-                ramp = np.minimum(ramp, (b - f) / (n_blend + 1))
+                ramp = np.minimum(ramp, (b - f) / (n_ramp + 1))
             for i, fr in enumerate(f):
                 out[fr, cols] = (1.0 - w[i]) * src[i] + w[i] * qpos[fr, cols]
                 _clear_floor(out[fr], legs, s, k, SWING_CLEAR_M * float(ramp[i]))
