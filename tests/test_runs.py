@@ -189,3 +189,21 @@ def test_consistent_runs_names_bad_input(run) -> None:
     # A standing body has no steps: nothing to fit.
     still = np.repeat(q_in[:1], 60, axis=0)
     assert np.array_equal(consistent_runs(h, still, fps), still)
+
+
+@pytest.mark.parametrize("start", [2, 5, 9, 13])
+def test_a_run_cut_anywhere_starts_on_a_foot_and_keeps_its_feet(run, start: int) -> None:
+    """Whatever phase the take starts in (one step is 15 frames here), the rebuilt run's first frame has
+    a foot on the floor, its stance balls stay put and nothing goes under the floor."""
+    h, q_in, fps, _, _ = run
+    q_cut = q_in[start:start + 180]
+    q = consistent_runs(h, q_cut, fps)
+    kin = _kinematics(h, q)
+    assert kin["low"][0].min() == pytest.approx(0.0, abs=5e-4)
+    assert kin["low"].min() > -5e-4
+    T = q.shape[0]
+    for s, a, b in stances(h, q_cut, fps):
+        a, b, k = max(a, 0), min(b, T), SIDES.index(s)
+        if b > a:
+            ball = kin["ball"][a:b, k]
+            assert np.linalg.norm(ball[:, :2] - ball[:1, :2], axis=1).max() < 1e-3, (s, a)

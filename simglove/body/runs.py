@@ -11,16 +11,20 @@ body fell from it within 3 s.
 * **Steps** come from the mapped legs: each backward sweep of a hip (its flexion falling from a maximum
   to the next minimum, smoothed) is one stance of that leg, centred on the sweep's middle and
   :data:`RUN_DUTY` of the leg's cycle long (the run scenario's own duty is 0.35; runners at four steps
-  a second stand 0.12-0.15 s). Between one leg's stance and the other's, nothing touches: a flight.
-* **Course**: the foot-locked root's, smoothed over about a step (:data:`COURSE_SMOOTH_S`): the speed
-  the mapped strides give, the heading the wrist steers.
+  a second stand 0.12-0.15 s); the centres are evened out against their neighbours and the pattern is
+  extended past both ends of the take, which starts on a foot (:func:`run_steps`, :func:`stances`).
+  Between one leg's stance and the other's, nothing touches: a flight.
+* **Course**: the foot-locked root's, smoothed over about a step (:data:`COURSE_SMOOTH_S`): the heading
+  the wrist steers, at the speed the mapped strides give, at most :data:`MAX_SPEED_M_S`.
 * **Height**: free fall in each flight, take-off and landing at ``g·T/2``; each stance dips on the hop's
   curve (:func:`~simglove.body.hops.stance_height`) whose end slopes are those speeds, so the floor's
   push averages the body's weight over a step.
-* **Legs**: the stance leg is solved to a foot planted flat under the centre of mass at mid-stance
-  (the heel rising about the ball where the ankle runs out, the hip's rotation taking the body's turn);
-  the swing leg is the mapped one, eased from the take-off pose and into the touch-down pose over
-  :data:`~simglove.body.hop_legs.BLEND_S`, kept above the floor.
+* **Legs**: the stance leg is solved to a foot planted flat :data:`STEP_HALF_WIDTH_M` to its side of
+  the course, under the centre of mass at mid-stance along the heading (the heel rising about the ball
+  where the ankle runs out, the hip's rotation taking the body's turn); the swing leg is the mapped one,
+  eased from the take-off pose and into the touch-down pose over
+  :data:`~simglove.body.hop_legs.BLEND_S`, its foot kept :data:`SWING_CLEAR_M` above the floor by the
+  knee.
 * **Centre of mass**: in each flight the pelvis moves so that the whole body's COM flies the free-fall
   arc (:mod:`simglove.body.hop_com`), and the stance next to it bends to meet the arc's speed.
 
@@ -47,10 +51,8 @@ from simglove.errors import RunFitError, ValidationError
 from simglove.metrics import runs
 
 F = NDArray[np.float64]
-Steps = dict[str, list[tuple[int, int]]]
 #: Stride frequency (Hz, one leg's cycles per second) from which anti-phase legs run: the walks and their
-#: ±30 % variants stride at 0.7-1.3 Hz, the virtual run at 2.0 (people change to running at about 1 Hz
-#: of stride at 2 m/s, and do not walk above 1.3).
+#: ±30 % variants stride at 0.7-1.3 Hz, big strides at 0.7, the virtual run at 2.0.
 RUN_STRIDE_HZ = 1.6
 #: Correlation of the two hips' flexion below which the legs alternate (the walks and the run -0.82 to
 #: -0.92, the virtual hop +0.92).
@@ -104,7 +106,7 @@ def _sweep_peaks(hip: F, fps: float) -> tuple[F, F]:
 
 def running(humanoid: Humanoid, qpos: F, fps: float) -> bool:
     """Whether ``qpos (T, nq)`` is a run: the hips' flexion anti-correlated (below :data:`ANTI_PHASE`)
-    at a stride frequency of at least :data:`RUN_STRIDE_HZ`, with at least two sweeps per leg."""
+    at a stride frequency of at least :data:`RUN_STRIDE_HZ`, each hip with at least three sweeps."""
     left, right = (_hip(humanoid, qpos, s) for s in SIDES)
     if np.std(left) < 1e-9 or np.std(right) < 1e-9:
         return False
@@ -160,7 +162,7 @@ def _stance_leg(out: F, qpos: F, legs: LegSolver, s: str, a: int, b: int, centre
     rot = legs.qadr[f"{s}_hip_rot"]
     lo, hi = legs.range[f"{s}_hip_rot"]
     turn = hip_turn_sign(legs.humanoid, s)
-    # The foot under its hip: ball_at puts it half a hip width to its side of the centre.
+    # (ball_at puts the foot half a hip width to its side of the centre: the caller's centre allows for it)
     ball = ball_at(legs, s, k, centre, float(yaw[mid]))
     worst = (0.0, a)
     for f in range(a, b):
