@@ -118,7 +118,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--balance", nargs="?", const="sampling", choices=_BALANCE_MODES, metavar="MODE",
                       help="balance the physical playback without help (use with --assist off): "
                            "sampling (the default when MODE is left out: model-predictive, slower than "
-                           "real time), or the per-tick layers wrench and simbicon (experimental)")
+                           "real time), or the per-tick layers wrench and simbicon (experimental); "
+                           "a run is then rebuilt with flights (perform --runs auto)")
     demo.add_argument("--seconds", type=seconds_arg,
                       help="length of the performance (default: the scenario's)")
     demo.set_defaults(func=_cmd_demo)
