@@ -207,3 +207,50 @@ def test_a_run_cut_anywhere_starts_on_a_foot_and_keeps_its_feet(run, start: int)
         if b > a:
             ball = kin["ball"][a:b, k]
             assert np.linalg.norm(ball[:, :2] - ball[:1, :2], axis=1).max() < 1e-3, (s, a)
+
+
+def test_a_run_plays_on_stiffer_legs_with_the_balance_layer(walk_capture, run, monkeypatch) -> None:
+    """``play_physical`` picks :data:`RUN_BALANCE_GAINS` (knees and ankles stiffer, the same torque
+    limits) for a run under the balance layer, and nothing else changes its gains: a walk balanced keeps
+    the balance table, a run with the assist keeps the playback table, and gains given are kept."""
+    import simglove.sim.physical as physical
+    from simglove.body.retarget import QposTrajectory
+    from simglove.sim.gains import BALANCE_GAINS, RUN_BALANCE_GAINS
+
+    for g, table in RUN_BALANCE_GAINS.items():
+        assert table.torque_limit == BALANCE_GAINS[g].torque_limit
+        assert table.kp == (4.0 * BALANCE_GAINS[g].kp if g in ("knee", "ankle") else BALANCE_GAINS[g].kp)
+    base, _ = walk_capture
+    h, _, fps, q, _ = run
+    seen = []
+    real = physical.physics_model
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs.get("gains"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(physical, "physics_model", spy)
+    ref = QposTrajectory(q, fps)
+    given = {"knee": RUN_BALANCE_GAINS["knee"]}
+    for kwargs in ({"balance": True}, {}, {"balance": True, "gains": given}):
+        physical.play_physical(h, ref, assist="off", seconds=0.1, stop_on_fall=False, **kwargs)
+    physical.play_physical(h, base.trajectory, assist="off", balance=True, seconds=0.1, stop_on_fall=False)
+    assert seen == [RUN_BALANCE_GAINS, None, given, None]
+
+
+def test_the_rebuilt_run_flies_assist_free(run) -> None:
+    """Issue 7: with the assist off and predictive sampling, the rebuilt run's first 3 s stay up and the
+    body leaves the floor: flights of the metric's (no foot within 1 cm) at least 60 ms on average. With
+    the balance table's softer knees and ankles it flew 7 flights of 21 ms in 10 s."""
+    from simglove.body.retarget import QposTrajectory
+    from simglove.metrics import physical_metrics
+    from simglove.sim.physical import play_physical
+    from simglove.sim.sampling import SamplingConfig
+
+    h, _, fps, q, _ = run
+    ref = QposTrajectory(q, fps)
+    rec = play_physical(h, ref, assist="off", balance=SamplingConfig(), seconds=3.0)
+    m = physical_metrics(rec, ref, h)
+    assert not m["fell"]
+    assert m["assist_force_rms_mg"] == 0.0
+    assert m["flight_phases"] >= 5 and m["flight_time_mean_ms"] >= 60.0, m

@@ -61,6 +61,20 @@ BALANCE_GAINS: dict[str, Gains] = {
     "spine": Gains(kp=600.0, torque_limit=600.0),
 }
 
+#: Gains of the physics model when the balance layer plays a run (:func:`~simglove.body.runs.running`
+#: finds one in the reference; ``play_physical``'s default then): :data:`BALANCE_GAINS` with knees and
+#: ankles four times stiffer, their torque limits unchanged. A runner's leg bounces like a spring, its
+#: stance half a period, ``π√(m/k)``: the rebuilt edited run's 0.15 s stances need k ≈ 30 kN/m, and a
+#: knee of kp 300 makes a leg of ~3 kN/m (a half period of ~0.45 s), so the body ran with a foot almost
+#: always down. Measured on the 10 s run (``docs/physics.md``, *Runs rebuilt physically*): knee and ankle
+#: kp 300 → 7 flights of 21 ms (skate 5.0 mm/frame), 600 → 16 of 63 ms (7.0), 800 → 24 of 75 (8.0),
+#: 1200 → 28 of 90 (8.7; the reference: 40 of 68 ms by the same metric).
+RUN_BALANCE_GAINS: dict[str, Gains] = {
+    **BALANCE_GAINS,
+    "knee": Gains(kp=1200.0, torque_limit=BALANCE_GAINS["knee"].torque_limit),
+    "ankle": Gains(kp=1200.0, torque_limit=BALANCE_GAINS["ankle"].torque_limit),
+}
+
 
 #: Gains of the physics model in physical playback without the balance layer (``play_physical``'s
 #: default ``gains``; :func:`simglove.sim.physical.physics_model`): the table above with stiffer knees,

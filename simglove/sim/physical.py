@@ -32,13 +32,14 @@ from scipy.ndimage import gaussian_filter1d
 
 from simglove.body.builder import Humanoid
 from simglove.body.retarget import QposTrajectory, foot_lowest_z
+from simglove.body.runs import running
 from simglove.errors import SimulationError, ValidationError, unknown_choice
 from simglove.metrics import CONTACT_HEIGHT_M, physical_metrics  # noqa: F401 (re-exported)
 from simglove.sim.assist import ASSIST_PARTS, AssistConfig
 from simglove.sim.balance import BALANCE_DT, BalanceConfig, BalanceController, balance_reference
 from simglove.sim.balance_ref import REF_SMOOTH_S, BalanceReference, smooth_start
 from simglove.sim.condition import SwingClearance, SwingFeedback, swing_mask, swing_offsets
-from simglove.sim.gains import Gains
+from simglove.sim.gains import RUN_BALANCE_GAINS, Gains
 from simglove.sim.impact import IMPACT_SUBSTEPS
 from simglove.sim.loop import AFTER_FALL_S, simulate  # noqa: F401 (re-exported)
 from simglove.sim.model import CONTACT_SOLREF, physics_model  # noqa: F401 (re-exported)
@@ -135,7 +136,9 @@ def play_physical(
             ``(T, 28)`` rad (actuator order) logs it.
         gains: per joint group, kp and torque limit replacing the humanoid's table in the physics model
             (:func:`physics_model`; default :data:`~simglove.sim.gains.PLAYBACK_GAINS`, or
-            :data:`~simglove.sim.gains.BALANCE_GAINS` with ``balance``; ``{}`` plays the table).
+            :data:`~simglove.sim.gains.BALANCE_GAINS` with ``balance``, and
+            :data:`~simglove.sim.gains.RUN_BALANCE_GAINS` where the reference is also a run,
+            :func:`~simglove.body.runs.running`; ``{}`` plays the table).
         impact_substeps: physics steps this many times finer (and a contact as much stiffer) while a
             foot strikes the floor, more for a strike faster than 4 m/s (up to 8×;
             :mod:`simglove.sim.impact`); an int >= 1 (1: never).
@@ -166,18 +169,21 @@ def play_physical(
     base = assist_config or AssistConfig()
     cfg = replace(base, mode=assist, parts=tuple(assist_parts))
     sampling = isinstance(balance, SamplingConfig)
-    m = physics_model(humanoid, cfg, balance=bool(balance), gains=gains, sensors=sampling)
-    d = mujoco.MjData(m)
     fps = float(reference.fps)
-    dt = float(m.opt.timestep)
     qref = np.array(reference.qpos, dtype=np.float64)
-    if qref.ndim != 2 or qref.shape[1] != m.nq:
-        raise ValidationError(f"reference must be (T >= 2, {m.nq}), got {qref.shape}")
+    nq = humanoid.model.nq
+    if qref.ndim != 2 or qref.shape[1] != nq:
+        raise ValidationError(f"reference must be (T >= 2, {nq}), got {qref.shape}")
     if qref.shape[0] < 2:
         raise ValidationError(f"physical playback needs a motion of at least 2 frames; this one has "
                               f"{qref.shape[0]}")
     if not np.all(np.isfinite(qref)):
         raise ValidationError("reference holds NaN/inf")
+    if gains is None and balance and running(humanoid, qref, fps):
+        gains = RUN_BALANCE_GAINS  # a runner's stiffer legs (gains.py)
+    m = physics_model(humanoid, cfg, balance=bool(balance), gains=gains, sensors=sampling)
+    d = mujoco.MjData(m)
+    dt = float(m.opt.timestep)
     if not 0 < fps <= 1.0 / dt + 1e-9:
         raise ValidationError(f"reference rate {fps:g} Hz is above the physics rate {1 / dt:g} Hz; "
                               "resample the motion first")
