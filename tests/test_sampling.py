@@ -9,13 +9,21 @@ import numpy as np
 import pytest
 
 from simglove.body import retarget_motion
+from simglove.canonical import GRAVITY
 from simglove.errors import ValidationError
 from simglove.metrics import fall_metrics
 from simglove.motion.gait import builtin_walk
 from simglove.sim.assist import AssistConfig
 from simglove.sim.balance_ref import REF_SMOOTH_S, balance_reference
 from simglove.sim.physical import physics_model, play_physical
-from simglove.sim.sampling import N_SENSORS, SENSOR_SLICES, SamplingConfig, SamplingController
+from simglove.sim.sampling import (
+    N_SENSORS,
+    SENSOR_SLICES,
+    ZMP_SMOOTH_S,
+    SamplingConfig,
+    SamplingController,
+    support_shift,
+)
 
 
 @pytest.fixture(scope="module")
@@ -217,6 +225,39 @@ def test_optional_cost_terms_by_hand(walk) -> None:
     state = np.zeros((1, n, ctl.act0 + ctl.nh))
     state[0][:, ctl.track_q] = ctl.ref_hinge[k + 1][:, ctl.track] + 0.1
     assert ctl.cost(e, zero, k0, state)[0] == pytest.approx(3.0 * ctl.track.shape[0] * 0.01)
+
+
+def test_support_shift_of_a_circle_and_a_line_by_hand() -> None:
+    # A COM 0.9 m high on a 3 m circle at 1.2 m/s: the support sits h·v²/(r·g) outside it, away from
+    # the centre, less what the Gaussian's averaging of a vector turning at w takes off, exp(-(w·sigma)²/2).
+    dt, r, v, h = 0.002, 3.0, 1.2, 0.9
+    t = np.arange(round(12.0 / dt)) * dt
+    a = v * t / r
+    com = np.stack([r * np.cos(a), r * np.sin(a), np.full(t.shape, h)], axis=1)
+    vel = np.stack([-v * np.sin(a), v * np.cos(a)], axis=1)
+    s = support_shift(com, vel, dt)
+    mid = slice(round(3.0 / dt), round(9.0 / dt))
+    outward = com[mid, :2] / r
+    gain = np.exp(-0.5 * (v / r * ZMP_SMOOTH_S) ** 2)
+    np.testing.assert_allclose(np.sum(s[mid] * outward, axis=1), gain * h * v ** 2 / (r * GRAVITY), rtol=1e-4)
+    np.testing.assert_allclose(np.sum(s[mid] * vel[mid] / v, axis=1), 0.0, atol=1e-6)
+    # Along a line at constant speed: none; speeding up at 0.5 m/s²: the support behind the COM.
+    line = np.stack([1.1 * t, 0 * t, np.full(t.shape, h)], axis=1)
+    np.testing.assert_allclose(support_shift(line, np.stack([1.1 + 0 * t, 0 * t], 1), dt), 0.0, atol=1e-12)
+    s = support_shift(line, np.stack([0.5 * t, 0 * t], 1), dt)
+    np.testing.assert_allclose(s[mid], [[-h * 0.5 / GRAVITY, 0.0]] * (mid.stop - mid.start), atol=1e-9)
+    assert support_shift(com[:2], vel[:2], dt).shape == (2, 2)
+
+
+def test_feet_zmp_moves_the_feet_target_by_the_support_shift(walk) -> None:
+    h, ref = walk
+    _, plain, _, _ = _controller(h, ref)
+    _, half, _, _ = _controller(h, ref, SamplingConfig(feet_zmp=0.5))
+    shift = 0.5 * support_shift(plain.ref_com, plain.ref_com_vel, plain.dt)
+    assert np.abs(shift).max() > 1e-3  # the walk's speed changes: something to move
+    for cols in ([0, 1], [3, 4]):
+        np.testing.assert_allclose(half.ref_feet[:, cols] - plain.ref_feet[:, cols], shift, atol=1e-12)
+    np.testing.assert_array_equal(half.ref_feet[:, [2, 5]], plain.ref_feet[:, [2, 5]])
 
 
 def test_select_keeps_the_cheapest_or_the_mean_of_the_elite(walk) -> None:

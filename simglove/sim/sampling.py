@@ -38,6 +38,7 @@ from mujoco import rollout
 from numpy.typing import NDArray
 
 from simglove.body.builder import Humanoid
+from simglove.canonical import GRAVITY
 from simglove.errors import ValidationError, check_nonnegative, unknown_choice
 from simglove.sim.balance_ref import BalanceReference, smooth_reference
 
@@ -68,6 +69,10 @@ SENSOR_SLICES = {"com": slice(0, 3), "com_vel": slice(3, 6), "torso_up": slice(6
 N_SENSORS = 36
 #: ``w_drag``'s band (m): a foot or toe body this close to its flat height counts fully.
 DRAG_BAND_M = 0.01
+#: Gaussian sigma (s) over which :attr:`SamplingConfig.feet_zmp` averages the course's acceleration: a
+#: triangular window of about one gait cycle each side (as :func:`simglove.metrics.lean_series`), so
+#: the sway of each step cancels and what is left is the turn's and the speed changes'.
+ZMP_SMOOTH_S = 0.4
 #: Joint groups (:data:`simglove.sim.gains.GAINS`) whose targets the candidates may offset.
 OFFSET_GROUPS = ("spine", "hip_flex", "hip_other", "knee", "ankle", "toe", "neck", "shoulder", "elbow")
 
@@ -103,6 +108,12 @@ class SamplingConfig:
             and their midpoint relative to the COM along the heading and in height.
         w_feet_side: the feet's midpoint relative to the COM across the heading (1/m²): a body that
             turns leans its COM over its feet; the clip's (kinematic) lean is not the physical one.
+        feet_zmp: how much of the inverted pendulum's support shift the feet's target carries (0: the
+            clip's feet relative to its COM; 1: those moved by ``-(h/g)·a``, ``a`` the COM course's
+            horizontal acceleration averaged over about a gait cycle, :data:`ZMP_SMOOTH_S`, and ``h``
+            the COM's height). To follow a curved course the ground must push the COM toward the
+            curve's centre, which it can only do from a support outside the COM; the clip, whose feet
+            were placed kinematically, has them under it.
         w_offset: squared offsets (1/rad²).
         w_joint: squared error of the offset groups' hinge angles against the clip's (1/rad², summed).
         w_slip: squared horizontal speed of each foot body, times the clip's stance weight of that
@@ -128,6 +139,7 @@ class SamplingConfig:
     w_heading: float = 2.0
     w_feet: float = 5.0
     w_feet_side: float = 5.0
+    feet_zmp: float = 0.0
     w_offset: float = 0.3
     w_joint: float = 0.0
     w_slip: float = 0.0
@@ -157,6 +169,19 @@ def _per_step(values: F, bound_t: F, step_t: F) -> F:
     for i in range(flat.shape[1]):
         out[:, i] = np.interp(step_t, bound_t, flat[:, i])
     return out.reshape(step_t.shape[0], *values.shape[1:])
+
+
+def support_shift(com: F, com_vel: F, dt: float) -> F:
+    """``(n, 2)`` horizontal shift (m) of the support relative to the COM that an inverted pendulum
+    following the course ``com (n, 3)`` (m) with horizontal velocity ``com_vel (n, 2)`` (m/s), sampled
+    every ``dt`` s, needs: ``-(h/g)·a``, with ``a`` the velocity's slope averaged over
+    :data:`ZMP_SMOOTH_S` and ``h`` the COM's height over the floor (z = 0)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    if com.shape[0] < 3:
+        return np.zeros((com.shape[0], 2))
+    acc = gaussian_filter1d(np.gradient(com_vel, dt, axis=0), ZMP_SMOOTH_S / dt, axis=0, mode="nearest")
+    return -(com[:, 2:3] / GRAVITY) * acc
 
 
 def reference_axes(m: mujoco.MjModel, qpos: F) -> tuple[F, F, F]:
@@ -227,6 +252,10 @@ class SamplingController:
         self.ref_up = _per_step(_lerp_rows(up, ref.fi), bt, st)
         self.ref_fwd = _per_step(_lerp_rows(fwd, ref.fi)[:, :2], bt, st)
         self.ref_feet = _per_step(ref.foot - ref.com[:, None, :], bt, st).reshape(n + 1, 6)
+        if c.feet_zmp > 0:
+            shift = c.feet_zmp * support_shift(self.ref_com, self.ref_com_vel, dt)
+            self.ref_feet[:, [0, 1]] += shift
+            self.ref_feet[:, [3, 4]] += shift
         self.ref_stance = _per_step(ref.stance, bt, st)
         # The clip's across-the-heading horizontal unit vector (left of the pelvis's forward axis).
         f = self.ref_fwd / np.maximum(np.linalg.norm(self.ref_fwd, axis=1, keepdims=True), 1e-9)
