@@ -146,8 +146,11 @@ def seed_motion(kind: str, seed: int, duration: float = DURATION_S):
 def seeds(n: int, duration: float = DURATION_S, balance: bool | BalanceConfig | SamplingConfig = True,
           first: int = 0) -> dict:
     """Fall rate over ``n`` seeds from ``first`` on (walk / zigzag / turn in turn, :func:`seed_motion`),
-    assist off."""
-    falls, errors, times = 0, 0, []
+    assist off; and the lean ratios of the zigzags and turns that stand (their range and mean, and how
+    many are within 30 % of 1)."""
+    from simglove.metrics import lean_metrics
+
+    falls, errors, times, leans = 0, 0, [], []
     for i in range(first, first + n):
         kind = ("walk", "zigzag", "turn")[i % 3]
         try:
@@ -160,9 +163,15 @@ def seeds(n: int, duration: float = DURATION_S, balance: bool | BalanceConfig | 
         if f.any():
             falls += 1
             times.append(float(np.argmax(f > 0) / rec.fps))
+        elif kind != "walk" and (r := lean_metrics(rec.com, rec.feet, rec.fps)["lean_ratio"]) is not None:
+            leans.append(r)
+    lean = np.asarray(leans)
     return {"runs": n, "falls": falls, "errors": errors, "fall_rate": falls / max(n, 1),
             "median_fall_s": float(np.median(times)) if times else None,
-            "min_fall_s": float(np.min(times)) if times else None}
+            "min_fall_s": float(np.min(times)) if times else None,
+            "lean_ratio_min_mean_max": ([round(float(x), 3) for x in (lean.min(), lean.mean(), lean.max())]
+                                        if leans else None),
+            "lean_within_30pct": f"{int(np.sum(np.abs(lean - 1.0) <= 0.3))} of {lean.size}"}
 
 
 def push(balance: bool | BalanceConfig | SamplingConfig = True, force: float = 200.0,

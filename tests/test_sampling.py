@@ -249,12 +249,13 @@ def test_support_shift_of_a_circle_and_a_line_by_hand() -> None:
     assert support_shift(com[:2], vel[:2], dt).shape == (2, 2)
 
 
-def test_feet_zmp_moves_the_feet_target_by_the_support_shift(walk) -> None:
+def test_feet_zmp_moves_the_feet_target_sideways_by_the_support_shift(walk) -> None:
     h, ref = walk
-    _, plain, _, _ = _controller(h, ref)
+    _, plain, _, _ = _controller(h, ref, SamplingConfig(feet_zmp=0.0))
     _, half, _, _ = _controller(h, ref, SamplingConfig(feet_zmp=0.5))
-    shift = 0.5 * support_shift(plain.ref_com, plain.ref_com_vel, plain.dt)
-    assert np.abs(shift).max() > 1e-3  # the walk's speed changes: something to move
+    across = np.sum(support_shift(plain.ref_com, plain.ref_com_vel, plain.dt) * plain.ref_side, axis=1)
+    shift = 0.5 * across[:, None] * plain.ref_side
+    assert np.abs(shift).max() > 1e-3  # the walk's sway is not all averaged away: something to move
     for cols in ([0, 1], [3, 4]):
         np.testing.assert_allclose(half.ref_feet[:, cols] - plain.ref_feet[:, cols], shift, atol=1e-12)
     np.testing.assert_array_equal(half.ref_feet[:, [2, 5]], plain.ref_feet[:, [2, 5]])
@@ -325,3 +326,22 @@ def test_sampling_survives_a_200_N_push_mid_walk(force) -> None:
     h, ref = retarget_motion(builtin_walk(duration=5.0))
     rec = play_physical(h, ref, assist="off", balance=SamplingConfig(), push=(2.0, 0.2, force))
     assert _fall_time(rec) is None
+
+
+def test_a_circle_leans_into_the_turn_by_the_pendulum_and_not_without_it() -> None:
+    # A 3 m circle, 5 s, assist off: the whole-body lean (lean_metrics: feet to COM, across the heading)
+    # against atan(v·w/g). With the feet's target at the pendulum's support (feet_zmp 1, the default)
+    # the body leans by it within 30 %; with the clip's feet under the COM (0), by less than 70 %.
+    from simglove.metrics import lean_metrics
+    from simglove.motion.probes import load_any
+
+    h, ref = retarget_motion(load_any("probe:turn?duration=5"))
+    ratio = {}
+    for z in (1.0, 0.0):
+        rec = play_physical(h, ref, assist="off", balance=SamplingConfig(feet_zmp=z))
+        assert _fall_time(rec) is None
+        lm = lean_metrics(rec.com, rec.feet, rec.fps)
+        assert lm["turn_share"] > 0.5 and lm["lean_expected_deg"] > 2.0
+        ratio[z] = lm["lean_ratio"]
+    assert 0.7 <= ratio[1.0] <= 1.3
+    assert 0.0 < ratio[0.0] < 0.7

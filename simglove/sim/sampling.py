@@ -108,12 +108,13 @@ class SamplingConfig:
             and their midpoint relative to the COM along the heading and in height.
         w_feet_side: the feet's midpoint relative to the COM across the heading (1/m²): a body that
             turns leans its COM over its feet; the clip's (kinematic) lean is not the physical one.
-        feet_zmp: how much of the inverted pendulum's support shift the feet's target carries (0: the
-            clip's feet relative to its COM; 1: those moved by ``-(h/g)·a``, ``a`` the COM course's
-            horizontal acceleration averaged over about a gait cycle, :data:`ZMP_SMOOTH_S`, and ``h``
-            the COM's height). To follow a curved course the ground must push the COM toward the
-            curve's centre, which it can only do from a support outside the COM; the clip, whose feet
-            were placed kinematically, has them under it.
+        feet_zmp: how much of the inverted pendulum's support shift across the heading the feet's
+            target carries (0: the clip's feet relative to its COM; 1: those moved sideways by the
+            part across the heading of ``-(h/g)·a``, :func:`support_shift`: ``a`` the COM course's
+            horizontal acceleration averaged over about a gait cycle, ``h`` the COM's height). To
+            follow a curved course the ground must push the COM toward the curve's centre, which it
+            can only do from a support outside the COM; the clip, whose feet were placed
+            kinematically, has them under it.
         w_offset: squared offsets (1/rad²).
         w_joint: squared error of the offset groups' hinge angles against the clip's (1/rad², summed).
         w_slip: squared horizontal speed of each foot body, times the clip's stance weight of that
@@ -139,7 +140,7 @@ class SamplingConfig:
     w_heading: float = 2.0
     w_feet: float = 5.0
     w_feet_side: float = 5.0
-    feet_zmp: float = 0.0
+    feet_zmp: float = 1.0
     w_offset: float = 0.3
     w_joint: float = 0.0
     w_slip: float = 0.0
@@ -252,14 +253,15 @@ class SamplingController:
         self.ref_up = _per_step(_lerp_rows(up, ref.fi), bt, st)
         self.ref_fwd = _per_step(_lerp_rows(fwd, ref.fi)[:, :2], bt, st)
         self.ref_feet = _per_step(ref.foot - ref.com[:, None, :], bt, st).reshape(n + 1, 6)
-        if c.feet_zmp > 0:
-            shift = c.feet_zmp * support_shift(self.ref_com, self.ref_com_vel, dt)
-            self.ref_feet[:, [0, 1]] += shift
-            self.ref_feet[:, [3, 4]] += shift
         self.ref_stance = _per_step(ref.stance, bt, st)
         # The clip's across-the-heading horizontal unit vector (left of the pelvis's forward axis).
         f = self.ref_fwd / np.maximum(np.linalg.norm(self.ref_fwd, axis=1, keepdims=True), 1e-9)
         self.ref_side = np.stack([-f[:, 1], f[:, 0]], axis=1)
+        if c.feet_zmp > 0:  # across the heading only: the turn's part (the clip's own speed changes stay)
+            across = np.sum(support_shift(self.ref_com, self.ref_com_vel, dt) * self.ref_side, axis=1)
+            shift = c.feet_zmp * across[:, None] * self.ref_side
+            self.ref_feet[:, [0, 1]] += shift
+            self.ref_feet[:, [3, 4]] += shift
         hq = np.asarray(humanoid.hinge_qpos)
         self.ref_hinge = _per_step(_lerp_rows(qs[:, hq], ref.fi), bt, st)  # hinge order
         self.mask = np.array([1.0 if joint(_joint_of(m, a)).group in c.groups else 0.0 for a in range(nh)])
