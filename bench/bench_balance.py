@@ -60,8 +60,9 @@ def _cost_rows(label: str, balance: bool | BalanceConfig | SamplingConfig, durat
     rec = play_physical(h, ref, assist="off", balance=balance, stop_on_fall=False)
     wall = time.perf_counter() - t0
     sim_s = (rec.n_frames - 1) / rec.fps
-    bare = min(bare_loop_s(physics_model(h, AssistConfig(mode="off"), balance=True), rec,
-                           len(h.hinge_qpos))[0]
+    model = physics_model(h, AssistConfig(mode="off"), balance=True,  # the played friction cone
+                          coulomb=True if isinstance(balance, SamplingConfig) else None)
+    bare = min(bare_loop_s(model, rec, len(h.hinge_qpos))[0]
                for _ in range(2))
     return [
         {"name": f"physical playback, {label}, assist off: real-time factor", "value": sim_s / wall,
@@ -185,7 +186,8 @@ def push(balance: bool | BalanceConfig | SamplingConfig = True, force: float = 2
 
 def balance_config(argv: list[str]) -> BalanceConfig | SamplingConfig:
     """``--mode simbicon|wrench|sampling`` and ``--set k=v,k=v`` (fields of :class:`BalanceConfig`, or
-    of :class:`SamplingConfig` with ``sampling``) from the command line."""
+    of :class:`SamplingConfig` with ``sampling``; a tuple's items joined by ``+``) from the command
+    line."""
     kw: dict = {}
     mode = argv[argv.index("--mode") + 1] if "--mode" in argv else None
     cls = SamplingConfig if mode == "sampling" else BalanceConfig
@@ -195,7 +197,9 @@ def balance_config(argv: list[str]) -> BalanceConfig | SamplingConfig:
     if "--set" in argv:
         for item in argv[argv.index("--set") + 1].split(","):
             k, v = item.split("=")
-            if v.lower() in ("true", "false"):
+            if str(kinds.get(k)).startswith("tuple"):  # groups=spine+hip_flex+knee
+                kw[k] = tuple(v.split("+"))
+            elif v.lower() in ("true", "false"):
                 kw[k] = v.lower() == "true"
             else:
                 kw[k] = int(v) if kinds.get(k) in ("int", int) else float(v)

@@ -341,6 +341,28 @@ def test_friction_holds_a_diagonal_push_below_mu_n() -> None:
     assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and m.opt.noslip_iterations > 0
 
 
+def test_played_friction_cone_follows_the_controller(monkeypatch) -> None:
+    """Playback without balance and with the sampling controller play on Coulomb's cone; the per-tick
+    balance layer on MuJoCo's pyramid (docs/physics.md, *Friction*; *The sampling controller on
+    Coulomb's cone*)."""
+    from simglove.sim import physical
+    from simglove.sim.sampling import SamplingConfig
+
+    h, ref = retarget_motion(builtin_walk(duration=1.0))
+    seen = []
+    real = physical.physics_model
+
+    def spy(*args, **kwargs):
+        m = real(*args, **kwargs)
+        seen.append((m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC, m.opt.noslip_iterations > 0))
+        return m
+
+    monkeypatch.setattr(physical, "physics_model", spy)
+    for balance in (False, SamplingConfig(samples=2, elite=1), True):
+        physical.play_physical(h, ref, assist="off", balance=balance, seconds=0.05, stop_on_fall=False)
+    assert seen == [(True, True), (True, True), (False, False)]
+
+
 def test_assist_down_limit_caps_only_the_downward_force() -> None:
     """:attr:`AssistConfig.max_down_frac` saturates the vertical assist force downward (the fz
     actuator's lower force range): the logged force never pushes down harder, while upward it keeps its

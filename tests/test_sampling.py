@@ -219,6 +219,16 @@ def test_optional_cost_terms_by_hand(walk) -> None:
     assert ctl.cost(e, zero, k0)[0] == pytest.approx(4.0 * 0.25)
     e[0, :, 29] = ctl.flat_z[3] + 0.03
     assert ctl.cost(e, zero, k0)[0] == pytest.approx(0.0, abs=1e-12)
+    # w_lift: the same sliding right toes count by the clip's swing weight of the right foot; raised, nothing.
+    _, ctl, _, _ = _controller(h, ref, SamplingConfig(w_lift=4.0, w_feet=0.0, w_feet_side=0.0))
+    e = _exact(ctl, k0, n)
+    e[0, :, 29] = ctl.flat_z[3]
+    e[0, :, 33] = 0.5
+    swing = 1.0 - ctl.ref_stance[k, 1]
+    assert swing.max() > 0.5  # the window holds a right swing: something to count
+    assert ctl.cost(e, zero, k0)[0] == pytest.approx(4.0 * 0.25 * swing.mean())
+    e[0, :, 29] = ctl.flat_z[3] + 0.03
+    assert ctl.cost(e, zero, k0)[0] == pytest.approx(0.0, abs=1e-12)
     # w_joint: the states' tracked hinges 0.1 rad off the clip's, a step after the sensors' row.
     _, ctl, _, _ = _controller(h, ref, SamplingConfig(w_joint=3.0))
     e = _exact(ctl, k0, n)

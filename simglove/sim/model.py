@@ -26,7 +26,8 @@ NOSLIP_ITERATIONS = 3
 
 
 def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False,
-                  gains: dict[str, Gains] | None = None, sensors: bool = False) -> mujoco.MjModel:
+                  gains: dict[str, Gains] | None = None, sensors: bool = False,
+                  coulomb: bool | None = None) -> mujoco.MjModel:
     """A fresh model of ``humanoid`` for physical playback (compiled once per humanoid and assist
     limits, then copied).
 
@@ -41,8 +42,10 @@ def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False,
       :attr:`~simglove.sim.assist.AssistConfig.max_down_frac`).
     * Contacts are stiffened to :data:`CONTACT_SOLREF` (the default 20 ms time constant lets a heel
       strike sink a centimetre or more).
-    * Without ``balance``, friction acts in an elliptic (Coulomb) cone, :data:`CONTACT_CONE`, with
-      :data:`NOSLIP_ITERATIONS` of the no-slip pass.
+    * With ``coulomb`` (default: without ``balance``), friction acts in an elliptic (Coulomb) cone,
+      :data:`CONTACT_CONE`, with :data:`NOSLIP_ITERATIONS` of the no-slip pass; otherwise in MuJoCo's
+      pyramid, which the per-tick balance layer keeps (its grid fell sooner on the cone:
+      ``docs/physics.md``, *Friction*).
     * ``sensors``: the sampling controller's sensors are appended
       (:data:`simglove.sim.sampling.SENSORS_XML`); they change nothing of the physics.
     """
@@ -55,9 +58,10 @@ def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False,
         gains = BALANCE_GAINS if balance else PLAYBACK_GAINS
     key = (*limits, *(x for g in sorted(gains) for x in (g, gains[g].kp, gains[g].torque_limit))) \
         if gains else limits
-    key = (*key, balance, sensors)
+    coulomb = not balance if coulomb is None else coulomb
+    key = (*key, balance, sensors, coulomb)
     return _cached(humanoid, key, lambda: _build_physics_model(humanoid, *limits, gains=gains,
-                                                                coulomb=not balance, sensors=sensors))
+                                                                coulomb=coulomb, sensors=sensors))
 
 
 def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: float, down_limit: float,

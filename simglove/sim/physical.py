@@ -181,7 +181,9 @@ def play_physical(
         raise ValidationError("reference holds NaN/inf")
     if gains is None and balance and running(humanoid, qref, fps):
         gains = RUN_BALANCE_GAINS  # a runner's stiffer legs (gains.py)
-    m = physics_model(humanoid, cfg, balance=bool(balance), gains=gains, sensors=sampling)
+    # The sampling controller plays on Coulomb's cone, as playback without balance does (physics.md).
+    m = physics_model(humanoid, cfg, balance=bool(balance), gains=gains, sensors=sampling,
+                      coulomb=True if sampling else None)
     d = mujoco.MjData(m)
     dt = float(m.opt.timestep)
     if not 0 < fps <= 1.0 / dt + 1e-9:

@@ -122,6 +122,10 @@ class SamplingConfig:
         w_drag: squared horizontal speed of each simulated foot and toe body near the floor (s²/m²;
             full within :data:`DRAG_BAND_M` of its flat height, none 2 cm above that): whatever the
             clip does, what touches the floor does not slide.
+        w_lift: squared horizontal speed of each simulated toe body near the floor (s²/m²; the band of
+            ``w_drag``) times the clip's swing weight of that foot (1 minus its stance weight): a foot the
+            clip has lifted does not drag its toes forward along the floor (where the grid's skate
+            came from: the front toe corners in the frames after the clip's toe-off).
     """
 
     horizon_s: float = 0.5
@@ -145,6 +149,7 @@ class SamplingConfig:
     w_joint: float = 0.0
     w_slip: float = 0.0
     w_drag: float = 0.0
+    w_lift: float = 0.0
 
     def __post_init__(self) -> None:
         numbers = [f.name for f in fields(self) if f.type in ("float", "int")]
@@ -359,6 +364,12 @@ class SamplingController:
             low = np.clip((self.flat_z + DRAG_BAND_M + 0.02 - z) / 0.02, 0.0, 1.0)
             v = np.concatenate([feet_vel, toes_vel], axis=-1).reshape(*z.shape, 3)
             per_step = per_step + c.w_drag * np.sum(low * np.sum(v[..., :2] ** 2, axis=-1), axis=-1)
+        if c.w_lift > 0:
+            z = toes[..., 2::3]  # (R, n, 2)
+            low = np.clip((self.flat_z[2:] + DRAG_BAND_M + 0.02 - z) / 0.02, 0.0, 1.0)
+            v = toes_vel.reshape(*z.shape, 3)[..., :2]
+            swing = 1.0 - self.ref_stance[k]
+            per_step = per_step + c.w_lift * np.sum(swing * low * np.sum(v ** 2, axis=-1), axis=-1)
         if c.w_joint > 0 and state is not None:
             e_q = state[..., self.track_q] - self.ref_hinge[k1][:, self.track]
             per_step = per_step + c.w_joint * np.sum(e_q ** 2, axis=-1)
