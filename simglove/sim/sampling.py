@@ -23,8 +23,10 @@ Cost per physics step of a rollout, averaged over the horizon (``w_*`` the weigh
 smoothed clip of :func:`~simglove.sim.balance_ref.balance_reference`): the whole-body COM against the
 clip's COM course (horizontal, height, horizontal velocity), the torso's up axis and the pelvis's
 forward axis against the clip's (upright, heading), each foot's position relative to the COM against
-the clip's (the stepping pattern: stride, width, lift) and the squared offsets (stay on the mapped
-targets).
+the clip's (the stepping pattern: stride, width, lift; in a turn moved sideways to where an inverted
+pendulum on the clip's course needs its support, :func:`support_shift`) and the squared offsets (stay
+on the mapped targets). The physics model plays on Coulomb's friction cone (``physics_model(...,
+coulomb=True)``), as playback without balance does.
 """
 
 from __future__ import annotations
