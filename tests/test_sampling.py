@@ -39,7 +39,7 @@ def _fall_time(rec) -> float | None:
 def _controller(h, ref, cfg=None, every=4, frames=False):
     """A single-threaded controller on ``ref`` with bounds every ``every`` physics steps (and at the
     clip's frames too with ``frames``, as the playback cuts them) and the clip's hinges as U."""
-    m = physics_model(h, AssistConfig(mode="off"), balance=True, sensors=True)
+    m = physics_model(h, AssistConfig(mode="off"), balance=True, sensors=True, coulomb=True)  # as played
     dt = m.opt.timestep
     q = np.asarray(ref.qpos)
     n_steps = round((ref.n_frames - 1) / ref.fps / dt)
