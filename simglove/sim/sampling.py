@@ -71,9 +71,9 @@ SENSOR_SLICES = {"com": slice(0, 3), "com_vel": slice(3, 6), "torso_up": slice(6
 N_SENSORS = 36
 #: ``w_drag``'s band (m): a foot or toe body this close to its flat height counts fully.
 DRAG_BAND_M = 0.01
-#: Gaussian sigma (s) over which :attr:`SamplingConfig.feet_zmp` averages the course's acceleration: a
-#: triangular window of about one gait cycle each side (as :func:`simglove.metrics.lean_series`), so
-#: the sway of each step cancels and what is left is the turn's and the speed changes'.
+#: Gaussian sigma (s) over which :attr:`SamplingConfig.feet_zmp` averages the course's acceleration:
+#: about as wide as :func:`simglove.metrics.lean_series`'s triangular window of a gait cycle each side,
+#: so the sway of each step cancels and what is left is the turn's and the speed changes'.
 ZMP_SMOOTH_S = 0.4
 #: Joint groups (:data:`simglove.sim.gains.GAINS`) whose targets the candidates may offset.
 OFFSET_GROUPS = ("spine", "hip_flex", "hip_other", "knee", "ankle", "toe", "neck", "shoulder", "elbow")
@@ -363,12 +363,12 @@ class SamplingController:
             per_step = per_step + c.w_slip * np.sum(self.ref_stance[k] * np.sum(fv ** 2, axis=-1), axis=-1)
         if c.w_drag > 0:
             z = np.concatenate([feet[..., 2::3], toes[..., 2::3]], axis=-1)  # (R, n, 4)
-            low = np.clip((self.flat_z + DRAG_BAND_M + 0.02 - z) / 0.02, 0.0, 1.0)
+            low = _near_floor(z, self.flat_z)
             v = np.concatenate([feet_vel, toes_vel], axis=-1).reshape(*z.shape, 3)
             per_step = per_step + c.w_drag * np.sum(low * np.sum(v[..., :2] ** 2, axis=-1), axis=-1)
         if c.w_lift > 0:
             z = toes[..., 2::3]  # (R, n, 2)
-            low = np.clip((self.flat_z[2:] + DRAG_BAND_M + 0.02 - z) / 0.02, 0.0, 1.0)
+            low = _near_floor(z, self.flat_z[2:])
             v = toes_vel.reshape(*z.shape, 3)[..., :2]
             swing = 1.0 - self.ref_stance[k]
             per_step = per_step + c.w_lift * np.sum(swing * low * np.sum(v ** 2, axis=-1), axis=-1)
@@ -424,6 +424,12 @@ class SamplingController:
             self.plan(d, k0)
             self.next_plan = t + self.cfg.replan_s
         return self.offset_at(self.knots, np.array([t - self.plan_t]))[0]
+
+
+def _near_floor(z: F, flat_z: F) -> F:
+    """Weights in [0, 1] of body heights ``z (..., b)`` against their flat heights ``flat_z (b,)`` (m):
+    1 within :data:`DRAG_BAND_M`, falling linearly to 0 at 2 cm above that (``w_drag``, ``w_lift``)."""
+    return np.clip((flat_z + DRAG_BAND_M + 0.02 - z) / 0.02, 0.0, 1.0)
 
 
 def _joint_of(m: mujoco.MjModel, actuator: int) -> str:
