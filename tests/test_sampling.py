@@ -92,7 +92,7 @@ def test_sensors_change_nothing_of_the_physics(walk) -> None:
     # The cost's named slices start where the model puts each (first) sensor of that name.
     first = {"com": "sp_com", "com_vel": "sp_com_vel", "torso_up": "sp_torso_up",
              "pelvis_fwd": "sp_pelvis_fwd", "feet": "sp_left_foot", "feet_vel": "sp_left_foot_vel",
-             "toes": "sp_left_toes", "toes_vel": "sp_left_toes_vel"}
+             "toes": "sp_left_toes", "toes_vel": "sp_left_toes_vel", "tips": "sp_left_tip"}
     assert set(first) == set(SENSOR_SLICES)
     for key, name in first.items():
         assert int(b.sensor(name).adr[0]) == SENSOR_SLICES[key].start
@@ -108,6 +108,8 @@ def test_sensors_change_nothing_of_the_physics(walk) -> None:
     mujoco.mj_forward(b, db)
     np.testing.assert_allclose(db.sensordata[0:3], db.subtree_com[b.body("pelvis").id], atol=1e-12)
     np.testing.assert_allclose(db.sensordata[12:15], db.xpos[b.body("left_foot").id], atol=1e-12)
+    np.testing.assert_allclose(db.sensordata[SENSOR_SLICES["tips"]][3:],
+                               db.site_xpos[b.site("right_toe_tip").id], atol=1e-12)
 
 
 def test_offsets_are_piecewise_linear_in_time(walk) -> None:
@@ -171,6 +173,7 @@ def _exact(ctl, k0: int, n: int) -> np.ndarray:
     exact[0, :, 9:11] = ctl.ref_fwd[k]
     exact[0, :, 12:18] = ctl.ref_feet[k] + np.tile(ctl.ref_com[k], 2)
     exact[0, :, 26:30:3] = 1.0  # the toes high above the floor
+    exact[0, :, 38:42:3] = 1.0  # and their tips
     return exact
 
 
@@ -229,6 +232,34 @@ def test_optional_cost_terms_by_hand(walk) -> None:
     assert ctl.cost(e, zero, k0)[0] == pytest.approx(4.0 * 0.25 * swing.mean())
     e[0, :, 29] = ctl.flat_z[3] + 0.03
     assert ctl.cost(e, zero, k0)[0] == pytest.approx(0.0, abs=1e-12)
+    # w_clear: the left toe tip 2 cm below the clip's counts by the clip's swing weight of the left foot
+    # times the right foot's touch weight (the clip's right foot near the floor); as high as the clip's
+    # or higher, nothing.
+    _, ctl, _, _ = _controller(h, ref, SamplingConfig(w_clear=50.0))
+    e = _exact(ctl, k0, n)
+    e[0, :, 38] = ctl.ref_tip_z[k, 0] - 0.02
+    step = (1.0 - ctl.ref_stance[k, 0]) * ctl.ref_touch[k, 1]
+    assert step.min() > 0.5  # a left step's swing, the right foot on the floor
+    assert ctl.cost(e, zero, k0)[0] == pytest.approx(50.0 * 0.02 ** 2 * step.mean())
+    e[0, :, 38] = ctl.ref_tip_z[k, 0]
+    assert ctl.cost(e, zero, k0)[0] == pytest.approx(0.0, abs=1e-12)
+    # A foot whose other foot is off the floor (its own stance, or a hop's flight) does not count.
+    other_air = ctl.ref_touch[:, ::-1] < 1e-3
+    assert other_air.any() and np.all(ctl.clear_weight[other_air] < 1e-3)
+    # The clip's tip heights are its toe tip sites' (MuJoCo's kinematics of the smoothed clip), at step 0
+    # and at frame 24 (0.4 s: step 200, a bound of the controller's every 4 steps; the clip is at 60 Hz).
+    from simglove.sim.balance_ref import smooth_reference
+
+    m = ctl.m
+    qs = smooth_reference(np.asarray(ref.qpos), ref.fps, REF_SMOOTH_S)
+    d = mujoco.MjData(m)
+    for frame in (0, 24):
+        step = round(frame / ref.fps / m.opt.timestep)
+        d.qpos[:] = qs[frame]
+        mujoco.mj_kinematics(m, d)
+        tips = [d.site_xpos[m.site(f"{sd}_toe_tip").id, 2] for sd in ("left", "right")]
+        np.testing.assert_allclose(ctl.ref_tip_z[step], tips, atol=1e-9)
+    assert ctl.ref_tip_z.max() - ctl.ref_tip_z.min() > 0.03  # the swings lift the tips
     # w_joint: the states' tracked hinges 0.1 rad off the clip's, a step after the sensors' row.
     _, ctl, _, _ = _controller(h, ref, SamplingConfig(w_joint=3.0))
     e = _exact(ctl, k0, n)

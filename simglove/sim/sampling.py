@@ -24,9 +24,10 @@ smoothed clip of :func:`~simglove.sim.balance_ref.balance_reference`): the whole
 clip's COM course (horizontal, height, horizontal velocity), the torso's up axis and the pelvis's
 forward axis against the clip's (upright, heading), each foot's position relative to the COM against
 the clip's (the stepping pattern: stride, width, lift; in a turn moved sideways to where an inverted
-pendulum on the clip's course needs its support, :func:`support_shift`) and the squared offsets (stay
-on the mapped targets). The physics model plays on Coulomb's friction cone (``physics_model(...,
-coulomb=True)``), as playback without balance does.
+pendulum on the clip's course needs its support, :func:`support_shift`), a swing foot's toe tip no lower
+than the clip's (clearance) and the squared offsets (stay on the mapped targets). The physics model
+plays on Coulomb's friction cone (``physics_model(..., coulomb=True)``), as playback without balance
+does.
 """
 
 from __future__ import annotations
@@ -49,7 +50,8 @@ F = NDArray[np.float64]
 #: Sensors the cost reads, appended to the physics model (``physics_model(..., sensors=True)``), in
 #: this order: whole-body COM (3, m), its linear velocity (3, m/s), the torso's z axis (3), the pelvis's
 #: x axis (3), the left and right foot bodies' positions (3 + 3, m) and velocities (3 + 3, m/s), the
-#: left and right toe bodies' positions (3 + 3, m) and velocities (3 + 3, m/s).
+#: left and right toe bodies' positions (3 + 3, m) and velocities (3 + 3, m/s), the left and right toe
+#: tip sites' positions (3 + 3, m).
 #: :data:`SENSOR_SLICES` names them.
 SENSORS_XML = """<sensor>
   <subtreecom name="sp_com" body="pelvis"/>
@@ -64,11 +66,13 @@ SENSORS_XML = """<sensor>
   <framepos name="sp_right_toes" objtype="xbody" objname="right_toes"/>
   <framelinvel name="sp_left_toes_vel" objtype="xbody" objname="left_toes"/>
   <framelinvel name="sp_right_toes_vel" objtype="xbody" objname="right_toes"/>
+  <framepos name="sp_left_tip" objtype="site" objname="left_toe_tip"/>
+  <framepos name="sp_right_tip" objtype="site" objname="right_toe_tip"/>
 </sensor>"""
 SENSOR_SLICES = {"com": slice(0, 3), "com_vel": slice(3, 6), "torso_up": slice(6, 9),
                  "pelvis_fwd": slice(9, 12), "feet": slice(12, 18), "feet_vel": slice(18, 24),
-                 "toes": slice(24, 30), "toes_vel": slice(30, 36)}
-N_SENSORS = 36
+                 "toes": slice(24, 30), "toes_vel": slice(30, 36), "tips": slice(36, 42)}
+N_SENSORS = 42
 #: ``w_drag``'s band (m): a foot or toe body this close to its flat height counts fully.
 DRAG_BAND_M = 0.01
 #: Gaussian sigma (s) over which :attr:`SamplingConfig.feet_zmp` averages the course's acceleration:
@@ -128,6 +132,13 @@ class SamplingConfig:
             ``w_drag``) times the clip's swing weight of that foot (1 minus its stance weight): a foot the
             clip has lifted does not drag its toes forward along the floor (where the grid's skate
             came from: the front toe corners in the frames after the clip's toe-off).
+        w_clear: squared height (1/m²) by which each simulated toe tip is below the clip's toe tip, times
+            the clip's swing weight of that foot and the clip's touch weight of the other (a step's
+            swing; not a hop's or a run's flight, where the body jumps lower than the clip): a foot the
+            clip has lifted clears the floor as the clip's does. A swing that lags the clip by some 50
+            ms grazes the floor with its toe at swing speed; the zigzag's and CMU 08_10's skate was
+            mostly that (1000: both within 2 mm/frame from two starts each; 500: the zigzag 2.26 from
+            frame 0; 3000, not gated: a fall).
     """
 
     horizon_s: float = 0.5
@@ -152,6 +163,7 @@ class SamplingConfig:
     w_slip: float = 0.0
     w_drag: float = 0.0
     w_lift: float = 0.0
+    w_clear: float = 1000.0
 
     def __post_init__(self) -> None:
         numbers = [f.name for f in fields(self) if f.type in ("float", "int")]
@@ -192,22 +204,25 @@ def support_shift(com: F, com_vel: F, dt: float) -> F:
     return -(com[:, 2:3] / GRAVITY) * acc
 
 
-def reference_axes(m: mujoco.MjModel, qpos: F) -> tuple[F, F, F]:
-    """``(T, 3)`` torso up (z) axis, ``(T, 3)`` pelvis forward (x) axis and ``(T, 2)`` left / right toe
-    body heights (m) of the poses ``qpos (T, nq)``."""
+def reference_axes(m: mujoco.MjModel, qpos: F) -> tuple[F, F, F, F]:
+    """``(T, 3)`` torso up (z) axis, ``(T, 3)`` pelvis forward (x) axis, ``(T, 2)`` left / right toe
+    body heights (m) and ``(T, 2)`` left / right toe tip site heights (m) of the poses ``qpos (T, nq)``."""
     d = mujoco.MjData(m)
     torso, pelvis = m.body("torso").id, m.body("pelvis").id
     toes = [m.body(f"{sd}_toes").id for sd in ("left", "right")]
+    tips = [m.site(f"{sd}_toe_tip").id for sd in ("left", "right")]
     up = np.empty((qpos.shape[0], 3))
     fwd = np.empty((qpos.shape[0], 3))
     toes_z = np.empty((qpos.shape[0], 2))
+    tips_z = np.empty((qpos.shape[0], 2))
     for t, q in enumerate(qpos):
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
         up[t] = d.xmat[torso][[2, 5, 8]]
         fwd[t] = d.xmat[pelvis][[0, 3, 6]]
         toes_z[t] = d.xpos[toes, 2]
-    return up, fwd, toes_z
+        tips_z[t] = d.site_xpos[tips, 2]
+    return up, fwd, toes_z, tips_z
 
 
 class SamplingController:
@@ -250,17 +265,23 @@ class SamplingController:
         bt, st = self.bounds * dt, np.arange(n + 1) * dt
         # The clip as the course, feet and stance were taken from: smoothed by ref.smooth_s.
         qs = smooth_reference(ref.qtgt, ref.fps, ref.smooth_s) if ref.smooth_s > 0 else ref.qtgt
-        up, fwd, toes_z = reference_axes(m, qs)
+        up, fwd, toes_z, tips_z = reference_axes(m, qs)
         # Flat heights (m) of the left / right foot and toe bodies: the clip's 5th percentile.
         self.flat_z = np.concatenate([ref.foot_z0, np.percentile(toes_z, 5, axis=0)])
         from simglove.sim.reference import _lerp_rows
 
         self.ref_com = _per_step(ref.com, bt, st)
+        self.ref_tip_z = _per_step(_lerp_rows(tips_z, ref.fi), bt, st)
         self.ref_com_vel = _per_step(ref.com_vel[:, :2], bt, st)
         self.ref_up = _per_step(_lerp_rows(up, ref.fi), bt, st)
         self.ref_fwd = _per_step(_lerp_rows(fwd, ref.fi)[:, :2], bt, st)
         self.ref_feet = _per_step(ref.foot - ref.com[:, None, :], bt, st).reshape(n + 1, 6)
         self.ref_stance = _per_step(ref.stance, bt, st)
+        # w_clear's weight of each foot: its swing weight times the other foot's touch weight (the clip's
+        # other foot near the floor): a step's swing, not a hop's or a run's flight, where the body may
+        # jump lower than the clip.
+        self.ref_touch = _per_step(ref.touch, bt, st)
+        self.clear_weight = (1.0 - self.ref_stance) * self.ref_touch[:, ::-1]
         # The clip's across-the-heading horizontal unit vector (left of the pelvis's forward axis).
         f = self.ref_fwd / np.maximum(np.linalg.norm(self.ref_fwd, axis=1, keepdims=True), 1e-9)
         self.ref_side = np.stack([-f[:, 1], f[:, 0]], axis=1)
@@ -372,6 +393,9 @@ class SamplingController:
             v = toes_vel.reshape(*z.shape, 3)[..., :2]
             swing = 1.0 - self.ref_stance[k]
             per_step = per_step + c.w_lift * np.sum(swing * low * np.sum(v ** 2, axis=-1), axis=-1)
+        if c.w_clear > 0:
+            deficit = np.maximum(self.ref_tip_z[k] - sens[..., S["tips"]][..., 2::3], 0.0)  # (R, n, 2)
+            per_step = per_step + c.w_clear * np.sum(self.clear_weight[k] * deficit ** 2, axis=-1)
         if c.w_joint > 0 and state is not None:
             e_q = state[..., self.track_q] - self.ref_hinge[k1][:, self.track]
             per_step = per_step + c.w_joint * np.sum(e_q ** 2, axis=-1)
