@@ -238,9 +238,9 @@ def test_optional_cost_terms_by_hand(walk) -> None:
     _, ctl, _, _ = _controller(h, ref, SamplingConfig(w_clear=50.0))
     e = _exact(ctl, k0, n)
     e[0, :, 38] = ctl.ref_tip_z[k, 0] - 0.02
-    step = (1.0 - ctl.ref_stance[k, 0]) * ctl.ref_touch[k, 1]
-    assert step.min() > 0.5  # a left step's swing, the right foot on the floor
-    assert ctl.cost(e, zero, k0)[0] == pytest.approx(50.0 * 0.02 ** 2 * step.mean())
+    weight = (1.0 - ctl.ref_stance[k, 0]) * ctl.ref_touch[k, 1]
+    assert weight.min() > 0.5  # a left step's swing, the right foot on the floor
+    assert ctl.cost(e, zero, k0)[0] == pytest.approx(50.0 * 0.02 ** 2 * weight.mean())
     e[0, :, 38] = ctl.ref_tip_z[k, 0]
     assert ctl.cost(e, zero, k0)[0] == pytest.approx(0.0, abs=1e-12)
     # A foot whose other foot is off the floor (its own stance, or a hop's flight) does not count.
@@ -254,11 +254,10 @@ def test_optional_cost_terms_by_hand(walk) -> None:
     qs = smooth_reference(np.asarray(ref.qpos), ref.fps, REF_SMOOTH_S)
     d = mujoco.MjData(m)
     for frame in (0, 24):
-        step = round(frame / ref.fps / m.opt.timestep)
         d.qpos[:] = qs[frame]
         mujoco.mj_kinematics(m, d)
         tips = [d.site_xpos[m.site(f"{sd}_toe_tip").id, 2] for sd in ("left", "right")]
-        np.testing.assert_allclose(ctl.ref_tip_z[step], tips, atol=1e-9)
+        np.testing.assert_allclose(ctl.ref_tip_z[round(frame / ref.fps / m.opt.timestep)], tips, atol=1e-9)
     assert ctl.ref_tip_z.max() - ctl.ref_tip_z.min() > 0.03  # the swings lift the tips
     # w_joint: the states' tracked hinges 0.1 rad off the clip's, a step after the sensors' row.
     _, ctl, _, _ = _controller(h, ref, SamplingConfig(w_joint=3.0))

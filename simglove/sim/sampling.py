@@ -271,7 +271,6 @@ class SamplingController:
         from simglove.sim.reference import _lerp_rows
 
         self.ref_com = _per_step(ref.com, bt, st)
-        self.ref_tip_z = _per_step(_lerp_rows(tips_z, ref.fi), bt, st)
         self.ref_com_vel = _per_step(ref.com_vel[:, :2], bt, st)
         self.ref_up = _per_step(_lerp_rows(up, ref.fi), bt, st)
         self.ref_fwd = _per_step(_lerp_rows(fwd, ref.fi)[:, :2], bt, st)
@@ -280,6 +279,7 @@ class SamplingController:
         # w_clear's weight of each foot: its swing weight times the other foot's touch weight (the clip's
         # other foot near the floor): a step's swing, not a hop's or a run's flight, where the body may
         # jump lower than the clip.
+        self.ref_tip_z = _per_step(_lerp_rows(tips_z, ref.fi), bt, st)
         self.ref_touch = _per_step(ref.touch, bt, st)
         self.clear_weight = (1.0 - self.ref_stance) * self.ref_touch[:, ::-1]
         # The clip's across-the-heading horizontal unit vector (left of the pelvis's forward axis).
