@@ -211,23 +211,35 @@ def test_a_run_cut_anywhere_starts_on_a_foot_and_keeps_its_feet(run, start: int)
 
 def test_a_run_plays_on_stiffer_legs_with_the_balance_layer(walk_capture, run, monkeypatch) -> None:
     """``play_physical`` picks :data:`RUN_BALANCE_GAINS` (knees and ankles stiffer, the same torque
-    limits) for a run under the balance layer, and nothing else changes its gains: a walk balanced keeps
-    the balance table, a run with the assist keeps the playback table, and gains given are kept."""
+    limits) for a run under either balance controller, :data:`SAMPLING_GAINS` (knees stiffer) for a walk
+    under the sampling controller, and nothing else changes its gains: a walk under the per-tick layer
+    keeps the balance table, a run with the assist keeps the playback table, and gains given are kept.
+    The compiled model's knee servo has the chosen table's kp and torque limit."""
     import simglove.sim.physical as physical
     from simglove.body.retarget import QposTrajectory
-    from simglove.sim.gains import BALANCE_GAINS, RUN_BALANCE_GAINS
+    from simglove.sim.gains import BALANCE_GAINS, RUN_BALANCE_GAINS, SAMPLING_GAINS
+    from simglove.sim.sampling import SamplingConfig
 
     for g, table in RUN_BALANCE_GAINS.items():
         assert table.torque_limit == BALANCE_GAINS[g].torque_limit
         assert table.kp == (4.0 * BALANCE_GAINS[g].kp if g in ("knee", "ankle") else BALANCE_GAINS[g].kp)
+    assert set(SAMPLING_GAINS) == set(BALANCE_GAINS)
+    for g, table in SAMPLING_GAINS.items():
+        assert (table.kp, table.torque_limit) == ((600.0, 450.0) if g == "knee" else
+                                                  (BALANCE_GAINS[g].kp, BALANCE_GAINS[g].torque_limit))
     base, _ = walk_capture
     h, _, fps, q, _ = run
     seen = []
     real = physical.physics_model
 
+    knee_servo = []
+
     def spy(*args, **kwargs):
         seen.append(kwargs.get("gains"))
-        return real(*args, **kwargs)
+        m = real(*args, **kwargs)
+        a = m.actuator("left_knee").id
+        knee_servo.append((float(m.actuator_gainprm[a, 0]), float(m.actuator_forcerange[a, 1])))
+        return m
 
     monkeypatch.setattr(physical, "physics_model", spy)
     ref = QposTrajectory(q, fps)
@@ -235,7 +247,14 @@ def test_a_run_plays_on_stiffer_legs_with_the_balance_layer(walk_capture, run, m
     for kwargs in ({"balance": True}, {}, {"balance": True, "gains": given}):
         physical.play_physical(h, ref, assist="off", seconds=0.1, stop_on_fall=False, **kwargs)
     physical.play_physical(h, base.trajectory, assist="off", balance=True, seconds=0.1, stop_on_fall=False)
-    assert seen == [RUN_BALANCE_GAINS, None, given, None]
+    sampling = SamplingConfig(samples=2, elite=1, horizon_s=0.05)
+    for r in (ref, base.trajectory):
+        physical.play_physical(h, r, assist="off", balance=sampling, seconds=0.05, stop_on_fall=False)
+    assert seen == [RUN_BALANCE_GAINS, None, given, None, RUN_BALANCE_GAINS, SAMPLING_GAINS]
+    tables = [RUN_BALANCE_GAINS, None, given, BALANCE_GAINS, RUN_BALANCE_GAINS, SAMPLING_GAINS]
+    for (kp, limit), table in zip(knee_servo, tables, strict=True):
+        if table is not None:
+            assert (kp, limit) == pytest.approx((table["knee"].kp, table["knee"].torque_limit))
 
 
 def test_the_rebuilt_run_flies_assist_free(run) -> None:

@@ -61,6 +61,17 @@ BALANCE_GAINS: dict[str, Gains] = {
     "spine": Gains(kp=600.0, torque_limit=600.0),
 }
 
+#: Gains of the physics model under the predictive-sampling controller
+#: (``play_physical(balance=SamplingConfig(...))``, not a run): :data:`BALANCE_GAINS` with knees twice
+#: as stiff (kp 600, torque limit 450 N·m). The knee's servo lag was most of its tracking error against
+#: the mapped targets: on CMU 08_10 from frame 10 the left knee tracked at 8.6° RMS, and at 7.7° with
+#: the controller's offsets subtracted; with these knees both track at 6.9° (``docs/physics.md``,
+#: *Stiffer knees under the sampling controller*).
+SAMPLING_GAINS: dict[str, Gains] = {
+    **BALANCE_GAINS,
+    "knee": Gains(kp=600.0, torque_limit=450.0),
+}
+
 #: Gains of the physics model when the balance layer plays a run (:func:`~simglove.body.runs.running`
 #: finds one in the reference; ``play_physical``'s default then): :data:`BALANCE_GAINS` with knees and
 #: ankles four times stiffer, their torque limits unchanged. A runner's leg bounces like a spring, its

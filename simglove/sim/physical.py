@@ -13,7 +13,9 @@ drift is removed (:func:`~simglove.sim.reference.floor_drift`); what the referen
 (velocities, inverse dynamics, the floor) is computed in :mod:`simglove.sim.reference`.
 
 With ``balance=True`` the balance layer (:mod:`simglove.sim.balance`) adds target offsets at every
-8 ms tick and the physics model takes the stiffer :data:`~simglove.sim.gains.BALANCE_GAINS`.
+8 ms tick and the physics model takes the stiffer :data:`~simglove.sim.gains.BALANCE_GAINS`; under the
+predictive-sampling controller (``balance=SamplingConfig(...)``) it takes
+:data:`~simglove.sim.gains.SAMPLING_GAINS`, whose knees are stiffer still.
 
 The physics model is built in :mod:`simglove.sim.model`, the stepping loop runs in
 :mod:`simglove.sim.loop` (both re-exported here). See ``docs/physics.md`` for the gains table,
@@ -39,7 +41,7 @@ from simglove.sim.assist import ASSIST_PARTS, AssistConfig
 from simglove.sim.balance import BALANCE_DT, BalanceConfig, BalanceController, balance_reference
 from simglove.sim.balance_ref import REF_SMOOTH_S, BalanceReference, smooth_start
 from simglove.sim.condition import SwingClearance, SwingFeedback, swing_mask, swing_offsets
-from simglove.sim.gains import RUN_BALANCE_GAINS, Gains
+from simglove.sim.gains import RUN_BALANCE_GAINS, SAMPLING_GAINS, Gains
 from simglove.sim.impact import IMPACT_SUBSTEPS
 from simglove.sim.loop import AFTER_FALL_S, simulate  # noqa: F401 (re-exported)
 from simglove.sim.model import CONTACT_SOLREF, physics_model  # noqa: F401 (re-exported)
@@ -136,7 +138,8 @@ def play_physical(
             ``(T, 28)`` rad (actuator order) logs it.
         gains: per joint group, kp and torque limit replacing the humanoid's table in the physics model
             (:func:`physics_model`; default :data:`~simglove.sim.gains.PLAYBACK_GAINS`, or
-            :data:`~simglove.sim.gains.BALANCE_GAINS` with ``balance``, and
+            :data:`~simglove.sim.gains.BALANCE_GAINS` with ``balance``,
+            :data:`~simglove.sim.gains.SAMPLING_GAINS` with a :class:`SamplingConfig`, and
             :data:`~simglove.sim.gains.RUN_BALANCE_GAINS` where the reference is also a run,
             :func:`~simglove.body.runs.running`; ``{}`` plays the table).
         impact_substeps: physics steps this many times finer (and a contact as much stiffer) while a
@@ -181,6 +184,8 @@ def play_physical(
         raise ValidationError("reference holds NaN/inf")
     if gains is None and balance and running(humanoid, qref, fps):
         gains = RUN_BALANCE_GAINS  # a runner's stiffer legs (gains.py)
+    elif gains is None and sampling:
+        gains = SAMPLING_GAINS  # stiffer knees (gains.py)
     # The sampling controller plays on Coulomb's cone, as playback without balance does (physics.md).
     m = physics_model(humanoid, cfg, balance=bool(balance), gains=gains, sensors=sampling,
                       coulomb=True if sampling else None)
