@@ -47,7 +47,7 @@ def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False,
       pyramid, which the per-tick balance layer keeps (its grid fell sooner on the cone:
       ``docs/physics.md``, *Friction*).
     * ``sensors``: the sampling controller's sensors are appended
-      (:data:`simglove.sim.sampling.SENSORS_XML`); they change nothing of the physics.
+      (:data:`simglove.sim.sampling_config.SENSORS_XML`); they change nothing of the physics.
     """
     mass = humanoid.total_mass
     limits = (cfg.max_force_frac * mass * GRAVITY, cfg.max_torque_per_kg * mass,
@@ -93,7 +93,7 @@ def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: f
                       biasprm=f"0 {-kp:.9g} {-kv:.9g}", forcerange=f"{lo:.9g} {hi:.9g}")
     xml = add_assist_actuators(ET.tostring(root, encoding="unicode"), force_limit, torque_limit, down_limit)
     if sensors:
-        from simglove.sim.sampling import SENSORS_XML
+        from simglove.sim.sampling_config import SENSORS_XML
 
         end = xml.rfind("</mujoco>")
         xml = xml[:end] + SENSORS_XML + xml[end:]
