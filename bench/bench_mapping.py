@@ -17,7 +17,8 @@ def run() -> list[dict]:
 
     from simglove.mapping.capture import capture
     from simglove.mapping.model import Mapping
-    from simglove.mapping.perform import PERFORM_BLOCK, StreamingMapper
+    from simglove.mapping.perform import StreamingMapper
+    from simglove.mapping.performance import PERFORM_BLOCK
     from simglove.motion.gait import builtin_walk
     from simglove.pipeline import glove_take, prepare_base
 

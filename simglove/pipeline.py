@@ -19,7 +19,7 @@ from simglove.canonical import JOINT_NAMES
 from simglove.glove.take import GloveTake, load_take
 from simglove.mapping.capture import BaseSignals, Capture, capture
 from simglove.mapping.model import Mapping
-from simglove.mapping.perform import PERFORM_BLOCK, Performance, perform_take
+from simglove.mapping.performance import PERFORM_BLOCK, Performance, perform_take
 from simglove.motion.motion import Motion
 from simglove.motion.rotations import quat_rotate
 
@@ -153,7 +153,7 @@ def edit(
 
     ``root``: ``feet`` (default) solves the root from the supporting foot (:func:`foot_lock`: no foot
     sliding, the wrist steers and lifts); ``wrist`` is the paper's root, the scaled wrist path.
-    ``block``: as :func:`~simglove.mapping.perform.perform_take` (``None`` maps frame by frame, as live
+    ``block``: as :func:`~simglove.mapping.performance.perform_take` (``None`` maps frame by frame, as live
     input would, and times each frame: use it where the per-frame latency is reported).
     ``smooth_hz``: the joint angles (not the root) are low-passed at this cut-off, zero-phase
     (:func:`lowpass`, offline: the edit sees the whole take), before the root is solved; ``None`` keeps

@@ -12,7 +12,8 @@ from scipy.spatial import cKDTree
 from simglove.canonical import JOINT_NAMES
 from simglove.errors import MappingError
 from simglove.mapping.data_residual import DataResidual, FingerResidual
-from simglove.mapping.perform import StreamingMapper, perform_take
+from simglove.mapping.perform import StreamingMapper
+from simglove.mapping.performance import perform_take
 from simglove.mapping.residual_lookup import ResidualLookup
 from simglove.motion.gait import builtin_walk
 from simglove.pipeline import CAPTURE_SECONDS, capture_stage, glove_take, prepare_base

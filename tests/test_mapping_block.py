@@ -18,7 +18,8 @@ from simglove.glove.source import FINGERS
 from simglove.glove.take import GloveTake
 from simglove.mapping.curves import RescaledCurve
 from simglove.mapping.online import DelayedPhase, tracker_frames
-from simglove.mapping.perform import POSE_SIZE, StreamingMapper, perform_take
+from simglove.mapping.perform import POSE_SIZE, StreamingMapper
+from simglove.mapping.performance import perform_take
 from simglove.motion.gait import builtin_walk
 from simglove.pipeline import CAPTURE_SECONDS, capture_stage, glove_take, prepare_base
 
@@ -466,18 +467,18 @@ def test_a_rescaled_curve_takes_over_without_a_jump(walk) -> None:
     assert takeovers >= 2  # Eq. (1) did act, inside half-cycles
 
 
-def test_blend_phases_hand_computed() -> None:
-    from simglove.mapping.perform import PHASE_SHED_RATE, SWITCH_BLEND_S, _blend_phases
+def testblend_phases_hand_computed() -> None:
+    from simglove.mapping.blend import PHASE_SHED_RATE, SWITCH_BLEND_S, blend_phases
 
     t = (np.arange(40) / 60.0).tolist()
     ramp = [(0.9 + k / 60.0) % 1.0 for k in range(40)]  # 1 cycle/s through the wrap at 1: no jump
     st = [math.nan, 0.0, 0.0, 0.0, 0.0, 1.0 / SWITCH_BLEND_S]
-    assert _blend_phases(st, ramp, t) == ramp  # bit for bit
+    assert blend_phases(st, ramp, t) == ramp  # bit for bit
     # A jump of +0.3 cycles at frame 20: held there, then the offset decays quadratically over
     # 0.3 / PHASE_SHED_RATE s (longer than SWITCH_BLEND_S), and the output is the raw phase again after.
     raw = [(0.2 + k / 60.0 + (0.3 if k >= 20 else 0.0)) % 1.0 for k in range(40)]
     st = [math.nan, 0.0, 0.0, 0.0, 0.0, 1.0 / SWITCH_BLEND_S]
-    out = _blend_phases(st, raw, t)
+    out = blend_phases(st, raw, t)
     assert out[:20] == raw[:20]
     assert out[20] == pytest.approx(out[19], abs=1e-12)  # the last output held
     off = -(0.3 + 1.0 / 60.0)  # from the last output to the new raw phase
@@ -489,7 +490,7 @@ def test_blend_phases_hand_computed() -> None:
     assert max((np.diff(out) + 0.5) % 1.0 - 0.5) < 1 / 60 + 2 * PHASE_SHED_RATE / 60 + 1e-9
     # The state carries over: a second call continues the decay where the first stopped.
     st = [math.nan, 0.0, 0.0, 0.0, 0.0, 1.0 / SWITCH_BLEND_S]
-    assert _blend_phases(st, raw[:25], t[:25]) + _blend_phases(st, raw[25:], t[25:]) == out
+    assert blend_phases(st, raw[:25], t[:25]) + blend_phases(st, raw[25:], t[25:]) == out
 
 
 def test_the_base_cycle_phase_does_not_jump(walk) -> None:
@@ -511,13 +512,13 @@ def test_duration_stays_positive_on_a_clock_that_stalls_or_steps_back() -> None:
         pytest.approx(0.5 * (0.9 + 0.25)))
 
 
-def test_blend_phases_holds_the_offset_when_the_clock_steps_back() -> None:
-    from simglove.mapping.perform import SWITCH_BLEND_S, _blend_phases
+def testblend_phases_holds_the_offset_when_the_clock_steps_back() -> None:
+    from simglove.mapping.blend import SWITCH_BLEND_S, blend_phases
 
     t = [k / 60.0 for k in range(30)]
     t[20:] = [x - 0.5 for x in t[20:]]  # the clock steps back 0.5 s at frame 20
     raw = [(0.2 + k / 60.0 + (0.3 if k >= 15 else 0.0)) % 1.0 for k in range(30)]
     st = [math.nan, 0.0, 0.0, 0.0, 0.0, 1.0 / SWITCH_BLEND_S]
-    out = _blend_phases(st, raw, t)
+    out = blend_phases(st, raw, t)
     off = [(o - r + 0.5) % 1.0 - 0.5 for o, r in zip(out, raw, strict=True)]
     assert max(abs(x) for x in off) <= 0.3 + 1.0 / 60.0 + 1e-12  # never beyond the jump it took over

@@ -14,6 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from simglove.errors import MappingError
+from simglove.mapping.blend import SWITCH_BLEND_S, SWITCH_SHED_RAD_S, switch_inv
 from simglove.mapping.curves import (
     TABLE_SIZE,
     MappingCurve,
@@ -22,7 +23,6 @@ from simglove.mapping.curves import (
     rescale_curve,
 )
 from simglove.mapping.online import ELAPSED_MAX, PhaseTracker
-from simglove.mapping.perform import SWITCH_BLEND_S, SWITCH_SHED_RAD_S, _switch_inv
 from simglove.mapping.residual import residual_at, residual_table
 
 COUNT = 1.0 / 63.0
@@ -146,13 +146,13 @@ def test_residual_lookup_is_linear_between_bin_centres_and_held_outside() -> Non
 
 
 def test_a_large_switch_offset_is_shed_no_faster_than_the_limit() -> None:
-    assert _switch_inv(0.0) == _switch_inv(0.1) == pytest.approx(1.0 / SWITCH_BLEND_S)
+    assert switch_inv(0.0) == switch_inv(0.1) == pytest.approx(1.0 / SWITCH_BLEND_S)
     big = 0.8  # rad: decays over |offset| / SWITCH_SHED_RAD_S
-    assert 1.0 / _switch_inv(big) == pytest.approx(big / SWITCH_SHED_RAD_S)
-    assert 1.0 / _switch_inv(-big) == pytest.approx(big / SWITCH_SHED_RAD_S)
+    assert 1.0 / switch_inv(big) == pytest.approx(big / SWITCH_SHED_RAD_S)
+    assert 1.0 / switch_inv(-big) == pytest.approx(big / SWITCH_SHED_RAD_S)
     # The quadratic decay's first frame at 60 Hz sheds at most 2 * SHED / 60 rad of any offset.
     for d in (0.05, 0.3, 0.8, 1.5):
-        om = 1.0 - _switch_inv(d) / 60.0
+        om = 1.0 - switch_inv(d) / 60.0
         assert d * (1.0 - om * om) <= 2.0 * SWITCH_SHED_RAD_S / 60.0 + 1e-12
 
 

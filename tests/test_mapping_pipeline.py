@@ -16,7 +16,8 @@ from simglove.glove.take import GloveTake
 from simglove.mapping.capture import RESIDUAL_BINS, wrist_rise
 from simglove.mapping.curves import RescaledCurve
 from simglove.mapping.model import load_mapping, save_mapping
-from simglove.mapping.perform import DELAY_FRAMES, StreamingMapper, perform_take
+from simglove.mapping.perform import DELAY_FRAMES, StreamingMapper
+from simglove.mapping.performance import perform_take
 from simglove.metrics import foot_metrics
 from simglove.motion.bvh import read_bvh
 from simglove.motion.gait import builtin_walk
@@ -302,7 +303,7 @@ def test_curve_switches_do_not_pop(walk, monkeypatch) -> None:
     """The rising and falling curves disagree where they meet (the finger is flat at a tip while the
     knee still moves); the jump decays over SWITCH_BLEND_S (a large one no faster than
     SWITCH_SHED_RAD_S) instead of popping, in walks and rescaled (Eq. 1) strides alike."""
-    import simglove.mapping.perform as perform
+    import simglove.mapping.blend as blend
 
     base, _take, cap = walk
 
@@ -314,8 +315,8 @@ def test_curve_switches_do_not_pop(walk, monkeypatch) -> None:
         return int(np.sum(np.abs(np.diff(y, axis=0)) > np.radians(15)))
 
     smooth = {n: legs(n) for n in ("walk", "big-strides")}
-    monkeypatch.setattr(perform, "_INV_BLEND", 1e12)  # offsets gone the frame after a switch
-    monkeypatch.setattr(perform, "SWITCH_SHED_RAD_S", math.inf)  # however large
+    monkeypatch.setattr(blend, "_INV_BLEND", 1e12)  # offsets gone the frame after a switch
+    monkeypatch.setattr(blend, "SWITCH_SHED_RAD_S", math.inf)  # however large
     raw = {n: legs(n) for n in ("walk", "big-strides")}
     assert pops(smooth["walk"]) <= 1 < 10 <= pops(raw["walk"])
     assert pops(smooth["big-strides"]) < min(30, 0.8 * pops(raw["big-strides"]))  # 20 of 84 (36 before)

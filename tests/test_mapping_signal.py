@@ -274,7 +274,7 @@ def test_tracker_keeps_its_times_at_other_glove_rates() -> None:
     the 60 Hz frame counts, against ~8 at 60 Hz)."""
     from simglove.hand import synthesize_take
     from simglove.mapping.online import tracker_frames
-    from simglove.mapping.perform import perform_take
+    from simglove.mapping.performance import perform_take
     from simglove.motion.gait import builtin_walk
     from simglove.pipeline import CAPTURE_SECONDS, capture_stage, identity_rms, mimic_reference, prepare_base
 

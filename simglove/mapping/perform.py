@@ -22,8 +22,10 @@ Per frame, O(1) work and no look-ahead:
    the corrections of the captured frames whose finger course over the last 0.4 s was nearest this
    frame's, faded out where none is near (a hop, a run), so that the mapping reproduces its capture.
 
-Whole takes go through :meth:`StreamingMapper.step_block` (:mod:`~simglove.mapping.block`): the same
-poses and state as frame by frame, several times faster per frame.
+Blocks of frames go through :meth:`StreamingMapper.step_block` (:mod:`~simglove.mapping.block`): the
+same poses and state as frame by frame, several times faster per frame; whole takes through
+:func:`~simglove.mapping.performance.perform_take`. How a curve switch or a phase jump is blended
+instead of popping: :mod:`~simglove.mapping.blend`.
 
 Pose layout (``POSE_SIZE``): root position (3, m), root orientation (4, wxyz), then the 28 hinges in
 :data:`~simglove.canonical.JOINT_NAMES` order (rad).
@@ -32,7 +34,6 @@ Pose layout (``POSE_SIZE``): root position (3, m), root orientation (4, wxyz), t
 from __future__ import annotations
 
 import math
-import time
 from collections import deque
 from dataclasses import dataclass
 from operator import itemgetter
@@ -44,7 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 from simglove.canonical import JOINT_NAMES, joint
 from simglove.errors import MappingError
 from simglove.glove.source import FINGERS
-from simglove.glove.take import GloveTake
+from simglove.mapping.blend import SWITCH_BLEND_S, blend_phases, switch_inv
 from simglove.mapping.curves import MappingCurve, RescaledCurve, rescale_curve
 from simglove.mapping.model import Mapping
 from simglove.mapping.online import (  # noqa: F401 (DELAY_FRAMES, SMOOTH_FRAMES: re-exported)
@@ -77,83 +78,8 @@ MAX_HEADING_RATE = 6.0
 _TWO_PI = 2.0 * math.pi
 #: Time constant (s) with which the desk level follows a wrist that stays up.
 DESK_TAU_S = 3.0
-#: Where the rising and the falling curve meet (a tip or pit) they disagree: the finger is flat there
-#: while the joint still moves, so neither curve knows where in that motion the joint is (20-25 deg
-#: on the knees as captured, 40-90 deg once Eq. 1 rescales them for a run or big strides). The jump
-#: is not passed on as a pop: at a switch the difference to the last output is carried as an offset
-#: that decays to zero over this long (s), quadratically (docs/mapping.md: the price in identity RMS).
-SWITCH_BLEND_S = 0.1
-_INV_BLEND = 1.0 / SWITCH_BLEND_S
-#: The fastest a switch offset is shed at its start (rad/s, twice this for the quadratic's slope): a
-#: larger offset decays over ``|offset| / SWITCH_SHED_RAD_S`` instead of SWITCH_BLEND_S (a 40 deg
-#: disagreement at a spurious early flip over 0.23 s, 5.7 deg a frame at 60 Hz, not 13).
-SWITCH_SHED_RAD_S = 3.0
-#: The base-cycle phase (cycles) of the undriven joints jumps where a half-cycle ends before its
-#: expected duration or a twitch turns the finger: a step faster than this (cycles/s; a 180 steps/min
-#: run advances 1.5) is a jump, not motion, and is taken over by an offset that decays as the switch
-#: offsets do, over SWITCH_BLEND_S or ``|offset| /`` PHASE_SHED_RATE where that is longer (so that the
-#: first frame sheds little of it). Without it the toes stepped up to 31° and the pelvis height 3 cm in
-#: one frame (docs/mapping.md).
-PHASE_JUMP_RATE = 4.0
-PHASE_SHED_RATE = 1.0
-
-
-def _blend_phases(st: list[float], phases: list[float], times: list[float]) -> list[float]:
-    """The phases (cycles, [0, 1]) the base cycle is read at, for raw ``phases`` at the delayed moments
-    ``times`` (s), in order; ``st`` the blend's state ``[raw, time, output, offset, start, 1 / decay]`` of
-    the last frame (``raw`` NaN before the first), updated in place. A raw phase is passed through
-    unchanged (bit for bit) where no offset is decaying.
-
-    Frame by frame (the arithmetic ``step`` and blocks share): a raw step faster than
-    :data:`PHASE_JUMP_RATE` starts an offset from the last output; while an offset decays the output is
-    ``raw + offset·(1 - (t - start) / decay)²`` (mod 1; held where the clock steps back). For a block the
-    jumps are found at once and only the frames of a decaying offset are visited one by one."""
-    n = len(phases)
-    if n == 0:
-        return []
-    raw0, t0, out0, off, ts, inv = st
-    if n == 1:
-        jumps = [0] if raw0 == raw0 and abs((phases[0] - raw0 + 0.5) % 1.0 - 0.5) > (
-            PHASE_JUMP_RATE * max(times[0] - t0, 0.005)) else []
-    else:
-        ph, tt = np.asarray(phases), np.asarray(times)
-        dph = (np.diff(ph, prepend=raw0) + 0.5) % 1.0 - 0.5  # NaN at a first frame: no jump
-        jumps = np.flatnonzero(np.abs(dph) > PHASE_JUMP_RATE * np.maximum(np.diff(tt, prepend=t0), 0.005)
-                               ).tolist()
-    out = list(phases)
-    nxt = iter([*jumps, n])
-    j = next(nxt)
-    k = 0 if off else j
-    while k < n:
-        if k == j:  # a jump: an offset from the last output
-            prev = out0 if k == 0 else out[k - 1]
-            off = (prev - out[k] + 0.5) % 1.0 - 0.5
-            ts, inv = times[k], _switch_inv(off, PHASE_SHED_RATE)
-            j = next(nxt)
-        if off:
-            t = times[k]
-            om = 1.0 - (t - ts) * inv if t > ts else 1.0  # a clock stepping back holds the offset
-            if om > 0.0:
-                out[k] = (phases[k] + off * om * om) % 1.0
-                k += 1
-                continue
-            off = 0.0
-        k = j  # raw up to the next jump
-    st[:] = (phases[-1], times[-1], out[-1], off, ts, inv)
-    return out
-
-
 #: How long (s) a lost wrist keeps its last velocity before the root stops.
 DROPOUT_COAST_S = 0.5
-
-
-def _switch_inv(delta: float, shed: float | None = None) -> float:
-    """1 / the decay time (s) of switch offset ``delta`` (rad, or cycles for the phase blend):
-    SWITCH_BLEND_S, or ``|delta| / shed`` (default SWITCH_SHED_RAD_S) where that is longer."""
-    a = abs(delta)
-    if shed is None:
-        shed = SWITCH_SHED_RAD_S
-    return _INV_BLEND if a * _INV_BLEND <= shed else shed / a
 
 
 @dataclass
@@ -168,7 +94,7 @@ class _Pair:
     y: float = 0.0  # output of the last frame, rad
     delta: float = 0.0  # switch offset still decaying, rad
     t_sw: float = 0.0  # delayed-moment time of the last switch, s
-    inv: float = _INV_BLEND  # 1 / the decay time of that offset, 1/s
+    inv: float = 1.0 / SWITCH_BLEND_S  # 1 / the decay time of that offset, 1/s
     c: object = None  # the curve of the last frame (a new one in the same direction is a switch too)
 
 
@@ -259,7 +185,8 @@ class StreamingMapper:
         #: frames, the frame's time minus :attr:`delay_s`.
         self.t_pose = 0.0
         self._frames = 0  # frames seen (the trackers keep their state across reset)
-        self._ph = [math.nan, 0.0, 0.0, 0.0, 0.0, _INV_BLEND]  # _blend_phases' state (kept across reset)
+        # blend_phases' state (kept across reset)
+        self._ph = [math.nan, 0.0, 0.0, 0.0, 0.0, 1.0 / SWITCH_BLEND_S]
         self._deadband = mapping.root.lift_deadband  # m, step and step_block both read it here
         dr = mapping.data_residual
         self._dres = None if dr is None else ResidualLookup(
@@ -384,7 +311,7 @@ class StreamingMapper:
             trk.push(float(x), t)
         lead = self._trk[self._lead]
         self.t_pose = lead.t if self._frames > self._wdelay else t - self.delay_s
-        phi = _blend_phases(self._ph, [self._phase()], [lead.t])[0]
+        phi = blend_phases(self._ph, [self._phase()], [lead.t])[0]
         self.phase = phi
         u = phi * self._n
         i = int(u) % self._n
@@ -409,7 +336,7 @@ class StreamingMapper:
             if trk.direction != pr.dir or c is not pr.c:  # a switch, or Eq. 1 began, moved or ended
                 if pr.dir is not None:
                     d = pr.delta = pr.y - y
-                    pr.inv = _switch_inv(d)
+                    pr.inv = switch_inv(d)
                 pr.dir, pr.t_sw = trk.direction, trk.t
             pr.c = c
             if pr.delta:
@@ -453,74 +380,3 @@ class StreamingMapper:
         from simglove.mapping.block import map_block
 
         return map_block(self, t, flex, wrist_pos, tracked)
-
-
-@dataclass(frozen=True, eq=False)
-class Performance:
-    """A take mapped to poses.
-
-    Attributes:
-        t: ``(T,)`` times the poses are for, s from the take's start: the time of the frame the
-            mapper's delay reaches back to (:attr:`StreamingMapper.t_pose`; on a take with gaps or
-            jitter that is not the frame's own time minus :attr:`StreamingMapper.delay_s`).
-        poses: ``(T, POSE_SIZE)`` (layout in the module doc).
-        phase: ``(T,)`` base-cycle phase used, in [0, 1].
-        latency_s: ``(T,)`` compute time of each frame, s (glove frame in → pose out); amortised over
-            each block when :func:`perform_take` mapped in blocks (see there).
-        lift: ``(T,)`` how far the wrist raised the root, m (a hop's flight).
-    """
-
-    t: F
-    poses: F
-    phase: F
-    latency_s: F
-    lift: F
-
-
-#: Frames per :meth:`StreamingMapper.step_block` call in :func:`perform_take` (4 s at 60 Hz; larger
-#: blocks share the per-call cost over more frames: ~12 µs a frame in blocks of 60, 7 in 240).
-PERFORM_BLOCK = 240
-
-
-def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = None,
-                 block: int | None = PERFORM_BLOCK) -> Performance:
-    """Run a whole take (or its first ``seconds``) through a :class:`StreamingMapper`.
-
-    ``block``: frames mapped per :meth:`StreamingMapper.step_block` call, which gives the same poses as
-    frame by frame, several times faster; ``latency_s`` is then each block's compute time shared evenly
-    by its frames, an amortised cost and not a live latency. ``block=None`` (or 1) maps frame by frame
-    with :meth:`StreamingMapper.step`, as live input would, and ``latency_s`` is each frame's own
-    compute time: that is how to measure the live path's per-frame latency (p50, p99).
-    """
-    if block is not None and (isinstance(block, bool) or not isinstance(block, (int, np.integer))
-                              or block < 1):
-        raise MappingError(f"perform: block must be a positive number of frames or None, got {block!r}")
-    n = take.n_frames
-    if seconds is not None:
-        n = int(np.searchsorted(take.t, take.t[0] + seconds, side="right"))
-    if n < 2:
-        raise MappingError("perform: the take has fewer than 2 frames")
-    sm = StreamingMapper(mapping, rate_hz=take.rate_hz)
-    poses = np.empty((n, POSE_SIZE))
-    phase = np.empty(n)
-    lat = np.empty(n)
-    lift = np.empty(n)
-    moment = np.empty(n)
-    t, flex, wp, tr = (np.asarray(a) for a in (take.t, take.flex, take.wrist_pos, take.tracked))
-    clock = time.perf_counter
-    if block is None or block == 1:
-        for k in range(n):
-            t0 = clock()
-            poses[k] = sm.step(float(t[k]), flex[k], wp[k], bool(tr[k]))
-            lat[k] = clock() - t0
-            phase[k] = sm.phase
-            lift[k] = sm.lift
-            moment[k] = sm.t_pose
-    else:
-        for a in range(0, n, block):
-            b = min(n, a + int(block))
-            t0 = clock()
-            out = sm.step_block(t[a:b], flex[a:b], wp[a:b], tr[a:b])
-            lat[a:b] = (clock() - t0) / (b - a)
-            poses[a:b], phase[a:b], lift[a:b], moment[a:b] = out.poses, out.phase, out.lift, out.t
-    return Performance(moment - t[0], poses, phase, lat, lift)
