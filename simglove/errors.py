@@ -110,10 +110,11 @@ def check_nonnegative(what: str, obj: object, names: Iterable[str]) -> None:
     """Raise :class:`ValidationError` unless each attribute ``names`` of ``obj`` is a finite number >= 0
     (``None`` passes: an optional field left unset); ``what`` names the object in the message."""
     import math
+    from numbers import Real  # numpy's scalars too
 
     for name in names:
         v = getattr(obj, name)
         if v is None:
             continue
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+        if isinstance(v, bool) or not isinstance(v, Real) or not math.isfinite(v) or v < 0:
             raise ValidationError(f"{what} {name} must be a finite number >= 0, got {v!r}")

@@ -15,8 +15,10 @@ from simglove.motion.gait import builtin_walk
 from simglove.motion.probes import load_any
 from simglove.sim.assist import AssistConfig
 from simglove.sim.falls import FALL_HEIGHT_FRAC, FallDetector, check_numerics
+from simglove.sim.gains import GAINS
 from simglove.sim.physical import AFTER_FALL_S, physics_model, play_physical
 from simglove.sim.reference import floor_drift, inverse_dynamics
+from simglove.sim.sampling import SamplingConfig
 
 
 @pytest.fixture(scope="module")
@@ -153,6 +155,17 @@ def test_numerical_trouble_is_an_error_with_time_and_cause(walk) -> None:
         play_physical(h, QposTrajectory(bad, ref.fps))
     with pytest.raises(ValidationError, match="assist mode"):
         play_physical(h, ref, assist="sometimes")
+
+
+def test_an_unknown_balance_or_gains_group_is_an_error(walk) -> None:
+    """A balance that is not one of the controllers, or a gains group that does not exist, would
+    otherwise play something else than asked without a word."""
+    h, ref = walk
+    for bad in ("sampling", 1, SamplingConfig):
+        with pytest.raises(ValidationError, match=r"BalanceConfig.*SamplingConfig"):
+            play_physical(h, ref, balance=bad, seconds=0.1)
+    with pytest.raises(ValidationError, match=r"unknown gains group 'knees'; valid options: ankle.*knee"):
+        play_physical(h, ref, gains={"knees": GAINS["knee"]}, seconds=0.1)
 
 
 def test_targets_replace_the_reference_hinges(walk) -> None:

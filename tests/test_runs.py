@@ -213,11 +213,13 @@ def test_a_run_plays_on_stiffer_legs_with_the_balance_layer(walk_capture, run, m
     """``play_physical`` picks :data:`RUN_BALANCE_GAINS` (knees and ankles stiffer, the same torque
     limits) for a run under either balance controller, :data:`SAMPLING_GAINS` (knees stiffer) for a walk
     under the sampling controller, and nothing else changes its gains: a walk under the per-tick layer
-    keeps the balance table, a run with the assist keeps the playback table, and gains given are kept.
-    The compiled model's knee servo has the chosen table's kp and torque limit."""
+    (``True`` or a config) keeps the balance table, a run without balance keeps the playback table, gains
+    given are kept and ``{}`` plays the humanoid's own table. The compiled model's knee and ankle
+    servos have the chosen table's kp and torque limit."""
     import simglove.sim.physical as physical
     from simglove.body.retarget import QposTrajectory
-    from simglove.sim.gains import BALANCE_GAINS, RUN_BALANCE_GAINS, SAMPLING_GAINS
+    from simglove.sim.balance import BalanceConfig
+    from simglove.sim.gains import BALANCE_GAINS, GAINS, PLAYBACK_GAINS, RUN_BALANCE_GAINS, SAMPLING_GAINS
     from simglove.sim.sampling import SamplingConfig
 
     for g, table in RUN_BALANCE_GAINS.items():
@@ -232,13 +234,14 @@ def test_a_run_plays_on_stiffer_legs_with_the_balance_layer(walk_capture, run, m
     seen = []
     real = physical.physics_model
 
-    knee_servo = []
+    servos = []
 
     def spy(*args, **kwargs):
         seen.append(kwargs.get("gains"))
         m = real(*args, **kwargs)
-        a = m.actuator("left_knee").id
-        knee_servo.append((float(m.actuator_gainprm[a, 0]), float(m.actuator_forcerange[a, 1])))
+        servos.append({g: (float(m.actuator_gainprm[m.actuator(a).id, 0]),
+                           float(m.actuator_forcerange[m.actuator(a).id, 1]))
+                       for g, a in (("knee", "left_knee"), ("ankle", "right_ankle_flex"))})
         return m
 
     monkeypatch.setattr(physical, "physics_model", spy)
@@ -246,15 +249,19 @@ def test_a_run_plays_on_stiffer_legs_with_the_balance_layer(walk_capture, run, m
     given = {"knee": RUN_BALANCE_GAINS["knee"]}
     for kwargs in ({"balance": True}, {}, {"balance": True, "gains": given}):
         physical.play_physical(h, ref, assist="off", seconds=0.1, stop_on_fall=False, **kwargs)
-    physical.play_physical(h, base.trajectory, assist="off", balance=True, seconds=0.1, stop_on_fall=False)
+    for b in (True, BalanceConfig()):
+        physical.play_physical(h, base.trajectory, assist="off", balance=b, seconds=0.1, stop_on_fall=False)
+    physical.play_physical(h, base.trajectory, assist="off", gains={}, seconds=0.1, stop_on_fall=False)
     sampling = SamplingConfig(samples=2, elite=1, horizon_s=0.05)
     for r in (ref, base.trajectory):
         physical.play_physical(h, r, assist="off", balance=sampling, seconds=0.05, stop_on_fall=False)
-    assert seen == [RUN_BALANCE_GAINS, None, given, None, RUN_BALANCE_GAINS, SAMPLING_GAINS]
-    tables = [RUN_BALANCE_GAINS, None, given, BALANCE_GAINS, RUN_BALANCE_GAINS, SAMPLING_GAINS]
-    for (kp, limit), table in zip(knee_servo, tables, strict=True):
-        if table is not None:
-            assert (kp, limit) == pytest.approx((table["knee"].kp, table["knee"].torque_limit))
+    assert seen == [RUN_BALANCE_GAINS, None, given, None, None, {}, RUN_BALANCE_GAINS, SAMPLING_GAINS]
+    tables = [RUN_BALANCE_GAINS, PLAYBACK_GAINS, {**GAINS, **given}, BALANCE_GAINS, BALANCE_GAINS,
+              GAINS, RUN_BALANCE_GAINS, SAMPLING_GAINS]
+    assert RUN_BALANCE_GAINS["ankle"].kp == 1200.0 != PLAYBACK_GAINS["ankle"].kp  # the ankle tells them apart
+    for servo, table in zip(servos, tables, strict=True):
+        for g in ("knee", "ankle"):
+            assert servo[g] == pytest.approx((table[g].kp, table[g].torque_limit)), g
 
 
 def test_the_rebuilt_run_flies_assist_free(run) -> None:

@@ -74,6 +74,16 @@ def test_config_rejects_bad_values() -> None:
     for bad in ({"w_com": -1}, {"sigma": -1}, {"replan_s": True}, {"seed": -3}, {"w_offset": "1"}):
         with pytest.raises(ValidationError, match=next(iter(bad))):
             SamplingConfig(**bad)
+    # Counts are whole numbers (a float would fail later, inside numpy, as a TypeError).
+    for bad in ({"knots": 2.5}, {"samples": 8.0}, {"elite": 2.0}, {"seed": 1.5}, {"threads": 1.0}):
+        with pytest.raises(ValidationError, match=f"{next(iter(bad))} must be a whole number"):
+            SamplingConfig(**bad)
+    assert SamplingConfig(seed=np.int64(3)).seed == 3
+    # No group would mask every offset to zero (a controller that quietly does nothing); a bare string
+    # is not read letter by letter.
+    for bad in ((), "knee", ["knee"]):
+        with pytest.raises(ValidationError, match=r"non-empty tuple of joint groups.*hip_flex"):
+            SamplingConfig(groups=bad)
 
 
 def test_model_without_sensors_is_refused(walk) -> None:
@@ -193,6 +203,25 @@ def test_cost_by_hand(walk) -> None:
     # A constant offset of 0.1 rad on every hinge: w_offset * nh * 0.01.
     const = np.full((1, cfg.knots, ctl.nh), 0.1)
     assert ctl.cost(exact, const, k0)[0] == pytest.approx(cfg.w_offset * ctl.nh * 0.01)
+    # Each of the other default terms alone, by hand (the feet moved with the COM where only the COM
+    # is meant to move, so that the feet-under-COM terms read 0).
+    k = np.arange(k0, k0 + n)
+
+    def one(cols: list[int], delta: float | np.ndarray) -> float:
+        e = exact.copy()
+        e[0, :, cols] += delta
+        return float(ctl.cost(e, zero, k0)[0])
+
+    assert one([2, 14, 17], 0.1) == pytest.approx(cfg.w_com_z * 0.01)  # the COM 0.1 m higher
+    assert one([3], 0.2) == pytest.approx(cfg.w_com_vel * 0.04)  # 0.2 m/s faster along x
+    assert one([6], 0.1) == pytest.approx(cfg.w_upright * 0.01)  # the torso's up axis off by 0.1
+    assert one([10], 0.1) == pytest.approx(cfg.w_heading * 0.01)  # the pelvis's forward axis off by 0.1
+    # The left foot 0.1 m further ahead along x: its stride (left minus right) 0.5 * 0.01, and the
+    # feet's midpoint 0.05 m off, 2 * 0.0025 split between the along- and the across-heading parts.
+    sx = ctl.ref_side[k, 0]
+    feet = 0.5 * 0.01 + 2.0 * 0.0025 * (1.0 - sx ** 2)
+    across = cfg.w_feet_side * 2.0 * 0.0025 * sx ** 2
+    assert one([12], 0.1) == pytest.approx(np.mean(cfg.w_feet * feet + across))
     ctl.close()
 
 
@@ -208,11 +237,16 @@ def test_optional_cost_terms_by_hand(walk) -> None:
     e[0, :, 12:14] += 0.1 * ctl.ref_side[k]
     e[0, :, 15:17] += 0.1 * ctl.ref_side[k]
     assert ctl.cost(e, zero, k0)[0] == pytest.approx(5.0 * 2 * 0.01)
-    # w_slip: a foot sliding at 1 m/s counts by the clip's stance weight of that foot.
+    # w_slip: a foot sliding at 1 m/s counts by the clip's stance weight of that foot (in a window of
+    # one foot's stance and the other's swing, so that the two feet's weights tell them apart).
     _, ctl, _, _ = _controller(h, ref, SamplingConfig(w_slip=2.0))
-    e = _exact(ctl, k0, n)
-    e[0, :, 18] = 1.0  # the left foot's x velocity
-    assert ctl.cost(e, zero, k0)[0] == pytest.approx(2.0 * ctl.ref_stance[k, 0].mean())
+    ks = int(np.argmax(np.abs(ctl.ref_stance[:, 0] - ctl.ref_stance[:, 1]) > 0.9))
+    ksl = np.arange(ks, ks + n)
+    assert abs(ctl.ref_stance[ksl, 0].mean() - ctl.ref_stance[ksl, 1].mean()) > 0.5
+    for foot, col in ((0, 18), (1, 21)):  # the left and the right foot's x velocity
+        e = _exact(ctl, ks, n)
+        e[0, :, col] = 1.0
+        assert ctl.cost(e, zero, ks)[0] == pytest.approx(2.0 * ctl.ref_stance[ksl, foot].mean())
     # w_drag: the right toes at their flat height sliding at 0.5 m/s; raised 3 cm or more, nothing.
     _, ctl, _, _ = _controller(h, ref, SamplingConfig(w_drag=4.0, w_feet=0.0, w_feet_side=0.0))
     e = _exact(ctl, k0, n)
@@ -222,6 +256,10 @@ def test_optional_cost_terms_by_hand(walk) -> None:
     assert ctl.cost(e, zero, k0)[0] == pytest.approx(4.0 * 0.25)
     e[0, :, 29] = ctl.flat_z[3] + 0.03
     assert ctl.cost(e, zero, k0)[0] == pytest.approx(0.0, abs=1e-12)
+    # The foot bodies count as the toes do: the left foot at its flat height sliding at 0.5 m/s.
+    e[0, :, 14] = ctl.flat_z[0]
+    e[0, :, 18] = 0.5
+    assert ctl.cost(e, zero, k0)[0] == pytest.approx(4.0 * 0.25)
     # w_lift: the same sliding right toes count by the clip's swing weight of the right foot; raised, nothing.
     _, ctl, _, _ = _controller(h, ref, SamplingConfig(w_lift=4.0, w_feet=0.0, w_feet_side=0.0))
     e = _exact(ctl, k0, n)
@@ -311,6 +349,9 @@ def test_select_keeps_the_cheapest_or_the_mean_of_the_elite(walk) -> None:
     _, three, _, _ = _controller(h, ref, SamplingConfig(samples=6, elite=3))
     # The three cheapest by hand: 0.5 (3), then the tie at 1.0 (1 and 5).
     np.testing.assert_allclose(three.select(K, cost), (K[3] + K[1] + K[5]) / 3.0, atol=1e-15)
+    # Two: the tie goes to the earlier candidate (1, not 5).
+    _, two, _, _ = _controller(h, ref, SamplingConfig(samples=6, elite=2))
+    np.testing.assert_allclose(two.select(K, cost), (K[3] + K[1]) / 2.0, atol=1e-15)
 
 
 def test_plan_keeps_the_mean_of_its_elite_candidates(walk) -> None:
@@ -333,6 +374,23 @@ def test_plan_keeps_the_mean_of_its_elite_candidates(walk) -> None:
     np.testing.assert_allclose(ctl.knots, seen["K"][order[:3]].mean(axis=0), atol=1e-15)
     # The noise is not what the cheapest candidate alone carries.
     assert np.abs(ctl.knots - seen["K"][best]).max() > 1e-6
+    # The candidates: 0 the last plan shifted to now (none yet: zero), the last no offset at all, and
+    # the noise between only on the joints of the configured groups.
+    K = seen["K"]
+    np.testing.assert_array_equal(K[0], 0.0)
+    np.testing.assert_array_equal(K[-1], 0.0)
+    free = ctl.mask == 0.0
+    assert free.any() and (~free).any()
+    np.testing.assert_array_equal(K[1:-1][..., free], 0.0)
+    assert np.all(np.abs(K[1:-1][..., ~free]) > 0.0)
+    # A second plan 24 ms later: candidate 0 is the kept plan read 24 ms on, by its own interpolation.
+    kept, t0 = ctl.knots.copy(), ctl.plan_t
+    k1 = int(bounds[0]) + 12
+    ctl.plan(d, k1)
+    later = ctl.offset_at(kept, ctl.knot_s + (k1 * ctl.dt - t0))
+    np.testing.assert_allclose(seen["K"][0], later, atol=1e-15)
+    assert np.abs(later - kept).max() > 1e-6  # the shift moved something
+    np.testing.assert_array_equal(seen["K"][-1], 0.0)
 
 
 def test_sampling_keeps_the_walk_up_where_plain_servos_fall(walk) -> None:

@@ -72,9 +72,10 @@ SAMPLING_GAINS: dict[str, Gains] = {
     "knee": Gains(kp=600.0, torque_limit=450.0),
 }
 
-#: Gains of the physics model when the balance layer plays a run (:func:`~simglove.body.runs.running`
-#: finds one in the reference; ``play_physical``'s default then): :data:`BALANCE_GAINS` with knees and
-#: ankles four times stiffer, their torque limits unchanged. A runner's leg bounces like a spring, its
+#: Gains of the physics model when the balance layer or the sampling controller plays a run
+#: (:func:`~simglove.body.runs.running` finds one in the reference; ``play_physical``'s default then):
+#: :data:`BALANCE_GAINS` with knees and ankles four times stiffer, their torque limits unchanged (the
+#: knee's 300 N·m, not :data:`SAMPLING_GAINS`' 450). A runner's leg bounces like a spring, its
 #: stance half a period, ``π√(m/k)``: the rebuilt edited run's 0.15 s stances need k ≈ 30 kN/m, and a
 #: knee of kp 300 makes a leg of ~3 kN/m (a half period of ~0.45 s), so the body ran with a foot almost
 #: always down. Measured on the 10 s run (``docs/physics.md``, *Runs rebuilt physically*): knee and ankle

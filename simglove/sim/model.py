@@ -8,9 +8,9 @@ import mujoco
 import numpy as np
 
 from simglove.body.builder import Humanoid
-from simglove.errors import SimulationError
+from simglove.errors import SimulationError, ValidationError, unknown_choice
 from simglove.sim.assist import GRAVITY, AssistConfig, add_assist_actuators
-from simglove.sim.gains import Gains
+from simglove.sim.gains import GAINS, Gains
 from simglove.sim.reference import _cached
 
 #: Contact ``solref`` (time constant s, damping ratio) of every geom in the physics model: stiff enough
@@ -56,6 +56,10 @@ def physics_model(humanoid: Humanoid, cfg: AssistConfig, balance: bool = False,
         from simglove.sim.gains import BALANCE_GAINS, PLAYBACK_GAINS
 
         gains = BALANCE_GAINS if balance else PLAYBACK_GAINS
+    else:
+        for g in gains:
+            if g not in GAINS:  # an unknown group would otherwise play the table without a word
+                raise ValidationError(unknown_choice("gains group", g, GAINS))
     key = (*limits, *(x for g in sorted(gains) for x in (g, gains[g].kp, gains[g].torque_limit))) \
         if gains else limits
     coulomb = not balance if coulomb is None else coulomb

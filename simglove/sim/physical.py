@@ -15,7 +15,8 @@ drift is removed (:func:`~simglove.sim.reference.floor_drift`); what the referen
 With ``balance=True`` the balance layer (:mod:`simglove.sim.balance`) adds target offsets at every
 8 ms tick and the physics model takes the stiffer :data:`~simglove.sim.gains.BALANCE_GAINS`; under the
 predictive-sampling controller (``balance=SamplingConfig(...)``) it takes
-:data:`~simglove.sim.gains.SAMPLING_GAINS`, whose knees are stiffer still.
+:data:`~simglove.sim.gains.SAMPLING_GAINS`, whose knees are stiffer still. A run, under either, takes
+:data:`~simglove.sim.gains.RUN_BALANCE_GAINS`.
 
 The physics model is built in :mod:`simglove.sim.model`, the stepping loop runs in
 :mod:`simglove.sim.loop` (both re-exported here). See ``docs/physics.md`` for the gains table,
@@ -140,8 +141,10 @@ def play_physical(
             (:func:`physics_model`; default :data:`~simglove.sim.gains.PLAYBACK_GAINS`, or
             :data:`~simglove.sim.gains.BALANCE_GAINS` with ``balance``,
             :data:`~simglove.sim.gains.SAMPLING_GAINS` with a :class:`SamplingConfig`, and
-            :data:`~simglove.sim.gains.RUN_BALANCE_GAINS` where the reference is also a run,
-            :func:`~simglove.body.runs.running`; ``{}`` plays the table).
+            :data:`~simglove.sim.gains.RUN_BALANCE_GAINS` with either where the reference is a run,
+            :func:`~simglove.body.runs.running`, judged on the whole clip, so that its first second
+            played alone gets a runner's legs too; ``{}`` plays the table). An unknown group raises
+            :class:`ValidationError`.
         impact_substeps: physics steps this many times finer (and a contact as much stiffer) while a
             foot strikes the floor, more for a strike faster than 4 m/s (up to 8×;
             :mod:`simglove.sim.impact`); an int >= 1 (1: never).
@@ -171,6 +174,9 @@ def play_physical(
         raise ValidationError(unknown_choice("feedforward", feedforward, FEEDFORWARD_MODES))
     base = assist_config or AssistConfig()
     cfg = replace(base, mode=assist, parts=tuple(assist_parts))
+    if not isinstance(balance, (bool, BalanceConfig, SamplingConfig)):
+        raise ValidationError(f"balance must be True, False, a BalanceConfig (the per-tick layer) or a "
+                              f"SamplingConfig (predictive sampling), got {balance!r}")
     sampling = isinstance(balance, SamplingConfig)
     fps = float(reference.fps)
     qref = np.array(reference.qpos, dtype=np.float64)
@@ -182,23 +188,12 @@ def play_physical(
                               f"{qref.shape[0]}")
     if not np.all(np.isfinite(qref)):
         raise ValidationError("reference holds NaN/inf")
-    if gains is None and balance and running(humanoid, qref, fps):
-        gains = RUN_BALANCE_GAINS  # a runner's stiffer legs (gains.py)
-    elif gains is None and sampling:
-        gains = SAMPLING_GAINS  # stiffer knees (gains.py)
-    # The sampling controller plays on Coulomb's cone, as playback without balance does (physics.md).
-    m = physics_model(humanoid, cfg, balance=bool(balance), gains=gains, sensors=sampling,
-                      coulomb=True if sampling else None)
-    d = mujoco.MjData(m)
-    dt = float(m.opt.timestep)
-    if not 0 < fps <= 1.0 / dt + 1e-9:
-        raise ValidationError(f"reference rate {fps:g} Hz is above the physics rate {1 / dt:g} Hz; "
-                              "resample the motion first")
     hq, hd, act = humanoid.hinge_qpos, humanoid.hinge_dof, humanoid.actuator_of_hinge
     nh = act.shape[0]
     if sorted(act.tolist()) != list(range(nh)):
         raise SimulationError("hinge actuators must come first in the model")
     T = qref.shape[0]
+    is_run = bool(balance) and gains is None and running(humanoid, qref, fps)  # the whole clip decides
     if seconds is not None:
         if not np.isfinite(seconds) or seconds <= 0:
             raise ValidationError(f"seconds must be positive, got {seconds}")
@@ -213,6 +208,18 @@ def play_physical(
         if not np.all(np.isfinite(targets[:T])):
             raise ValidationError("targets hold NaN/inf")
         qtgt[:, hq] = targets[:T]
+    if is_run:
+        gains = RUN_BALANCE_GAINS  # a runner's stiffer legs (gains.py)
+    elif gains is None and sampling:
+        gains = SAMPLING_GAINS  # stiffer knees (gains.py)
+    # The sampling controller plays on Coulomb's cone, as playback without balance does (physics.md).
+    m = physics_model(humanoid, cfg, balance=bool(balance), gains=gains, sensors=sampling,
+                      coulomb=True if sampling else None)
+    d = mujoco.MjData(m)
+    dt = float(m.opt.timestep)
+    if not 0 < fps <= 1.0 / dt + 1e-9:
+        raise ValidationError(f"reference rate {fps:g} Hz is above the physics rate {1 / dt:g} Hz; "
+                              "resample the motion first")
     # Slow quantities (feet heights for the floor, the trunk tilt, the feed-forward) are evaluated on a
     # PREP_RATE_HZ grid of frames and interpolated.
     n_grid = max(2, int(np.ceil((T - 1) / fps * PREP_RATE_HZ)) + 1)

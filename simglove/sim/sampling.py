@@ -282,7 +282,8 @@ class SamplingController:
     def rollout(self, d: mujoco.MjData, knots: F, k0: int, n: int) -> tuple[F, F]:
         """Full physics states ``(R, n, nstate)`` and sensor data ``(R, n, N_SENSORS)`` of the candidates
         ``knots (R, K, nh)`` rolled out from ``d`` (at physics step ``k0``, a bound) for ``n`` steps; the
-        assist's controls held."""
+        assist's controls held at the last tick's values (the loop sets this tick's after planning; it
+        matters only with the assist on)."""
         mujoco.mj_getState(self.m, d, self.state, self.spec)
         rate, start = self.controls(knots, k0, n)
         rate[:, :, self.nh:] = d.ctrl[self.nh:]

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
+import numpy as np
+
 from simglove.errors import ValidationError, check_nonnegative, unknown_choice
 
 #: Sensors the cost reads, appended to the physics model (``physics_model(..., sensors=True)``), in
@@ -61,7 +63,7 @@ class SamplingConfig:
             runs stand, as with 1; 8: 18 of 20; 16: none of the five from the first frame).
         sigma: standard deviation of the knot noise (rad).
         replan_s: a plan at the first playback tick at least this long after the last plan (s; with
-            20 ms and the 8 ms ticks mixed with 60 Hz frame records: every 24-25 ms).
+            20 ms and the 8 ms ticks mixed with 60 Hz frame records: every 24 or 26 ms, 25 on average).
         groups: joint groups whose targets are offset (:data:`OFFSET_GROUPS`).
         threads: rollout threads (0: all cores).
         seed: of the noise; a playback is deterministic for a given seed and thread count.
@@ -129,6 +131,13 @@ class SamplingConfig:
     def __post_init__(self) -> None:
         numbers = [f.name for f in fields(self) if f.type in ("float", "int")]
         check_nonnegative("SamplingConfig", self, numbers)
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.type == "int" and not isinstance(v, (int, np.integer)):
+                raise ValidationError(f"SamplingConfig {f.name} must be a whole number, got {v!r}")
+        if not isinstance(self.groups, tuple) or not self.groups:
+            raise ValidationError(f"SamplingConfig groups must be a non-empty tuple of joint groups "
+                                  f"(valid: {', '.join(OFFSET_GROUPS)}), got {self.groups!r}")
         if self.horizon_s <= 0 or self.replan_s <= 0:
             raise ValidationError(f"SamplingConfig horizon_s and replan_s must be > 0, got "
                                   f"{self.horizon_s} and {self.replan_s}")
