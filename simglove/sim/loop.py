@@ -19,6 +19,7 @@ from simglove.sim.balance import BalanceController
 from simglove.sim.condition import SwingFeedback
 from simglove.sim.falls import MAX_SPEED, FallDetector, check_numerics, tilt_from_xmat
 from simglove.sim.impact import IMPACT_SUBSTEPS, ImpactSteps
+from simglove.sim.model import target_rates
 from simglove.sim.record import Recording
 from simglove.sim.reference import CONTACT_TOUCH_M, feet_from, foot_geometry
 from simglove.sim.sampling import SamplingController
@@ -62,8 +63,7 @@ def simulate(
     ex_cov = np.zeros(T)
     n_steps = int(bounds[-1])
     seg_len = np.diff(bounds, append=bounds[-1])
-    rate = np.zeros((bounds.shape[0], nh))
-    rate[:-1] = (U[1:] - U[:-1]) / (np.maximum(seg_len[:-1], 1)[:, None] * dt)
+    rate = target_rates(U, bounds, dt)
 
     out_q = np.empty((T, m.nq))
     out_v = np.empty((T, m.nv))

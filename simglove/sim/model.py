@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from numpy.typing import NDArray
 
 from simglove.body.builder import Humanoid
 from simglove.errors import SimulationError, ValidationError, unknown_choice
@@ -109,6 +110,15 @@ def _build_physics_model(humanoid: Humanoid, force_limit: float, torque_limit: f
     if coulomb:
         coulomb_friction(m)
     return m
+
+
+def target_rates(U: NDArray[np.float64], bounds: NDArray[np.int64], dt: float) -> NDArray[np.float64]:
+    """The integrator servos' controls: ``(S, nh)`` the rate (rad/s) that ramps each segment's target
+    ``U[s]`` to the next bound's ``U[s + 1]`` over its ``bounds[s + 1] - bounds[s]`` physics steps of
+    ``dt`` s; 0 for the last (the target held)."""
+    rate = np.zeros_like(U)
+    rate[:-1] = (U[1:] - U[:-1]) / (np.maximum(np.diff(bounds), 1)[:, None] * dt)
+    return rate
 
 
 def coulomb_friction(m: mujoco.MjModel) -> mujoco.MjModel:

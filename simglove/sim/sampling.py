@@ -43,6 +43,7 @@ from simglove.body.builder import Humanoid
 from simglove.canonical import GRAVITY
 from simglove.errors import ValidationError
 from simglove.sim.balance_ref import BalanceReference, smooth_reference
+from simglove.sim.model import target_rates
 from simglove.sim.sampling_config import (  # noqa: F401 (re-exported: the controller's configuration)
     DRAG_BAND_M,
     N_SENSORS,
@@ -128,9 +129,7 @@ class SamplingController:
         self.bounds = np.asarray(bounds, dtype=np.int64)
         self.U = U
         self.n_steps = n = int(self.bounds[-1])
-        seg = np.diff(self.bounds)
-        rate = np.zeros_like(U)
-        rate[:-1] = (U[1:] - U[:-1]) / (np.maximum(seg, 1)[:, None] * dt)
+        rate = target_rates(U, self.bounds, dt)
         # The loop's per-step target rate: that of the segment each step is in.
         self.seg_of_step = np.searchsorted(self.bounds, np.arange(n), side="right") - 1
         self.step_rate = rate[self.seg_of_step]
