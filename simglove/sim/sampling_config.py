@@ -4,8 +4,7 @@ reads (:data:`SENSORS_XML`); the controller itself is :mod:`simglove.sim.samplin
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-
-import numpy as np
+from numbers import Integral
 
 from simglove.errors import ValidationError, check_nonnegative, unknown_choice
 
@@ -133,7 +132,7 @@ class SamplingConfig:
         check_nonnegative("SamplingConfig", self, numbers)
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.type == "int" and not isinstance(v, (int, np.integer)):
+            if f.type == "int" and not isinstance(v, Integral):  # numpy's integers too
                 raise ValidationError(f"SamplingConfig {f.name} must be a whole number, got {v!r}")
         if not isinstance(self.groups, tuple) or not self.groups:
             raise ValidationError(f"SamplingConfig groups must be a non-empty tuple of joint groups "
