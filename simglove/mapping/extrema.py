@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from simglove.errors import MappingError
-from simglove.mapping.signal import FloatArray, _series
+from simglove.mapping.fourier import FloatArray, _series
 
 
 @dataclass(frozen=True, eq=False)
