@@ -149,7 +149,7 @@ def seeds(n: int, duration: float = DURATION_S, balance: bool | BalanceConfig | 
     """Fall rate over ``n`` seeds from ``first`` on (walk / zigzag / turn in turn, :func:`seed_motion`),
     assist off; and the lean ratios of the zigzags and turns that stand (their range and mean, and how
     many are within 30 % of 1)."""
-    from simglove.metrics import lean_metrics
+    from simglove.lean import lean_metrics
 
     falls, errors, times, leans = 0, 0, [], []
     for i in range(first, first + n):

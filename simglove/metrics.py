@@ -21,8 +21,8 @@ boxes), resampled to :data:`METRIC_RATE_HZ` so clips at different frame rates co
 
 Beyond the feet (same definitions for kinematic and physical playback):
 
-* lean (:func:`lean_metrics`): the whole body's lean in turns, against the lean a steady turn needs,
-  ``tan θ = v·ω/g``.
+* lean (:func:`simglove.lean.lean_metrics`, in its own module): the whole body's lean in turns,
+  against the lean a steady turn needs, ``tan θ = v·ω/g``.
 * tracking (:func:`tracking_metrics`): joint RMS (deg), root-relative MPJPE (mm) against a reference.
 * assist, falls, real-time factor (:func:`physical_metrics`), and the reference's inverse-dynamics root
   residual (:func:`reference_metrics`).
@@ -167,89 +167,8 @@ def playback_metrics(rec: Any, hinge_qpos: NDArray[np.int64]) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------------------------------
-# Lean in turns, tracking, assist, falls, reference residual
+# Tracking, assist, falls, reference residual (lean in turns: simglove.lean)
 # --------------------------------------------------------------------------------------------------
-
-#: Smoothing window (s) of the lean: about one gait cycle, so the side-to-side sway of each step cancels.
-LEAN_WINDOW_S = 1.0
-#: A frame is *in a turn* when the heading turns faster than this (rad/s) ...
-TURN_RATE_RAD_S = 0.15
-#: ... while the body moves faster than this (m/s).
-TURN_SPEED_M_S = 0.3
-
-
-def lean_series(com: F, feet: F, fps: float) -> dict[str, F]:
-    """Whole-body lean and the lean a steady turn needs, at :data:`METRIC_RATE_HZ`.
-
-    The lean is the angle from vertical, in the plane across the heading, of the line from the feet's
-    mean position to the whole-body centre of mass: its sideways and vertical parts, frame by frame,
-    averaged over a triangular window of twice :data:`LEAN_WINDOW_S` (the first and last
-    :data:`LEAN_WINDOW_S` are not counted as turns); positive is leaning left. The heading is the
-    direction of the COM velocity averaged the same way, the speed ``v`` its averaged magnitude; the
-    expected lean is ``atan(v·ω/g)`` with ``ω`` the heading's yaw rate (positive turning left), so
-    leaning into a turn agrees in sign.
-
-    Returns:
-        ``t (N,)`` s, ``lean``, ``expected`` (rad, ``(N,)``), ``speed`` (m/s), ``yaw_rate`` (rad/s),
-        ``turning (N,)`` bool.
-    """
-    from scipy.ndimage import uniform_filter1d
-
-    c = resample(com, fps)
-    f = resample(feet, fps)
-    N = c.shape[0]
-    n = max(1, round(LEAN_WINDOW_S * METRIC_RATE_HZ))
-
-    def smooth(x: F) -> F:  # a triangular window (a box applied twice): the step sway cancels
-        return uniform_filter1d(uniform_filter1d(x, n, axis=0, mode="nearest"), n, axis=0, mode="nearest")
-
-    if N < 3:
-        z = np.zeros(N)
-        return {"t": np.arange(N) / METRIC_RATE_HZ, "lean": z, "expected": z, "speed": z,
-                "yaw_rate": z, "turning": np.zeros(N, dtype=bool)}
-    # Smooth what does not shrink on a curve: the velocity's direction (the heading), the speed, and
-    # the per-frame offsets across that heading. (Smoothing the positions themselves pulled a curved
-    # path toward its centre: a 0.8 m turn's 12.2° read 9.8°, the zigzag's 2.7° 1.8°.)
-    v_raw = np.gradient(c[:, :2], 1.0 / METRIC_RATE_HZ, axis=0)
-    v = smooth(v_raw)
-    speed = smooth(np.linalg.norm(v_raw, axis=1))
-    heading = np.unwrap(np.arctan2(v[:, 1], v[:, 0]))
-    yaw_rate = np.gradient(heading, 1.0 / METRIC_RATE_HZ)
-    left = np.stack([-np.sin(heading), np.cos(heading)], axis=1)
-    lateral = smooth(np.sum((c[:, :2] - f[..., :2].mean(axis=(1, 2))) * left, axis=1))
-    height = smooth(c[:, 2] - f[..., 2].min(axis=(1, 2)))
-    lean = np.arctan2(lateral, np.maximum(height, 1e-3))
-    expected = np.arctan(speed * yaw_rate / GRAVITY)
-    turning = (np.abs(yaw_rate) > TURN_RATE_RAD_S) & (speed > TURN_SPEED_M_S)
-    edge = n  # the smoothing window's ends are not trusted
-    turning[:edge] = False
-    turning[max(N - edge, 0):] = False
-    return {"t": np.arange(N) / METRIC_RATE_HZ, "lean": lean, "expected": expected, "speed": speed,
-            "yaw_rate": yaw_rate, "turning": turning}
-
-
-def lean_metrics(com: F, feet: F, fps: float) -> dict[str, Any]:
-    """Lean figures of ``com (T, 3)`` and ``feet (T, n_feet, K, 3)`` (:func:`lean_series`).
-
-    ``lean_in_turn_deg`` and ``lean_expected_deg`` are means over the frames in a turn, signed so that
-    leaning into the turn is positive, ``lean_ratio`` their quotient; ``lean_error_rms_deg`` is the RMS
-    of lean minus expected there; ``turn_share`` the share of frames in a turn. Without turns the
-    figures are ``None`` (nothing to lean into; ``turn_share`` 0).
-    """
-    s = lean_series(com, feet, fps)
-    m = s["turning"]
-    out: dict[str, Any] = {"turn_share": float(m.mean()) if m.size else 0.0}
-    if not m.any():
-        out.update(lean_in_turn_deg=None, lean_expected_deg=None, lean_ratio=None, lean_error_rms_deg=None)
-        return out
-    sign = np.sign(s["yaw_rate"][m])
-    out["lean_in_turn_deg"] = float(np.degrees(np.mean(s["lean"][m] * sign)))
-    out["lean_expected_deg"] = float(np.degrees(np.mean(s["expected"][m] * sign)))
-    out["lean_ratio"] = (out["lean_in_turn_deg"] / out["lean_expected_deg"]
-                         if abs(out["lean_expected_deg"]) > 1e-9 else None)
-    out["lean_error_rms_deg"] = float(np.degrees(np.sqrt(np.mean((s["lean"][m] - s["expected"][m]) ** 2))))
-    return out
-
 
 def tracking_metrics(qpos: F, xpos: F, ref_qpos: F, ref_xpos: F, hinge_qpos: NDArray[np.int64],
                      ) -> dict[str, Any]:
@@ -341,6 +260,8 @@ def physical_metrics(rec: Any, reference: Any, humanoid: Any) -> dict[str, Any]:
     :class:`~simglove.body.retarget.QposTrajectory`, floor drift removed as the physics did), assist,
     fall and real-time-factor figures of a physical :class:`~simglove.sim.record.Recording`."""
     out = playback_metrics(rec, humanoid.hinge_qpos)
+    from simglove.lean import lean_metrics  # built on this module's resampling
+
     out.update(lean_metrics(rec.com, rec.feet, rec.fps))
     T = rec.n_frames
     ref_q = np.array(reference.qpos[:T], dtype=np.float64)
@@ -404,7 +325,9 @@ def reference_metrics(humanoid: Any, reference: Any) -> dict[str, Any]:
 
 
 def motion_metrics(rec: Any, humanoid: Any) -> dict[str, Any]:
-    """:func:`playback_metrics` plus :func:`lean_metrics`: the figures any playback has."""
+    """:func:`playback_metrics` plus :func:`~simglove.lean.lean_metrics`: the figures any playback has."""
     out = playback_metrics(rec, humanoid.hinge_qpos)
+    from simglove.lean import lean_metrics  # built on this module's resampling
+
     out.update(lean_metrics(rec.com, rec.feet, rec.fps))
     return out

@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from simglove.canonical import SIDES
-from simglove.metrics import GRAVITY, foot_series, lean_series
+from simglove.canonical import GRAVITY, SIDES
+from simglove.lean import lean_series
+from simglove.metrics import foot_series
 
 _STYLE = {"kinematic": "-", "physical": "-"}
 

@@ -85,7 +85,8 @@ def test_cli_compare_bad_input_is_one_line(capsys) -> None:
 
 def test_probe_motions() -> None:
     from simglove.body import retarget_motion
-    from simglove.metrics import foot_metrics, lean_metrics
+    from simglove.lean import lean_metrics
+    from simglove.metrics import foot_metrics
     from simglove.sim.kinematic import play_kinematic
 
     hop = probe_motion("hop", duration=2.0)

@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from simglove.lean import lean_metrics
 from simglove.metrics import (
     GRAVITY,
     assist_metrics,
     fall_metrics,
     foot_metrics,
-    lean_metrics,
     tracking_metrics,
 )
 

@@ -430,7 +430,7 @@ def test_a_circle_leans_into_the_turn_by_the_pendulum_and_not_without_it() -> No
     # A 3 m circle, 5 s, assist off: the whole-body lean (lean_metrics: feet to COM, across the heading)
     # against atan(v·w/g). With the feet's target at the pendulum's support (feet_zmp 1, the default)
     # the body leans by it within 30 %; with the clip's feet under the COM (0), by less than 70 %.
-    from simglove.metrics import lean_metrics
+    from simglove.lean import lean_metrics
     from simglove.motion.probes import load_any
 
     h, ref = retarget_motion(load_any("probe:turn?duration=5"))

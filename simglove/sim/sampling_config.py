@@ -37,7 +37,7 @@ N_SENSORS = 42
 #: ``w_drag``'s band (m): a foot or toe body this close to its flat height counts fully.
 DRAG_BAND_M = 0.01
 #: Gaussian sigma (s) over which :attr:`SamplingConfig.feet_zmp` averages the course's acceleration:
-#: about as wide as :func:`simglove.metrics.lean_series`'s triangular window of a gait cycle each side,
+#: about as wide as :func:`simglove.lean.lean_series`'s triangular window of a gait cycle each side,
 #: so the sway of each step cancels and what is left is the turn's and the speed changes'.
 ZMP_SMOOTH_S = 0.4
 #: Joint groups (:data:`simglove.sim.gains.GAINS`) whose targets the candidates may offset.
