@@ -36,9 +36,11 @@ def _fall_time(rec) -> float | None:
     return fall_metrics(rec.extras, rec.fps)["fall_time_s"]
 
 
-def _controller(h, ref, cfg=None, every=4, frames=False):
+def _controller(h, ref, cfg=None, every=4, frames=False, plan_step=1):
     """A single-threaded controller on ``ref`` with bounds every ``every`` physics steps (and at the
-    clip's frames too with ``frames``, as the playback cuts them) and the clip's hinges as U."""
+    clip's frames too with ``frames``, as the playback cuts them) and the clip's hinges as U; rollouts
+    on the played step unless ``plan_step`` says otherwise (the by-hand cases read one row per played
+    step)."""
     m = physics_model(h, AssistConfig(mode="off"), balance=True, sensors=True, coulomb=True)  # as played
     dt = m.opt.timestep
     q = np.asarray(ref.qpos)
@@ -55,7 +57,8 @@ def _controller(h, ref, cfg=None, every=4, frames=False):
     bref = balance_reference(h, q, ref.fps, fi, smooth_s=REF_SMOOTH_S)
     from dataclasses import replace
 
-    ctl = SamplingController(h, m, bref, U, bounds, replace(cfg or SamplingConfig(), threads=1))
+    cfg = replace(cfg or SamplingConfig(), threads=1, plan_step=plan_step)
+    ctl = SamplingController(h, m, bref, U, bounds, cfg)
     return m, ctl, U, bounds
 
 
@@ -79,6 +82,11 @@ def test_config_rejects_bad_values() -> None:
         with pytest.raises(ValidationError, match=f"{next(iter(bad))} must be a whole number"):
             SamplingConfig(**bad)
     assert SamplingConfig(seed=np.int64(3)).seed == 3
+    for bad in ({"plan_step": 0}, {"plan_noslip": -1}, {"plan_noslip": 1.5}):
+        with pytest.raises(ValidationError, match=next(iter(bad))):
+            SamplingConfig(**bad)
+    with pytest.raises(ValidationError, match="plan_step must be a whole number"):
+        SamplingConfig(plan_step=2.0)
     # No group would mask every offset to zero (a controller that quietly does nothing); a bare string
     # is not read letter by letter.
     for bad in ((), "knee", ["knee"]):
@@ -173,9 +181,9 @@ def test_rollouts_reproduce_the_playback_control(walk) -> None:
     ctl.close()
 
 
-def _exact(ctl, k0: int, n: int) -> np.ndarray:
-    """Sensor rows that are the reference itself at steps ``k0 .. k0 + n - 1``."""
-    k = np.arange(k0, k0 + n)
+def _exact(ctl, k0: int, n: int, stride: int = 1) -> np.ndarray:
+    """Sensor rows that are the reference itself at steps ``k0, k0 + stride, ...`` (``n`` rows)."""
+    k = np.arange(k0, k0 + stride * n, stride)
     exact = np.zeros((1, n, N_SENSORS))
     exact[0, :, 0:3] = ctl.ref_com[k]
     exact[0, :, 3:5] = ctl.ref_com_vel[k]
@@ -222,6 +230,56 @@ def test_cost_by_hand(walk) -> None:
     feet = 0.5 * 0.01 + 2.0 * 0.0025 * (1.0 - sx ** 2)
     across = cfg.w_feet_side * 2.0 * 0.0025 * sx ** 2
     assert one([12], 0.1) == pytest.approx(np.mean(cfg.w_feet * feet + across))
+    ctl.close()
+
+
+def test_a_longer_rollout_step_keeps_the_targets_and_the_body_on_course(walk) -> None:
+    """``plan_step=2``: rollout steps of two played steps, the controls averaged over each, so the
+    integrator servos' targets after each rollout step are the played rollout's to rounding, and the body
+    stays within millimetres of it over 0.12 s; the played model is untouched."""
+    h, ref = walk
+    m, fine, U, bounds = _controller(h, ref, every=4, frames=True)
+    _, coarse, _, _ = _controller(h, ref, SamplingConfig(plan_noslip=0), every=4, frames=True, plan_step=2)
+    assert coarse.mp is not m and coarse.mp.opt.timestep == 2 * m.opt.timestep
+    assert coarse.mp.opt.noslip_iterations == 0 and m.opt.noslip_iterations > 0
+    assert fine.mp is m and coarse.H % 2 == 0 and coarse.H >= fine.H
+    rng = np.random.default_rng(4)
+    knots = 0.05 * rng.standard_normal((2, fine.cfg.knots, fine.nh))
+    s0, n = 7, 60
+    k0 = int(bounds[s0])
+    d = mujoco.MjData(m)
+    d.qpos[:] = np.asarray(ref.qpos)[round(k0 * m.opt.timestep * ref.fps)]
+    d.act[:fine.nh] = U[s0]
+    mujoco.mj_forward(m, d)
+    st_f, _ = fine.rollout(d, knots, k0, n)
+    st_c, sens_c = coarse.rollout(d, knots, k0, n)
+    assert st_c.shape[:2] == (2, n // 2) and sens_c.shape == (2, n // 2, N_SENSORS)
+    with pytest.raises(ValidationError, match="plan_step"):
+        coarse.rollout(d, knots, k0, n + 1)
+    a = fine.act0
+    np.testing.assert_allclose(st_c[:, :, a:a + fine.nh], st_f[:, 1::2, a:a + fine.nh], atol=1e-10)
+    pelvis = slice(1, 4)  # after the time: the free joint's position
+    assert np.max(np.abs(st_c[:, :, pelvis] - st_f[:, 1::2, pelvis])) < 5e-3
+    fine.close()
+    coarse.close()
+
+
+def test_the_cost_reads_a_longer_rollout_step_at_its_played_steps(walk) -> None:
+    """With ``plan_step=2`` row i of a rollout is played step ``k0 + 2i``: the reference at those steps
+    costs nothing, the reference at every step (half as far along) does, and the offsets are read at the
+    end of each rollout step."""
+    h, ref = walk
+    cfg = SamplingConfig(plan_step=2, horizon_s=0.1)
+    _, ctl, _, _ = _controller(h, ref, cfg, plan_step=2)
+    n, k0 = 10, 20
+    zero = np.zeros((1, cfg.knots, ctl.nh))
+    assert ctl.cost(_exact(ctl, k0, n, stride=2), zero, k0)[0] == pytest.approx(0.0, abs=1e-20)
+    assert ctl.cost(_exact(ctl, k0, n), zero, k0)[0] > 1e-6
+    ramp = np.zeros((1, cfg.knots, ctl.nh))
+    ramp[0, 1:] = np.array([[1.0], [2.0]])  # knots at 0, 0.05, 0.1 s: the offset is tau / 0.05 s
+    tau = (np.arange(n) + 1) * 2 * ctl.dt  # 4 ms to 40 ms
+    expected = cfg.w_offset * ctl.nh * np.mean((tau / ctl.knot_s[1]) ** 2)
+    assert ctl.cost(_exact(ctl, k0, n, stride=2), ramp, k0)[0] == pytest.approx(expected)
     ctl.close()
 
 

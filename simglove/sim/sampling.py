@@ -11,13 +11,16 @@ offset at all (the mapped targets alone). Nothing is learned and the mapped targ
 reference: the offsets are what balance needs, logged as ``extras["balance_offset"]`` like the balance
 layer's.
 
-The rollouts run in C on all cores (:mod:`mujoco.rollout`) and reproduce the playback loop's control
-exactly: targets reset to the mapped target plus the offset at each 8 ms tick and ramped at the mapped
-target's rate in between (:func:`simglove.sim.loop.simulate`; tested against MuJoCo stepping that
-control law). What they do not copy is the loop's impact sub-steps (finer steps, stiffer contact while
-a foot strikes): there the played segment departs from the kept rollout by up to ~1 cm in 24 ms;
-with ``play_physical(impact_substeps=1)`` the two agree to rounding. The physics model carries the
-sensors the cost reads (:data:`SENSORS_XML`).
+The rollouts run in C on all cores (:mod:`mujoco.rollout`) and reproduce the playback loop's control:
+targets reset to the mapped target plus the offset at each 8 ms tick and ramped at the mapped target's
+rate in between (:func:`simglove.sim.loop.simulate`). On the played step (``plan_step=1``) they
+reproduce it exactly (tested against MuJoCo stepping that control law); by default they step twice as
+long (:attr:`SamplingConfig.plan_step`, the controls averaged over each step, so the targets arrive
+where the played ones do; tested), which halves the plan's cost. What they do not copy is the loop's
+impact sub-steps (finer steps, stiffer contact while a foot strikes): there, on the played step, the
+played segment departs from the kept rollout by up to ~1 cm in 24 ms; with
+``play_physical(impact_substeps=1)`` the two agree to rounding. The physics model carries the sensors
+the cost reads (:data:`SENSORS_XML`).
 
 Cost per physics step of a rollout, averaged over the horizon (``w_*`` the weights; the reference the
 smoothed clip of :func:`~simglove.sim.balance_ref.balance_reference`): the whole-body COM against the
@@ -32,6 +35,7 @@ does.
 
 from __future__ import annotations
 
+import copy
 import os
 
 import mujoco
@@ -170,7 +174,15 @@ class SamplingController:
         act = np.asarray(humanoid.actuator_of_hinge)
         self.track = np.flatnonzero(self.mask[act] > 0)
         self.track_q = 1 + hq[self.track]
-        self.H = max(2, int(np.ceil(c.horizon_s / dt)))
+        # The horizon in played steps, a whole number of rollout steps (plan_step played steps each).
+        self.f = f = c.plan_step
+        self.H = f * int(np.ceil(max(2, int(np.ceil(c.horizon_s / dt))) / f))
+        self.mp = m  # the rollouts' model: the played one, or a copy on a longer step / other no-slip
+        if f > 1 or c.plan_noslip is not None:
+            self.mp = copy.copy(m)
+            self.mp.opt.timestep = f * dt
+            if c.plan_noslip is not None:
+                self.mp.opt.noslip_iterations = c.plan_noslip
         self.knot_s = np.linspace(0.0, self.H * dt, c.knots)
         self.knots = np.zeros((c.knots, nh))
         self.plan_t = 0.0
@@ -178,7 +190,7 @@ class SamplingController:
         self.rng = np.random.default_rng(c.seed)
         threads = c.threads or os.cpu_count() or 1
         self.threads = threads
-        self.datas = [mujoco.MjData(m) for _ in range(threads)]
+        self.datas = [mujoco.MjData(self.mp) for _ in range(threads)]
         self.pool = rollout.Rollout(nthread=threads) if threads > 1 else None
         self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.state = np.empty(mujoco.mj_stateSize(m, self.spec))
@@ -225,14 +237,15 @@ class SamplingController:
         return rate, self.U[min(s0, self.U.shape[0] - 1)] + off[:, 0]
 
     def cost(self, sens: F, knots: F, k0: int, state: F | None = None) -> F:
-        """``(R,)`` mean cost per step of rollouts ``sens (R, n, N_SENSORS)`` from step ``k0``; ``state (R,
-        n, nstate)``, the full physics states, for ``w_joint``."""
-        c = self.cfg
+        """``(R,)`` mean cost per rollout step of rollouts ``sens (R, n, N_SENSORS)`` from played step
+        ``k0`` (row i at played step ``k0 + f·i``, ``f`` the :attr:`~SamplingConfig.plan_step`); ``state
+        (R, n, nstate)``, the full physics states, for ``w_joint``."""
+        c, f = self.cfg, self.f
         n = sens.shape[1]
-        # Row i of the sensors is the state at step k0 + i (mj_rollout records them before it steps); row
-        # i of the states is the state after that step.
-        k = np.minimum(np.arange(k0, k0 + n), self.n_steps)
-        k1 = np.minimum(k + 1, self.n_steps)
+        # Row i of the sensors is the state at played step k0 + f·i (mj_rollout records them before it
+        # steps); row i of the states is the state after that rollout step (f played steps).
+        k = np.minimum(np.arange(k0, k0 + f * n, f), self.n_steps)
+        k1 = np.minimum(k + f, self.n_steps)
         S = SENSOR_SLICES
         com, vel = sens[..., S["com"]], sens[..., S["com_vel"]][..., :2]
         up, fwd, feet = sens[..., S["torso_up"]], sens[..., S["pelvis_fwd"]][..., :2], sens[..., S["feet"]]
@@ -272,25 +285,32 @@ class SamplingController:
         if c.w_joint > 0 and state is not None:
             e_q = state[..., self.track_q] - self.ref_hinge[k1][:, self.track]
             per_step = per_step + c.w_joint * np.sum(e_q ** 2, axis=-1)
-        tau = (np.arange(n) + 1) * self.dt
+        tau = (np.arange(n) + 1) * f * self.dt
         e_off = np.sum(self.offset_at(knots, tau) ** 2, axis=-1)
         return per_step.mean(axis=1) + c.w_offset * e_off.mean(axis=1)
 
     # --- planning -------------------------------------------------------------------------------------
 
     def rollout(self, d: mujoco.MjData, knots: F, k0: int, n: int) -> tuple[F, F]:
-        """Full physics states ``(R, n, nstate)`` and sensor data ``(R, n, N_SENSORS)`` of the candidates
-        ``knots (R, K, nh)`` rolled out from ``d`` (at physics step ``k0``, a bound) for ``n`` steps; the
-        assist's controls held at the last tick's values (the loop sets this tick's after planning; it
-        matters only with the assist on)."""
+        """Full physics states ``(R, n / f, nstate)`` and sensor data ``(R, n / f, N_SENSORS)`` of the
+        candidates ``knots (R, K, nh)`` rolled out from ``d`` (at physics step ``k0``, a bound) for ``n``
+        played steps (a multiple of ``f``, :attr:`~SamplingConfig.plan_step`), in rollout steps of ``f``
+        played steps, the controls averaged over each; the assist's controls held at the last tick's
+        values (the loop sets this tick's after planning; it matters only with the assist on)."""
+        if n % self.f:
+            raise ValidationError(f"a rollout of {n} played steps is not a whole number of rollout steps "
+                                  f"of {self.f} (SamplingConfig.plan_step)")
         mujoco.mj_getState(self.m, d, self.state, self.spec)
         rate, start = self.controls(knots, k0, n)
         rate[:, :, self.nh:] = d.ctrl[self.nh:]
+        if self.f > 1:  # an integrator's target moves by rate · dt: the mean rate over f steps of dt
+            rate = rate.reshape(rate.shape[0], n // self.f, self.f, rate.shape[2]).mean(axis=2)
         init = np.repeat(self.state[None], knots.shape[0], axis=0)
         init[:, self.act0:self.act0 + self.nh] = start
+        nc = n // self.f
         if self.pool is not None:
-            return self.pool.rollout(self.m, self.datas, init, rate, nstep=n)
-        return rollout.rollout(self.m, self.datas[0], init, rate, nstep=n)
+            return self.pool.rollout(self.mp, self.datas, init, rate, nstep=nc)
+        return rollout.rollout(self.mp, self.datas[0], init, rate, nstep=nc)
 
     def plan(self, d: mujoco.MjData, k0: int) -> int:
         """One plan from ``d`` at physics step ``k0`` (a bound); returns the cheapest candidate's index

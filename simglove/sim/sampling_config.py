@@ -65,6 +65,14 @@ class SamplingConfig:
             20 ms and the 8 ms ticks mixed with 60 Hz frame records: every 24 or 26 ms, 25 on average).
         groups: joint groups whose targets are offset (:data:`OFFSET_GROUPS`).
         threads: rollout threads (0: all cores).
+        plan_step: the rollouts' physics step, in played steps (1: the played 2 ms; 2: 4 ms, half the
+            rollout steps per plan, the plan's cost halved). The controls are averaged over each rollout
+            step, so the integrator servos' targets arrive where the played ones do. 2 against 1: the
+            motions measured stand and meet the same figures, at 1.9x the speed; 3 stood too, with the
+            zigzag's skate and knee tracking at their bounds (``docs/physics.md``, *Rollouts on a 4 ms
+            step*).
+        plan_noslip: the rollouts' no-slip iterations (``None``: the played model's; 0 saves a further
+            15 %, with the edited turn's lean ratio 0.73 against 0.83).
         seed: of the noise; a playback is deterministic for a given seed and thread count.
         w_com, w_com_z, w_com_vel: COM against the course: horizontal (1/m²), height (1/m²), horizontal
             velocity (s²/m²).
@@ -111,6 +119,8 @@ class SamplingConfig:
     replan_s: float = 0.02
     groups: tuple[str, ...] = ("spine", "hip_flex", "hip_other", "knee", "ankle")
     threads: int = 0
+    plan_step: int = 2
+    plan_noslip: int | None = None
     seed: int = 0
     w_com: float = 10.0
     w_com_z: float = 30.0
@@ -140,6 +150,12 @@ class SamplingConfig:
         if self.horizon_s <= 0 or self.replan_s <= 0:
             raise ValidationError(f"SamplingConfig horizon_s and replan_s must be > 0, got "
                                   f"{self.horizon_s} and {self.replan_s}")
+        if self.plan_noslip is not None and (not isinstance(self.plan_noslip, Integral)
+                                             or self.plan_noslip < 0):
+            raise ValidationError(f"SamplingConfig plan_noslip must be None or a whole number >= 0, got "
+                                  f"{self.plan_noslip!r}")
+        if self.plan_step < 1:
+            raise ValidationError(f"SamplingConfig plan_step must be >= 1, got {self.plan_step}")
         if self.knots < 2 or self.samples < 2 or self.threads < 0:
             raise ValidationError(f"SamplingConfig needs knots >= 2, samples >= 2 and threads >= 0, got "
                                   f"{self.knots}, {self.samples}, {self.threads}")
