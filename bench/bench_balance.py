@@ -2,15 +2,16 @@
 
 ``python bench/bench_balance.py`` prints the benchmark rows (``run()``: real-time factor of physical
 playback with the balance layer, and its cost against a bare ``mj_step`` loop over the same trajectory,
-as ``bench/bench_physics.py`` measures it); ``--figures`` the motion table (fell / fall time, skate,
-hip and knee tracking RMS against the mapped targets, lean ratio, assist RMS, RTF); ``--seeds N`` the
-seed-robustness fall rate (walk, zigzag, turn, cadence and stride varied ±30 %; ``--first K``: seeds
-from K on); ``--push`` the 200 N,
-0.2 s pelvis push mid-walk. ``--grid``: the figures of the five-motion grid only (:data:`GRID`);
-``--starts 0,5,10,15``: each motion also started that many frames in (the fall time depends on the
-start phase; the grid's mean is over all starts); ``--only "label;label"``: those motions only (e.g.
-``--only "built-in walk" --starts 0,3,5,...``); ``--mode wrench`` / ``--set k=v,...`` pick the
-controller and its :class:`BalanceConfig` fields.
+as ``bench/bench_physics.py`` measures it; for the sampling controller also the same with its rollouts on
+the played step, and the speed-up of its default longer step against that baseline); ``--figures`` the
+motion table (fell / fall time, skate, hip and knee tracking RMS against the mapped targets, lean ratio,
+assist RMS, RTF, flight phases and their mean length); ``--seeds N`` the seed-robustness fall rate (walk,
+zigzag, turn, cadence and stride varied ±30 %; ``--first K``: seeds from K on); ``--push`` the 200 N, 0.2
+s pelvis push mid-walk. ``--grid``: the figures of the five-motion grid only (:data:`GRID`); ``--starts
+0,5,10,15``: each motion also started that many frames in (the fall time depends on the start phase; the
+grid's mean is over all starts); ``--only "label;label"``: those motions only (e.g. ``--only "built-in
+walk" --starts 0,3,5,...``); ``--mode wrench`` / ``--set k=v,...`` pick the controller and its
+:class:`BalanceConfig` fields.
 """
 
 from __future__ import annotations
@@ -47,6 +48,15 @@ def run(balance: bool | BalanceConfig | SamplingConfig | None = None) -> list[di
         if balance is not None and isinstance(cfg, SamplingConfig) != isinstance(balance, SamplingConfig):
             continue  # the other controller
         rows += _cost_rows(label, balance if balance is not None else cfg, duration)
+    if balance is None or isinstance(balance, SamplingConfig):
+        # The baseline of the rollouts' longer step, in the same run: rollouts on the played step.
+        cfg = dataclasses.replace(balance or SamplingConfig(), plan_step=1)
+        rtf = rows[-2]["value"]  # the sampling controller's real-time factor, as configured
+        base = _cost_rows("sampling, rollouts on the played step", cfg, SAMPLING_BENCH_S)
+        rows += base
+        rows.append({"name": "sampling: speed-up of the rollouts' step (plan_step "
+                             f"{(balance or SamplingConfig()).plan_step} against 1)",
+                     "value": rtf / base[0]["value"], "unit": "x", "target": "-"})
     return rows
 
 
@@ -125,7 +135,8 @@ def _figure_row(label: str, h, ref, assist: str, balance: bool | BalanceConfig, 
             "fall_s": m["fall_time_s"], "skate_touch": m["foot_skate_touch_mm_per_frame"],
             "hip_rms": m["tracking_hip_rms_deg"], "knee_rms": m["tracking_knee_rms_deg"],
             "lean_ratio": m["lean_ratio"], "assist_rms": m["assist_force_rms_mg"],
-            "assist_share": m["assist_active_share"], "rtf": m["real_time_factor"]}
+            "assist_share": m["assist_active_share"], "rtf": m["real_time_factor"],
+            "flights": m["flight_phases"], "flight_ms": m["flight_time_mean_ms"]}
 
 
 def seed_motion(kind: str, seed: int, duration: float = DURATION_S):
@@ -202,7 +213,7 @@ def balance_config(argv: list[str]) -> BalanceConfig | SamplingConfig:
             elif v.lower() in ("true", "false"):
                 kw[k] = v.lower() == "true"
             else:
-                kw[k] = int(v) if kinds.get(k) in ("int", int) else float(v)
+                kw[k] = int(v) if str(kinds.get(k)).startswith("int") else float(v)  # int, int | None
     return cls(**kw)
 
 
