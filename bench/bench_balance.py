@@ -41,7 +41,9 @@ MOCAP = Path("/work/shared/mocap")
 def run(balance: bool | BalanceConfig | SamplingConfig | None = None) -> list[dict]:
     """The benchmark rows: the per-tick balance layer (``wrench``) on the 20 s built-in walk and the
     predictive-sampling controller on its first :data:`SAMPLING_BENCH_S` s, each against a bare
-    ``mj_step`` loop over the same trajectory (one mode only when ``balance`` is given)."""
+    ``mj_step`` loop over the same trajectory (one mode only when ``balance`` is given); for the
+    sampling controller also its baseline with rollouts on the played step (``plan_step=1``), and the
+    speed-up against it."""
     rows: list[dict] = []
     for label, cfg, duration in (("balance on", True, DURATION_S),
                                  ("sampling", SamplingConfig(), SAMPLING_BENCH_S)):

@@ -177,6 +177,7 @@ def _wlstsq(a: FloatArray, x: FloatArray, w: FloatArray | None) -> FloatArray:
         return np.linalg.lstsq(a, x, rcond=None)[0]
 
 
+#: The local period search's candidates (:func:`_local_period`), relative to the whole signal's period.
 _GRID = np.array([0.8, 0.87, 0.94, 1.0, 1.07, 1.15, 1.25])
 
 
