@@ -138,22 +138,20 @@ class SamplingConfig:
     w_clear: float = 1000.0
 
     def __post_init__(self) -> None:
-        numbers = [f.name for f in fields(self) if f.type in ("float", "int")]
-        check_nonnegative("SamplingConfig", self, numbers)
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.type == "int" and not isinstance(v, Integral):  # numpy's integers too
-                raise ValidationError(f"SamplingConfig {f.name} must be a whole number, got {v!r}")
+        # An optional count ("int | None") is checked as a count unless it is None.
+        ints = [f.name for f in fields(self)
+                if f.type == "int" or (f.type == "int | None" and getattr(self, f.name) is not None)]
+        check_nonnegative("SamplingConfig", self, [f.name for f in fields(self) if f.type == "float"] + ints)
+        for name in ints:
+            v = getattr(self, name)
+            if not isinstance(v, Integral):  # numpy's integers too
+                raise ValidationError(f"SamplingConfig {name} must be a whole number, got {v!r}")
         if not isinstance(self.groups, tuple) or not self.groups:
             raise ValidationError(f"SamplingConfig groups must be a non-empty tuple of joint groups "
                                   f"(valid: {', '.join(OFFSET_GROUPS)}), got {self.groups!r}")
         if self.horizon_s <= 0 or self.replan_s <= 0:
             raise ValidationError(f"SamplingConfig horizon_s and replan_s must be > 0, got "
                                   f"{self.horizon_s} and {self.replan_s}")
-        if self.plan_noslip is not None and (not isinstance(self.plan_noslip, Integral)
-                                             or self.plan_noslip < 0):
-            raise ValidationError(f"SamplingConfig plan_noslip must be None or a whole number >= 0, got "
-                                  f"{self.plan_noslip!r}")
         if self.plan_step < 1:
             raise ValidationError(f"SamplingConfig plan_step must be >= 1, got {self.plan_step}")
         if self.knots < 2 or self.samples < 2 or self.threads < 0:
