@@ -6,7 +6,8 @@ as ``bench/bench_physics.py`` measures it; for the sampling controller also the 
 the played step, and the speed-up of its default longer step against that baseline); ``--figures`` the
 motion table (fell / fall time, skate, hip and knee tracking RMS against the mapped targets, lean ratio,
 assist RMS, RTF, flight phases and their mean length); ``--seeds N`` the seed-robustness fall rate (walk,
-zigzag, turn, cadence and stride varied ±30 %; ``--first K``: seeds from K on); ``--push`` the 200 N, 0.2
+zigzag, turn, cadence and stride varied ±30 %; ``--first K``: seeds from K on; ``--jobs J``: J at once,
+in worker processes; a line per seed as it finishes, then the figures); ``--push`` the 200 N, 0.2
 s pelvis push mid-walk. ``--grid``: the figures of the five-motion grid only (:data:`GRID`); ``--starts
 0,5,10,15``: each motion also started that many frames in (the fall time depends on the start phase; the
 grid's mean is over all starts); ``--only "label;label"``: those motions only (e.g. ``--only "built-in
@@ -157,34 +158,83 @@ def seed_motion(kind: str, seed: int, duration: float = DURATION_S):
     return bend_path(walk, k)
 
 
-def seeds(n: int, duration: float = DURATION_S, balance: bool | BalanceConfig | SamplingConfig = True,
-          first: int = 0) -> dict:
-    """Fall rate over ``n`` seeds from ``first`` on (walk / zigzag / turn in turn, :func:`seed_motion`),
-    assist off; and the lean ratios of the zigzags and turns that stand (their range and mean, and how
-    many are within 30 % of 1)."""
+def seed_run(seed: int, duration: float = DURATION_S,
+             balance: bool | BalanceConfig | SamplingConfig = True) -> dict:
+    """One robustness seed (:func:`seed_motion`, kind ``("walk", "zigzag", "turn")[seed % 3]``), assist
+    off: its fall time (None: stood), its lean ratio (zigzags and turns that stand) and, where playing
+    it raised, the error (``"Type: message"``; counted, not raised: the robustness figure)."""
     from simglove.lean import lean_metrics
 
-    falls, errors, times, leans = 0, 0, [], []
-    for i in range(first, first + n):
-        kind = ("walk", "zigzag", "turn")[i % 3]
-        try:
-            h, ref = retarget_motion(seed_motion(kind, i, duration))
-            rec = play_physical(h, ref, assist="off", balance=balance)
-        except Exception:  # counted: the robustness figure
-            errors += 1
-            continue
-        f = rec.extras["fallen"]
-        if f.any():
-            falls += 1
-            times.append(float(np.argmax(f > 0) / rec.fps))
-        elif kind != "walk" and (r := lean_metrics(rec.com, rec.feet, rec.fps)["lean_ratio"]) is not None:
-            leans.append(r)
-    lean = np.asarray(leans)
-    return {"runs": n, "falls": falls, "errors": errors, "fall_rate": falls / max(n, 1),
+    row = _seed_row(seed)
+    kind = row["kind"]
+    try:
+        h, ref = retarget_motion(seed_motion(kind, seed, duration))
+        rec = play_physical(h, ref, assist="off", balance=balance)
+    except Exception as e:  # counted and reported: the figure's point
+        row["error"] = f"{type(e).__name__}: {e}"
+        return row
+    f = rec.extras["fallen"]
+    if f.any():
+        row["fall_s"] = float(np.argmax(f > 0) / rec.fps)
+    elif kind != "walk":
+        row["lean_ratio"] = lean_metrics(rec.com, rec.feet, rec.fps)["lean_ratio"]
+    return row
+
+
+def _seed_row(seed: int, error: str | None = None) -> dict:
+    """A seed's row before it is played (or where playing it raised ``error``)."""
+    return {"seed": seed, "kind": ("walk", "zigzag", "turn")[seed % 3], "fall_s": None, "lean_ratio": None,
+            "error": error}
+
+
+def seeds(n: int, duration: float = DURATION_S, balance: bool | BalanceConfig | SamplingConfig = True,
+          first: int = 0, jobs: int = 1, report=None) -> dict:
+    """Fall rate over ``n`` seeds from ``first`` on (:func:`seed_run`), and the lean ratios of the
+    zigzags and turns that stand (their range and mean, and how many are within 30 % of 1).
+
+    ``jobs`` > 1 plays that many seeds at once in worker processes (the sampling controller's rollouts
+    then on one thread each, ``SamplingConfig(threads=1)``); ``report(row)`` is called with each seed's
+    row as it finishes (in finishing order)."""
+    if jobs < 1 or n < 0:
+        raise ValueError(f"seeds needs n >= 0 and jobs >= 1, got n={n}, jobs={jobs}")
+    ids = range(first, first + n)
+    if jobs == 1:
+        rows = []
+        for i in ids:
+            rows.append(seed_run(i, duration, balance))
+            if report is not None:
+                report(rows[-1])
+    else:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        if isinstance(balance, SamplingConfig):
+            balance = dataclasses.replace(balance, threads=1)
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            futures = {pool.submit(seed_run, i, duration, balance): i for i in ids}
+            rows = []
+            for fut in as_completed(futures):
+                try:
+                    rows.append(fut.result())
+                except Exception as e:  # a worker that died (its seed's error, as seed_run reports one)
+                    rows.append(_seed_row(futures[fut], f"{type(e).__name__}: {e}"))
+                if report is not None:
+                    report(rows[-1])
+        rows.sort(key=lambda r: r["seed"])
+    return seed_summary(rows)
+
+
+def seed_summary(rows: list[dict]) -> dict:
+    """The figures of seed rows (:func:`seed_run`): runs, falls, errors, fall rate, median and first
+    fall time (s), the lean ratios' min / mean / max and how many are within 30 % of 1."""
+    times = [r["fall_s"] for r in rows if r["fall_s"] is not None]
+    lean = np.asarray([r["lean_ratio"] for r in rows if r["lean_ratio"] is not None], dtype=np.float64)
+    falls = len(times)
+    return {"runs": len(rows), "falls": falls, "errors": sum(r["error"] is not None for r in rows),
+            "fall_rate": falls / max(len(rows), 1),
             "median_fall_s": float(np.median(times)) if times else None,
             "min_fall_s": float(np.min(times)) if times else None,
             "lean_ratio_min_mean_max": ([round(float(x), 3) for x in (lean.min(), lean.mean(), lean.max())]
-                                        if leans else None),
+                                        if lean.size else None),
             "lean_within_30pct": f"{int(np.sum(np.abs(lean - 1.0) <= 0.3))} of {lean.size}"}
 
 
@@ -236,7 +286,9 @@ def main(argv: list[str]) -> None:
               f"standing: {sum(r['fall_s'] is None for r in rows)} of {len(rows)}")
     elif "--seeds" in argv:
         first = int(argv[argv.index("--first") + 1]) if "--first" in argv else 0
-        print(seeds(int(argv[argv.index("--seeds") + 1]), balance=balance_config(argv), first=first))
+        jobs = int(argv[argv.index("--jobs") + 1]) if "--jobs" in argv else 1
+        print(seeds(int(argv[argv.index("--seeds") + 1]), balance=balance_config(argv), first=first,
+                    jobs=jobs, report=lambda r: print(r, flush=True)))
     elif "--push" in argv:
         print(push(balance_config(argv)))
     else:

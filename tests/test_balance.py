@@ -71,16 +71,57 @@ def test_balance_config_and_push_are_accepted(walk):
 @pytest.mark.parametrize("kind", ["walk", "zigzag", "turn"])
 def test_random_seeds_raise_nothing(kind):
     """A few of bench/bench_balance.py's robustness seeds (cadence and stride ±30 %): no exception."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
-    from bench_balance import seed_motion
-
+    seed_motion = _bench_balance().seed_motion
     for seed in (1, 2):
         h, ref = retarget_motion(seed_motion(kind, seed, duration=2.0))
         rec = play_physical(h, ref, assist="off", balance=True)
         assert np.all(np.isfinite(rec.qpos))
+
+
+def _bench_balance():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    import bench_balance
+
+    return bench_balance
+
+
+def test_seed_summary_by_hand():
+    """The robustness figures of seed rows: falls, errors, fall times, lean range and the count within
+    30 % of 1, by hand."""
+    bb = _bench_balance()
+    rows = [{"seed": 0, "kind": "walk", "fall_s": None, "lean_ratio": None, "error": None},
+            {"seed": 1, "kind": "zigzag", "fall_s": 3.0, "lean_ratio": None, "error": None},
+            {"seed": 2, "kind": "turn", "fall_s": None, "lean_ratio": 0.6, "error": None},
+            {"seed": 4, "kind": "zigzag", "fall_s": None, "lean_ratio": 1.2, "error": None},
+            {"seed": 5, "kind": "turn", "fall_s": 1.0, "lean_ratio": None, "error": None},
+            {"seed": 6, "kind": "walk", "fall_s": None, "lean_ratio": None, "error": "ValueError: x"}]
+    s = bb.seed_summary(rows)
+    assert (s["runs"], s["falls"], s["errors"]) == (6, 2, 1)
+    assert s["fall_rate"] == pytest.approx(2 / 6)
+    assert (s["median_fall_s"], s["min_fall_s"]) == (2.0, 1.0)
+    assert s["lean_ratio_min_mean_max"] == [0.6, 0.9, 1.2]
+    assert s["lean_within_30pct"] == "1 of 2"  # 1.2 is within, 0.6 is not
+    assert bb.seed_summary([])["lean_ratio_min_mean_max"] is None
+
+
+def test_seeds_in_worker_processes_match_one_process():
+    """``seeds(jobs=2)`` plays the same seeds as one process does, row for row, and reports each (on 6 s
+    the per-tick layer, measured: seed 7's zigzag stands and leans, seed 8's circle falls at 5.8 s, so the
+    rows carry numbers to compare)."""
+    bb = _bench_balance()
+    rows1: list[dict] = []
+    rows2: list[dict] = []
+    one = bb.seeds(2, duration=6.0, balance=True, first=7, report=rows1.append)
+    two = bb.seeds(2, duration=6.0, balance=True, first=7, jobs=2, report=rows2.append)
+    assert one == two and one["runs"] == 2 and one["errors"] == 0
+    assert rows1 == sorted(rows2, key=lambda r: r["seed"])
+    assert [(r["seed"], r["kind"]) for r in rows1] == [(7, "zigzag"), (8, "turn")]
+    assert any(r["lean_ratio"] is not None or r["fall_s"] is not None for r in rows1)
+    with pytest.raises(ValueError, match="jobs"):
+        bb.seeds(1, jobs=0)
 
 
 @pytest.fixture(scope="module")
