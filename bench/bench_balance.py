@@ -85,8 +85,15 @@ def _cost_rows(label: str, balance: bool | BalanceConfig | SamplingConfig, durat
     ]
 
 
+#: The virtual hand's takes are this much longer than ``duration`` and edited for half of it more (as
+#: ``bench/bench_physics.py --edited``): the edited motions play ``duration`` s, not their scenario's
+#: own length (12 s walk, 16 s zigzag).
+TAKE_EXTRA_S = 1.0
+
+
 def motions(duration: float = DURATION_S):
-    """``(label, humanoid, trajectory)`` of the acceptance motions."""
+    """``(label, humanoid, trajectory)`` of the acceptance motions; the edited ones from takes of
+    ``duration`` + :data:`TAKE_EXTRA_S` s."""
     from simglove.motion.bvh import read_bvh
     from simglove.motion.probes import load_any
     from simglove.pipeline import capture_stage, edit, glove_take, loop_trajectory, prepare_base
@@ -96,7 +103,8 @@ def motions(duration: float = DURATION_S):
     out.append(("built-in walk", base.humanoid, base.trajectory))
     cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
     for sc in ("walk", "zigzag", "turn", "hop", "run"):
-        ed = edit(base, cap.mapping, glove_take(f"virtual:{sc}"), runs=None)  # assist-free: runs rebuilt
+        take = glove_take(f"virtual:{sc}", duration_s=duration + TAKE_EXTRA_S)
+        ed = edit(base, cap.mapping, take, seconds=duration + 0.5 * TAKE_EXTRA_S, runs=None)  # runs rebuilt
         out.append((f"edited {sc} (virtual hand)", base.humanoid, ed.trajectory))
     for p in sorted(MOCAP.glob("*.bvh")):
         b = prepare_base(read_bvh(p).motion.slice(1))
