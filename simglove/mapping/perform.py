@@ -193,13 +193,21 @@ class StreamingMapper:
             dr, self.fingers, mapping.finger_domains, rate_hz, delay - (window - 1) // 2)
         self.reset()
 
-    def reset(self, start_xy: tuple[float, float] = (0.0, 0.0), heading: float = 0.0) -> None:
-        """Start a new performance at ``start_xy`` (m) facing ``heading`` (rad)."""
+    def reset(self, start_xy: tuple[float, float] = (0.0, 0.0), heading: float = 0.0,
+              travelling: bool = False) -> None:
+        """Start a new performance at ``start_xy`` (m) facing ``heading`` (rad). ``travelling``: the
+        heading's travel filter starts as if the wrist were already moving that way at the capture's
+        wrist speed, so the heading holds rather than swinging with the first step's sway (a whole
+        take whose first travel is known, :func:`~simglove.mapping.performance.perform_take`)."""
         self._xy = [float(start_xy[0]), float(start_xy[1])]
         self._heading = float(heading)
         self._wrist: list[float] | None = None
         self._vel = [0.0, 0.0, 0.0]
         self._hvel = [0.0, 0.0]
+        if travelling:  # the wrist's direction: the heading less the offset the heading adds to it
+            w = self.m.root.wrist_speed
+            a = self._heading - self.m.root.heading_offset
+            self._hvel = [w * math.cos(a), w * math.sin(a)]
         self._desk: float | None = None
         self._t_last: float | None = None
         self._lost_since: float | None = None

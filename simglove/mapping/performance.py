@@ -43,9 +43,41 @@ class Performance:
 PERFORM_BLOCK = 240
 
 
+#: The wrist must first move this many seconds' worth of the capture's wrist speed from where it is
+#: first tracked before that travel's direction sets a whole take's start heading (about one gait
+#: cycle: the hand's within-step sway cancels over it).
+START_TRAVEL_S = 1.0
+
+
+def start_heading(mapping: Mapping, take: GloveTake, n: int | None = None) -> float | None:
+    """The heading (rad, in (-π, π]) a whole take's performance starts facing: the direction of the
+    wrist's first travel (from its first tracked position to the first tracked frame
+    :data:`START_TRAVEL_S` × the capture's wrist speed away from it, among the first ``n`` frames)
+    plus the mapping's heading offset, where the mapper's heading would settle; ``None`` where the
+    wrist never travels that far, or the capture's wrist did not travel."""
+    r = mapping.root
+    wp = np.asarray(take.wrist_pos)[:n, :2]
+    wp = wp[np.asarray(take.tracked)[:n]]
+    if wp.shape[0] < 2 or not r.wrist_speed > 0:
+        return None
+    d = wp - wp[0]
+    far = np.flatnonzero(np.hypot(d[:, 0], d[:, 1]) >= START_TRAVEL_S * r.wrist_speed)
+    if far.size == 0:
+        return None
+    dx, dy = d[far[0]]
+    h = float(np.arctan2(dy, dx)) + r.heading_offset
+    return float(np.pi - (np.pi - h) % (2.0 * np.pi))
+
+
 def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = None,
-                 block: int | None = PERFORM_BLOCK) -> Performance:
+                 block: int | None = PERFORM_BLOCK, heading: float | None = None) -> Performance:
     """Run a whole take (or its first ``seconds``) through a :class:`StreamingMapper`.
+
+    ``heading``: the yaw (rad) the performance starts facing; ``None``: :func:`start_heading`, the
+    direction the wrist first travels in, its heading filter primed to hold it (a take that sets off
+    sideways would otherwise start with the body spinning round to it at up to
+    :data:`~simglove.mapping.perform.MAX_HEADING_RATE`); 0 where the wrist never travels. The live
+    mapper cannot see ahead and starts at 0, as ``heading=0.0`` does here.
 
     ``block``: frames mapped per :meth:`StreamingMapper.step_block` call, which gives the same poses as
     frame by frame, several times faster; ``latency_s`` is then each block's compute time shared evenly
@@ -62,6 +94,13 @@ def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = N
     if n < 2:
         raise MappingError("perform: the take has fewer than 2 frames")
     sm = StreamingMapper(mapping, rate_hz=take.rate_hz)
+    if heading is None:
+        first = start_heading(mapping, take, n)
+        sm.reset(heading=0.0 if first is None else first, travelling=first is not None)
+    elif isinstance(heading, bool) or not isinstance(heading, (int, float)) or not np.isfinite(heading):
+        raise MappingError(f"perform: heading must be a finite yaw in radians or None, got {heading!r}")
+    else:
+        sm.reset(heading=float(heading))
     poses = np.empty((n, POSE_SIZE))
     phase = np.empty(n)
     lat = np.empty(n)
