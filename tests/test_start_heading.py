@@ -89,6 +89,13 @@ def test_block_and_frame_by_frame_agree_from_a_primed_start(mapping, turn):
     np.testing.assert_allclose(a.poses, b.poses, atol=1e-9)
 
 
+def test_an_explicit_heading_of_any_real_type_starts_there(mapping, turn):
+    a = perform_take(mapping, turn, heading=np.float32(0.5))
+    b = perform_take(mapping, turn, heading=0.5)
+    np.testing.assert_array_equal(a.poses, b.poses)
+    assert _yaw(a.poses[:1])[0] == pytest.approx(0.5, abs=math.radians(5.0))
+
+
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), True, "north"])
 def test_a_bad_heading_is_refused(mapping, turn, bad):
     with pytest.raises(MappingError, match="heading"):

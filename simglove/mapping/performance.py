@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 import time
 from dataclasses import dataclass
 
@@ -97,7 +98,7 @@ def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = N
     if heading is None:
         first = start_heading(mapping, take, n)
         sm.reset(heading=0.0 if first is None else first, travelling=first is not None)
-    elif isinstance(heading, bool) or not isinstance(heading, (int, float)) or not np.isfinite(heading):
+    elif isinstance(heading, bool) or not isinstance(heading, numbers.Real) or not np.isfinite(heading):
         raise MappingError(f"perform: heading must be a finite yaw in radians or None, got {heading!r}")
     else:
         sm.reset(heading=float(heading))
