@@ -166,9 +166,13 @@ def seed_motion(kind: str, seed: int, duration: float = DURATION_S):
     return bend_path(walk, k)
 
 
+#: The robustness seeds' motions, seed by seed in turn (:func:`seed_motion`).
+SEED_KINDS = ("walk", "zigzag", "turn")
+
+
 def seed_run(seed: int, duration: float = DURATION_S,
              balance: bool | BalanceConfig | SamplingConfig = True) -> dict:
-    """One robustness seed (:func:`seed_motion`, kind ``("walk", "zigzag", "turn")[seed % 3]``), assist
+    """One robustness seed (:func:`seed_motion`, kind ``SEED_KINDS[seed % 3]``), assist
     off: its fall time (None: stood), its lean ratio (zigzags and turns that stand) and, where playing
     it raised, the error (``"Type: message"``; counted, not raised: the robustness figure)."""
     from simglove.lean import lean_metrics
@@ -191,7 +195,7 @@ def seed_run(seed: int, duration: float = DURATION_S,
 
 def _seed_row(seed: int, error: str | None = None) -> dict:
     """A seed's row before it is played (or where playing it raised ``error``)."""
-    return {"seed": seed, "kind": ("walk", "zigzag", "turn")[seed % 3], "fall_s": None, "lean_ratio": None,
+    return {"seed": seed, "kind": SEED_KINDS[seed % len(SEED_KINDS)], "fall_s": None, "lean_ratio": None,
             "error": error}
 
 

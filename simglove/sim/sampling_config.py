@@ -68,11 +68,11 @@ class SamplingConfig:
         plan_step: the rollouts' physics step, in played steps (1: the played 2 ms; 2: 4 ms, half the
             rollout steps per plan, the plan's cost halved). The controls are averaged over each rollout
             step, so the integrator servos' targets arrive where the played ones do. 2 against 1: the
-            motions measured stand and meet the same figures, at 1.9x the speed; 3 stood too, with the
+            motions measured stand and meet the same figures, at 1.8x the speed; 3 stood too, with the
             zigzag's skate and knee tracking at their bounds (``docs/physics.md``, *Rollouts on a 4 ms
             step*).
-        plan_noslip: the rollouts' no-slip iterations (``None``: the played model's; 0 saves a further
-            15 %, with the edited turn's lean ratio 0.73 against 0.83).
+        plan_noslip: the rollouts' no-slip iterations (``None``: the played model's; 0 is 2 % faster at
+            4 ms, 15 % on the played step, with the edited turn's lean ratio 0.73 against 0.83).
         seed: of the noise; a playback is deterministic for a given seed and thread count.
         w_com, w_com_z, w_com_vel: COM against the course: horizontal (1/m²), height (1/m²), horizontal
             velocity (s²/m²).
