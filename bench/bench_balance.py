@@ -11,8 +11,9 @@ in worker processes; a line per seed as it finishes, then the figures); ``--push
 s pelvis push mid-walk. ``--grid``: the figures of the five-motion grid only (:data:`GRID`); ``--starts
 0,5,10,15``: each motion also started that many frames in (the fall time depends on the start phase; the
 grid's mean is over all starts); ``--only "label;label"``: those motions only (e.g. ``--only "built-in
-walk" --starts 0,3,5,...``); ``--mode wrench`` / ``--set k=v,...`` pick the controller and its
-:class:`BalanceConfig` fields.
+walk" --starts 0,3,5,...``); ``--takes 20,20.5,21,22``: the edited motions from takes of those lengths
+(s), a row each (the edited starts depend on the take: ``docs/physics.md``, *The edited starts*);
+``--mode wrench`` / ``--set k=v,...`` pick the controller and its :class:`BalanceConfig` fields.
 """
 
 from __future__ import annotations
@@ -91,9 +92,10 @@ def _cost_rows(label: str, balance: bool | BalanceConfig | SamplingConfig, durat
 TAKE_EXTRA_S = 1.0
 
 
-def motions(duration: float = DURATION_S):
+def motions(duration: float = DURATION_S, takes: tuple[float, ...] | None = None):
     """``(label, humanoid, trajectory)`` of the acceptance motions; the edited ones from takes of
-    ``duration`` + :data:`TAKE_EXTRA_S` s."""
+    ``duration`` + :data:`TAKE_EXTRA_S` s, or one of each of ``takes`` (s; labelled ``"edited walk
+    (virtual hand) [21 s take]"``), each edited for its length less half :data:`TAKE_EXTRA_S`."""
     from simglove.motion.bvh import read_bvh
     from simglove.motion.probes import load_any
     from simglove.pipeline import capture_stage, edit, glove_take, loop_trajectory, prepare_base
@@ -103,9 +105,11 @@ def motions(duration: float = DURATION_S):
     out.append(("built-in walk", base.humanoid, base.trajectory))
     cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
     for sc in ("walk", "zigzag", "turn", "hop", "run"):
-        take = glove_take(f"virtual:{sc}", duration_s=duration + TAKE_EXTRA_S)
-        ed = edit(base, cap.mapping, take, seconds=duration + 0.5 * TAKE_EXTRA_S, runs=None)  # runs rebuilt
-        out.append((f"edited {sc} (virtual hand)", base.humanoid, ed.trajectory))
+        for length in takes or (duration + TAKE_EXTRA_S,):
+            take = glove_take(f"virtual:{sc}", duration_s=length)
+            ed = edit(base, cap.mapping, take, seconds=length - 0.5 * TAKE_EXTRA_S, runs=None)  # runs rebuilt
+            out.append((take_label(f"edited {sc} (virtual hand)", None if takes is None else length),
+                        base.humanoid, ed.trajectory))
     for p in sorted(MOCAP.glob("*.bvh")):
         b = prepare_base(read_bvh(p).motion.slice(1))
         out.append((f"CMU {p.stem}", b.humanoid, b.trajectory))
@@ -116,20 +120,33 @@ def motions(duration: float = DURATION_S):
     return out
 
 
+def take_label(label: str, length: float | None) -> str:
+    """A motion's label, with its take's length (s) where one was asked for (``--takes``)."""
+    return label if length is None else f"{label} [{length:g} s take]"
+
+
+def selected(label: str, only: tuple[str, ...] | None) -> bool:
+    """Whether ``--only``'s labels pick the motion ``label``: all without ``only``; a label also picks
+    its rows of other take lengths (:func:`take_label`)."""
+    return only is None or any(label == o or label.startswith(f"{o} [") for o in only)
+
+
 GRID = ("built-in walk", "edited walk (virtual hand)", "edited zigzag (virtual hand)", "CMU 07_01 looped",
         "CMU 08_10 looped")
 
 
 def figures(duration: float = DURATION_S, balance: bool | BalanceConfig = True, assist: str = "off",
-            only: tuple[str, ...] | None = None, starts: tuple[int, ...] = (0,)) -> list[dict]:
-    """The motion table; ``only``: these labels (e.g. :data:`GRID`, ``--grid``); ``starts``: each
-    motion played from these frames on (a row per start)."""
+            only: tuple[str, ...] | None = None, starts: tuple[int, ...] = (0,),
+            takes: tuple[float, ...] | None = None) -> list[dict]:
+    """The motion table; ``only``: these labels (e.g. :data:`GRID`, ``--grid``; :func:`selected`);
+    ``starts``: each motion played from these frames on (a row per start); ``takes``: the edited
+    motions from takes of these lengths (s; a row per length, :func:`motions`)."""
     from simglove.body.retarget import QposTrajectory
     from simglove.metrics import physical_metrics
 
     rows = []
-    for label, h, full in motions(duration):
-        if only is not None and label not in only:
+    for label, h, full in motions(duration, takes):
+        if not selected(label, only):
             continue
         for k in starts:
             ref = full if k == 0 else QposTrajectory(qpos=np.asarray(full.qpos)[k:], fps=full.fps,
@@ -290,7 +307,9 @@ def main(argv: list[str]) -> None:
             only = tuple(argv[argv.index("--only") + 1].split(";"))
         starts = (tuple(int(x) for x in argv[argv.index("--starts") + 1].split(","))
                   if "--starts" in argv else (0,))
-        rows = figures(balance=bal, assist=assist, only=only, starts=starts)
+        takes = (tuple(float(x) for x in argv[argv.index("--takes") + 1].split(","))
+                 if "--takes" in argv else None)
+        rows = figures(balance=bal, assist=assist, only=only, starts=starts, takes=takes)
         for r in rows:
             print(" | ".join(f"{v:.2f}" if isinstance(v, float) else str(v) for v in r.values()))
         held = [r["length_s"] if r["fall_s"] is None else r["fall_s"] for r in rows]

@@ -107,6 +107,21 @@ def test_seed_summary_by_hand():
     assert bb.seed_summary([])["lean_ratio_min_mean_max"] is None
 
 
+def test_bench_labels_pick_their_take_lengths():
+    """``--takes`` labels each edited row with its take's length; ``--only`` picks a motion's rows of
+    every length by its plain label, and nothing that merely starts alike."""
+    bb = _bench_balance()
+    turn = "edited turn (virtual hand)"
+    assert bb.take_label(turn, None) == turn
+    assert bb.take_label(turn, 21.0) == f"{turn} [21 s take]"
+    assert bb.take_label(turn, 20.5) == f"{turn} [20.5 s take]"
+    for label in (turn, bb.take_label(turn, 22.0)):
+        assert bb.selected(label, None) and bb.selected(label, (turn,))
+        assert not bb.selected(label, ("edited turn",)) and not bb.selected(label, ("built-in walk",))
+    assert bb.selected(bb.take_label(turn, 22.0), (bb.take_label(turn, 22.0),))
+    assert not bb.selected(bb.take_label(turn, 22.0), (bb.take_label(turn, 21.0),))
+
+
 def test_seeds_in_worker_processes_match_one_process():
     """``seeds(jobs=2)`` plays the same seeds as one process does, row for row, and reports each (on 6 s
     the per-tick layer, measured: seed 7's zigzag stands and leans, seed 8's circle falls at 5.8 s, so the
