@@ -92,31 +92,43 @@ def _cost_rows(label: str, balance: bool | BalanceConfig | SamplingConfig, durat
 TAKE_EXTRA_S = 1.0
 
 
-def motions(duration: float = DURATION_S, takes: tuple[float, ...] | None = None):
+def motions(duration: float = DURATION_S, takes: tuple[float, ...] | None = None,
+            only: tuple[str, ...] | None = None):
     """``(label, humanoid, trajectory)`` of the acceptance motions; the edited ones from takes of
     ``duration`` + :data:`TAKE_EXTRA_S` s, or one of each of ``takes`` (s; labelled ``"edited walk
-    (virtual hand) [21 s take]"``), each edited for its length less half :data:`TAKE_EXTRA_S`."""
+    (virtual hand) [21 s take]"``), each edited for its length less half :data:`TAKE_EXTRA_S`;
+    ``only``: just the motions it picks (:func:`selected`), the others not built."""
     from simglove.motion.bvh import read_bvh
     from simglove.motion.probes import load_any
     from simglove.pipeline import capture_stage, edit, glove_take, loop_trajectory, prepare_base
 
     out = []
     base = prepare_base(builtin_walk(duration=duration))
-    out.append(("built-in walk", base.humanoid, base.trajectory))
-    cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
+    if selected("built-in walk", only):
+        out.append(("built-in walk", base.humanoid, base.trajectory))
+    cap = None
     for sc in ("walk", "zigzag", "turn", "hop", "run"):
         for length in takes or (duration + TAKE_EXTRA_S,):
+            label = take_label(f"edited {sc} (virtual hand)", None if takes is None else length)
+            if not selected(label, only):
+                continue
+            cap = cap or capture_stage(base, glove_take("virtual:mimic-walk", base=base))
             take = glove_take(f"virtual:{sc}", duration_s=length)
             ed = edit(base, cap.mapping, take, seconds=length - 0.5 * TAKE_EXTRA_S, runs=None)  # runs rebuilt
-            out.append((take_label(f"edited {sc} (virtual hand)", None if takes is None else length),
-                        base.humanoid, ed.trajectory))
+            out.append((label, base.humanoid, ed.trajectory))
     for p in sorted(MOCAP.glob("*.bvh")):
+        plain, looped = f"CMU {p.stem}", f"CMU {p.stem} looped"
+        if not (selected(plain, only) or selected(looped, only)):
+            continue
         b = prepare_base(read_bvh(p).motion.slice(1))
-        out.append((f"CMU {p.stem}", b.humanoid, b.trajectory))
-        out.append((f"CMU {p.stem} looped", b.humanoid, loop_trajectory(b.humanoid, b.trajectory, duration)))
+        if selected(plain, only):
+            out.append((plain, b.humanoid, b.trajectory))
+        if selected(looped, only):
+            out.append((looped, b.humanoid, loop_trajectory(b.humanoid, b.trajectory, duration)))
     for name in ("turn", "zigzag", "hop", "run"):
-        h, ref = retarget_motion(load_any(f"probe:{name}?duration={duration:g}"))
-        out.append((f"probe {name}", h, ref))
+        if selected(f"probe {name}", only):
+            h, ref = retarget_motion(load_any(f"probe:{name}?duration={duration:g}"))
+            out.append((f"probe {name}", h, ref))
     return out
 
 
@@ -145,9 +157,7 @@ def figures(duration: float = DURATION_S, balance: bool | BalanceConfig = True, 
     from simglove.metrics import physical_metrics
 
     rows = []
-    for label, h, full in motions(duration, takes):
-        if not selected(label, only):
-            continue
+    for label, h, full in motions(duration, takes, only):
         for k in starts:
             ref = full if k == 0 else QposTrajectory(qpos=np.asarray(full.qpos)[k:], fps=full.fps,
                                                      ground_offset=full.ground_offset)
