@@ -122,6 +122,19 @@ def test_bench_labels_pick_their_take_lengths():
     assert not bb.selected(bb.take_label(turn, 22.0), (bb.take_label(turn, 21.0),))
 
 
+def test_bench_motions_builds_only_what_only_picks():
+    """``motions(only=...)`` returns just the picked rows, one per take length, each edited for its
+    take's length less half a second (less the mapper's fixed delay, 0.13 s)."""
+    bb = _bench_balance()
+    rows = bb.motions(6.0, (6.5, 7.0), ("edited turn (virtual hand)",))
+    assert [r[0] for r in rows] == ["edited turn (virtual hand) [6.5 s take]",
+                                    "edited turn (virtual hand) [7 s take]"]
+    lengths = np.array([(r[2].n_frames - 1) / r[2].fps for r in rows])
+    assert np.all((lengths > [5.8, 6.3]) & (lengths < [6.0, 6.5]))
+    assert lengths[1] - lengths[0] == pytest.approx(0.5, abs=1e-9)
+    assert bb.motions(6.0, only=("probe turn",))[0][0] == "probe turn"
+
+
 def test_seeds_in_worker_processes_match_one_process():
     """``seeds(jobs=2)`` plays the same seeds as one process does, row for row, and reports each (on 6 s
     the per-tick layer, measured: seed 7's zigzag stands and leans, seed 8's circle falls at 5.8 s, so the
