@@ -18,6 +18,7 @@ walk" --starts 0,3,5,...``); ``--takes 20,20.5,21,22``: the edited motions from 
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import sys
 import time
@@ -27,13 +28,16 @@ import numpy as np
 
 import simglove  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 from simglove.body import retarget_motion
+from simglove.errors import SimgloveError
 from simglove.motion.gait import builtin_walk
-from simglove.sim.assist import AssistConfig
+from simglove.sim.assist import ASSIST_MODES, AssistConfig
 from simglove.sim.balance import BalanceConfig
+from simglove.sim.balance_config import BALANCE_MODES
 from simglove.sim.physical import physics_model, play_physical
 from simglove.sim.sampling import SamplingConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _cli import parse_args
 from bench_physics import bare_loop_s
 
 DURATION_S = 20.0
@@ -286,55 +290,81 @@ def push(balance: bool | BalanceConfig | SamplingConfig = True, force: float = 2
     return {"push_at_s": at, "fell": ft is not None, "fall_s": ft}
 
 
-def balance_config(argv: list[str]) -> BalanceConfig | SamplingConfig:
-    """``--mode simbicon|wrench|sampling`` and ``--set k=v,k=v`` (fields of :class:`BalanceConfig`, or
-    of :class:`SamplingConfig` with ``sampling``; a tuple's items joined by ``+``) from the command
-    line."""
+def balance_config(mode: str | None = None, settings: str | None = None) -> BalanceConfig | SamplingConfig:
+    """The controller of ``--mode simbicon|wrench|sampling`` and ``--set k=v,k=v`` (fields of
+    :class:`BalanceConfig`, or of :class:`SamplingConfig` with ``sampling``; a tuple's items joined by
+    ``+``, e.g. ``groups=spine+hip_flex+knee``).
+
+    Raises:
+        ValueError: a ``--set`` item that is not ``k=v``, or a field the controller does not have
+            (naming those it has).
+    """
     kw: dict = {}
-    mode = argv[argv.index("--mode") + 1] if "--mode" in argv else None
     cls = SamplingConfig if mode == "sampling" else BalanceConfig
     if mode is not None and cls is BalanceConfig:
         kw["mode"] = mode
     kinds = {f.name: f.type for f in dataclasses.fields(cls)}
-    if "--set" in argv:
-        for item in argv[argv.index("--set") + 1].split(","):
-            k, v = item.split("=")
-            if str(kinds.get(k)).startswith("tuple"):  # groups=spine+hip_flex+knee
-                kw[k] = tuple(v.split("+"))
-            elif v.lower() in ("true", "false"):
-                kw[k] = v.lower() == "true"
-            else:
-                kw[k] = int(v) if str(kinds.get(k)).startswith("int") else float(v)  # int, int | None
+    for item in (settings.split(",") if settings else ()):
+        k, eq, v = item.partition("=")
+        if not eq:
+            raise ValueError(f"--set items are k=v, got {item!r}")
+        if k not in kinds:
+            raise ValueError(f"--set: {cls.__name__} has no field {k!r}; it has {', '.join(kinds)}")
+        if str(kinds[k]).startswith("tuple"):
+            kw[k] = tuple(v.split("+"))
+        elif v.lower() in ("true", "false"):
+            kw[k] = v.lower() == "true"
+        else:
+            kw[k] = int(v) if str(kinds[k]).startswith("int") else float(v)  # int, int | None
     return cls(**kw)
 
 
+def _options(p: argparse.ArgumentParser) -> None:
+    what = p.add_mutually_exclusive_group()
+    what.add_argument("--figures", action="store_true", help="the motion table (assist off unless --assist)")
+    what.add_argument("--grid", action="store_true", help="the figures of the five-motion grid only")
+    what.add_argument("--seeds", type=int, metavar="N", help="the fall rate over N robustness seeds")
+    what.add_argument("--push", action="store_true", help="the 200 N, 0.2 s pelvis push mid-walk")
+    p.add_argument("--mode", choices=(*BALANCE_MODES, "sampling"),
+                   help="the controller (default: both, for the cost rows; the layer's default otherwise)")
+    p.add_argument("--set", dest="settings", metavar="K=V,...",
+                   help="controller fields, e.g. samples=16,replan_s=0.04")
+    p.add_argument("--assist", default="off", choices=ASSIST_MODES,
+                   help="the root assist for --figures / --grid (default off)")
+    p.add_argument("--no-balance", action="store_true", help="--figures with no balance controller")
+    p.add_argument("--only", metavar='"LABEL;LABEL"', help="those motions only (labels as printed)")
+    p.add_argument("--starts", default="0", metavar="F,F,...",
+                   help="each motion also started that many frames in (default 0)")
+    p.add_argument("--takes", metavar="S,S,...", help="the edited motions from takes of these lengths (s)")
+    p.add_argument("--first", type=int, default=0, metavar="K", help="--seeds from seed K on")
+    p.add_argument("--jobs", type=int, default=1, metavar="J", help="--seeds J at once, in worker processes")
+
+
 def main(argv: list[str]) -> None:
-    if "--figures" in argv or "--grid" in argv:
-        assist = argv[argv.index("--assist") + 1] if "--assist" in argv else "off"
-        bal = False if "--no-balance" in argv else balance_config(argv)
-        only = GRID if "--grid" in argv else None
-        if "--only" in argv:  # e.g. --only "built-in walk;CMU 07_01 looped"
-            only = tuple(argv[argv.index("--only") + 1].split(";"))
-        starts = (tuple(int(x) for x in argv[argv.index("--starts") + 1].split(","))
-                  if "--starts" in argv else (0,))
-        takes = (tuple(float(x) for x in argv[argv.index("--takes") + 1].split(","))
-                 if "--takes" in argv else None)
-        rows = figures(balance=bal, assist=assist, only=only, starts=starts, takes=takes)
+    a = parse_args(__doc__, argv, _options)
+    try:
+        balance_config(a.mode, a.settings)
+    except (ValueError, SimgloveError) as err:
+        sys.exit(f"bench_balance.py: error: {err}")
+    if a.figures or a.grid:
+        bal = False if a.no_balance else balance_config(a.mode, a.settings)
+        only = tuple(a.only.split(";")) if a.only else GRID if a.grid else None
+        starts = tuple(int(x) for x in a.starts.split(","))
+        takes = tuple(float(x) for x in a.takes.split(",")) if a.takes else None
+        rows = figures(balance=bal, assist=a.assist, only=only, starts=starts, takes=takes)
         for r in rows:
             print(" | ".join(f"{v:.2f}" if isinstance(v, float) else str(v) for v in r.values()))
         held = [r["length_s"] if r["fall_s"] is None else r["fall_s"] for r in rows]
         print(f"mean fall (length if standing): {np.mean(held):.2f} s; "
               f"standing: {sum(r['fall_s'] is None for r in rows)} of {len(rows)}")
-    elif "--seeds" in argv:
-        first = int(argv[argv.index("--first") + 1]) if "--first" in argv else 0
-        jobs = int(argv[argv.index("--jobs") + 1]) if "--jobs" in argv else 1
-        print(seeds(int(argv[argv.index("--seeds") + 1]), balance=balance_config(argv), first=first,
-                    jobs=jobs, report=lambda r: print(r, flush=True)))
-    elif "--push" in argv:
-        print(push(balance_config(argv)))
+    elif a.seeds is not None:
+        print(seeds(a.seeds, balance=balance_config(a.mode, a.settings), first=a.first, jobs=a.jobs,
+                    report=lambda r: print(r, flush=True)))
+    elif a.push:
+        print(push(balance_config(a.mode, a.settings)))
     else:
         # Without --mode / --set: both controllers' rows.
-        for r in run(balance_config(argv) if "--mode" in argv or "--set" in argv else None):
+        for r in run(balance_config(a.mode, a.settings) if a.mode or a.settings else None):
             print(f"{r['name']}: {r['value']:.2f} {r['unit']} (target {r['target']})")
 
 

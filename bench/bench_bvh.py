@@ -85,6 +85,9 @@ def run() -> list[dict]:
 
 
 if __name__ == "__main__":
+    from _cli import parse_args
+
+    parse_args(__doc__)
     print(f"# {N_FRAMES}-frame clip: {clip_text()[1]}")
     for row in run():
         print(f"{row['name']:<58} {row['value']:9.0f} {row['unit']:<3} (target {row['target']})")

@@ -59,5 +59,8 @@ def run() -> list[dict]:
 
 
 if __name__ == "__main__":
+    from _cli import parse_args
+
+    parse_args(__doc__)
     for row in run():
         print(row)

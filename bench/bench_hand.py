@@ -42,5 +42,8 @@ def run() -> list[dict]:
 
 
 if __name__ == "__main__":
+    from _cli import parse_args
+
+    parse_args(__doc__)
     for row in run():
         print(f"{row['name']:<50} {row['value']:>8} {row['unit']}  (target {row['target']})")

@@ -114,5 +114,8 @@ def run() -> list[dict]:
 
 
 if __name__ == "__main__":
+    from _cli import parse_args
+
+    parse_args(__doc__)
     for row in run():
         print(f"{row['name']:<56} {row['value']:8.2f} {row['unit']:<3} (<= {row['target']:g})")

@@ -13,6 +13,7 @@ inverse dynamics, ticks, records), best of :data:`REPEATS` alternating runs of e
 
 from __future__ import annotations
 
+import argparse
 import time
 
 import mujoco
@@ -186,17 +187,26 @@ def suite_table(rows: list[tuple[str, dict, dict]]) -> str:
     return "\n".join(lines)
 
 
-if __name__ == "__main__":
-    import sys
+def _options(p: argparse.ArgumentParser) -> None:
+    what = p.add_mutually_exclusive_group()
+    what.add_argument("--suite", action="store_true",
+                      help="the figures table of the acceptance set (and --mocap's clips)")
+    what.add_argument("--edited", action="store_true", help="the figures table of the glove-edited motions")
+    p.add_argument("--mocap", metavar="DIR", help="--suite: also the shared CMU walks in this folder")
+    p.add_argument("--ballistic", action="store_true", help="--edited: the foot lock's ballistic flights")
+    p.add_argument("--seconds", type=float, default=20.0, metavar="S", help="--edited: play S s (default 20)")
+    p.add_argument("--take", type=float, default=1.0, metavar="S",
+                   help="--edited: takes this much longer than played (s, default 1)")
 
-    if "--suite" in sys.argv:
-        mocap = next((a.split("=", 1)[1] for a in sys.argv if a.startswith("--mocap=")), None)
-        print(suite_table(suite(mocap=mocap)))
-    elif "--edited" in sys.argv:
-        # --ballistic: the foot lock's ballistic flights; --seconds=S, --take=S: play S s, takes S + take s.
-        opt = {a.split("=", 1)[0]: float(a.split("=", 1)[1]) for a in sys.argv if a.count("=") == 1}
-        print(suite_table(edited_suite(seconds=opt.get("--seconds", 20.0), take_s=opt.get("--take", 1.0),
-                                       ballistic="--ballistic" in sys.argv)))
+
+if __name__ == "__main__":
+    from _cli import parse_args
+
+    a = parse_args(__doc__, None, _options)
+    if a.suite:
+        print(suite_table(suite(mocap=a.mocap)))
+    elif a.edited:
+        print(suite_table(edited_suite(seconds=a.seconds, take_s=a.take, ballistic=a.ballistic)))
     else:
         for row in run():
             print(f"{row['name']:<62} {row['value']:8.2f} {row['unit']:<3} (target {row['target']})")
