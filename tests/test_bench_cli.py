@@ -71,3 +71,10 @@ def test_bad_setting_exits_with_the_message():
     r = _run(BENCH / "bench_balance.py", "--grid", "--mode", "sampling", "--set", "sample=3")
     assert r.returncode != 0
     assert "no field 'sample'" in r.stderr
+
+
+def test_run_names_the_benchmarks_when_a_name_matches_none():
+    r = subprocess.run([sys.executable, str(BENCH / "run"), "no_such_bench"], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2
+    assert "no_such_bench" in r.stderr and "bench_physics" in r.stderr
