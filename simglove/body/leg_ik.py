@@ -24,7 +24,10 @@ LEG_JOINTS = ("hip_flex", "hip_add", "knee")
 #: The joints that set the sole: ankle flexion (pitch) and the toe (kept flat).
 FOOT_JOINTS = ("ankle_flex", "toe")
 _IK_ITER = 20
-_HEEL_ITER = 16
+#: Rounds of the heel's fixed point (each a leg solve): it converges linearly, by about a third a
+#: round where the ankle is at its limit, so a take-off's 8° heel took ~16 and 16 left its ball 0.6 mm
+#: above the floor (a run's stance foot); where it converges sooner, the rounds stop there.
+_HEEL_ITER = 40
 _IK_TOL_M = 1e-4
 
 
