@@ -75,7 +75,8 @@ def _mixed(sm: StreamingMapper, arrays, edges: list[int], blocks: list[bool]):
 def _dp_state(d: DelayedPhase):
     tr = d.tracker
     return copy.deepcopy((d._raw, d._traw, d._sum, d._xs, d._ts, d._k, d._flips, d._dur_new,
-                          d.extrema, d._typical, d.x, d.x_new, d.t, d.direction, d.progress, d.elapsed,
+                          d.extrema, d._typical, d.x, d.x_new, d.x_held, d._held_rising, d.t, d.direction,
+                          d.progress, d.elapsed,
                           d.ready, tr._n, tr._t,
                           tr._ext,
                           tr._start, tr._dur, tr.phase, tr.primed, tr.flipped, tr.n_flips, tr.period,
@@ -180,7 +181,8 @@ def test_delayed_phase_blocks(window: int, delay: int) -> None:
     states = []
     for k in range(t.size):
         a.push(float(x[k]), float(t[k]))
-        ref.append((a.x, a.t, a.direction == "rising", a.progress, a.elapsed, a.typical_range(), a.x_new))
+        ref.append((a.x, a.t, a.direction == "rising", a.progress, a.elapsed, a.typical_range(), a.x_new,
+                    a.x_held))
         states.append(_dp_state(a) if a.tracker.flipped or k % 37 == 0 else None)
     # Blocks that end on every frame that flipped, and on a few others.
     ends = sorted({k + 1 for k, s in enumerate(states) if s is not None} | {1, 4, 500})
@@ -188,7 +190,8 @@ def test_delayed_phase_blocks(window: int, delay: int) -> None:
     for lo, hi in zip([0, *ends[:-1]], ends, strict=True):
         pb = b.push_block(x[lo:hi], t[lo:hi])
         ranges = [rg for a0, b0, _, rg in pb.runs for _ in range(a0, b0)]
-        got += list(zip(pb.x, pb.t, pb.rising, pb.progress, pb.elapsed, ranges, pb.x_new, strict=True))
+        got += list(zip(pb.x, pb.t, pb.rising, pb.progress, pb.elapsed, ranges, pb.x_new, pb.x_held,
+                        strict=True))
         if states[hi - 1] is not None:
             assert _dp_state(b) == states[hi - 1], hi
     assert got == ref

@@ -181,7 +181,7 @@ def _curves(sm: StreamingMapper, tb: _Tables, pbs: list[PhaseBlock], poses: F) -
     bank = tb.bank
     if bank is None:
         return
-    xf = np.array([pb.x for pb in pbs], dtype=np.float64)
+    xf = np.array([pb.x_held for pb in pbs], dtype=np.float64)
     oks = [[sm._in_range(f, r[3]) for r in pb.runs] for f, pb in enumerate(pbs)]
     used: list[list[object]] = []  # per pair, the curve of each of its finger's runs
     if all(map(all, oks)):  # every finger in its captured range: the captured curves, by direction

@@ -35,6 +35,15 @@ def _put(ring: list[float], vals: list[float], slot: int) -> None:
         ring[:e - n] = vals[n - slot:]
 
 
+def _hold(held: float, held_rising: bool | None, x: float, rising: bool | None) -> tuple[float, bool | None]:
+    """:attr:`DelayedPhase.x_held` after a delayed moment of flex ``x`` in direction ``rising`` (None
+    before the first dated extremum, where the direction is a guess: nothing is held): reset to ``x``
+    where the direction changed, else the running maximum (rising) or minimum (falling)."""
+    if rising is None or held_rising is None or rising != held_rising:
+        return x, rising
+    return (x if x > held else held) if rising else (x if x < held else held), rising
+
+
 #: A half-cycle shorter than this (s) and than a third of the median of the kept ones is a twitch
 #: (:func:`_duration`): the mimic's twitches last 0.03-0.1 s, a 180 steps/min run's half-cycles ~0.17 s,
 #: and without the absolute bound a threefold rise in tempo read as a row of twitches.
@@ -107,6 +116,7 @@ class PhaseBlock(NamedTuple):
         runs: ``(start, stop, rising, typical range)`` of the maximal runs of frames ``[start, stop)``
             over which the direction and :meth:`DelayedPhase.typical_range` both hold, in order.
         x_new: ``N`` newest smoothed flex values (:attr:`DelayedPhase.x_new` after each frame).
+        x_held: ``N`` values of :attr:`DelayedPhase.x_held` (``x`` held monotone within its half-cycle).
     """
 
     x: list[float]
@@ -116,6 +126,7 @@ class PhaseBlock(NamedTuple):
     elapsed: list[float]
     runs: list[tuple[int, int, bool, tuple[float, float] | None]]
     x_new: list[float]
+    x_held: list[float]
 
 
 class DelayedPhase:
@@ -134,7 +145,17 @@ class DelayedPhase:
     moment, ``direction``, ``progress`` (in [0, 1], time into the half-cycle over the last same-
     direction duration), ``cycle_range`` (the tracker's, for Eq. 1), ``ready`` (enough frames seen),
     ``x_new`` the newest smoothed flex (centred ``(window - 1) / 2`` frames back, which is ``delay -
-    (window - 1) / 2`` frames after the delayed moment).
+    (window - 1) / 2`` frames after the delayed moment), and ``x_held``: ``x`` held monotone within
+    its half-cycle (the highest since the last pit while rising, the lowest since the last tip while
+    falling), what the mapping curves read.
+
+    Why held: a reversal smaller than the hysteresis is, by the tracker's own reckoning, no extremum,
+    so the half-cycle goes on; but read as it is, a finger that stalls near a pit and creeps up by a
+    count moves its joint back along the falling curve, where the curve is steep there by up to 6° a
+    count. The edited walks' stance hips flexed forward by 10-13° so, the swing leg's foot moving
+    forward too: both feet moved forward relative to the pelvis at once, which the foot lock turns
+    into a backward recoil of the body (``docs/physics.md``, *The edited starts*). Held, a joint moves
+    one way along each half-cycle's curve, as the paper's monotone half-cycles assume.
     """
 
     def __init__(self, *, window: int = 7, delay: int = 8, hysteresis_counts: float = 1.2,
@@ -158,6 +179,8 @@ class DelayedPhase:
         self._typical: tuple[float, float] | None = None
         self.x = 0.0
         self.x_new = 0.0
+        self.x_held = 0.0
+        self._held_rising: bool | None = None  # the direction x_held was held in (None: not yet)
         self.t = 0.0
         self.direction: Direction = "rising"
         self.progress = 0.0
@@ -219,9 +242,12 @@ class DelayedPhase:
         self.ready = k > self.delay
         if not self.ready:
             self.x, self.t = xs, tc
+            self.x_held, self._held_rising = xs, None
             return
         self.x, self.t = self._xs[d], self._ts[d]
-        self._phase_at(self.t)
+        known = self._phase_at(self.t)
+        self.x_held, self._held_rising = _hold(self.x_held, self._held_rising, self.x,
+                                               (self.direction == "rising") if known else None)
 
     def _duration_of(self, n: int) -> float:
         """:func:`_duration` of the half-cycle starting at the ``n``-th kept flip (1-based)."""
@@ -229,7 +255,8 @@ class DelayedPhase:
         p = self.tracker.period
         return _duration([a for a, _ in f], [b == "rising" for _, b in f], 0.5 * p if p else 0.5)
 
-    def _phase_at(self, ti: float) -> None:
+    def _phase_at(self, ti: float) -> bool:
+        """Direction, progress and elapsed at time ``ti``; whether a dated extremum precedes it."""
         start, direction, i = None, self.direction, len(self._flips) - 1
         flips = self._flips
         while i >= 0:
@@ -240,7 +267,7 @@ class DelayedPhase:
         self.direction = direction
         if start is None:
             self.progress = self.elapsed = 0.0
-            return
+            return False
         if i == len(flips) - 1:
             dur = self._dur_new
         else:
@@ -250,6 +277,7 @@ class DelayedPhase:
         q = (ti - start) / dur
         self.progress = min(1.0, max(0.0, q))
         self.elapsed = min(ELAPSED_MAX, max(0.0, q))
+        return True
 
     def push_block(self, x: F | list[float], t: F | list[float]) -> PhaseBlock:
         """Feed ``N`` frames at once (flex ``x (N,)``, times ``t (N,)`` s; arrays, or lists of floats
@@ -268,7 +296,7 @@ class DelayedPhase:
             raise MappingError(f"delayed phase: {n} flex values but {len(tl)} times")
         ranges: list[tuple[float, float] | None] = [self._typical]  # the one after each flip
         if n == 0:
-            return PhaseBlock([], [], [], [], [], [], [])
+            return PhaseBlock([], [], [], [], [], [], [], [])
         tr = self.tracker
         w, delay = self.window, self.delay
         half = (w - 1) // 2
@@ -312,6 +340,7 @@ class DelayedPhase:
         emax = ELAPSED_MAX
         ssum = self._sum
         xo, ro, po, eo = [0.0] * n, [False] * n, [0.0] * n, [0.0] * n
+        ko = [True] * n  # a dated extremum precedes the delayed moment (for x_held)
         flip_frames: list[int] = []
         for f in range(n):
             ssum += xl[f] - xb[f]
@@ -379,11 +408,21 @@ class DelayedPhase:
                     el = (p if p < emax else emax) if p > 0.0 else 0.0
                 else:
                     prog = el = 0.0
+                    ko[f] = False
             ro[f] = d_rise
             po[f] = prog
             eo[f] = el
         out_x = (out_x + xo)[:n]
         out_x[:n_wait] = xo[:n_wait]
+        held, held_rising = self.x_held, self._held_rising
+        ho = [0.0] * n
+        for f in range(n):
+            if f < n_wait:
+                held, held_rising = out_x[f], None
+            else:
+                held, held_rising = _hold(held, held_rising, out_x[f], ro[f] if ko[f] else None)
+            ho[f] = held
+        self.x_held, self._held_rising = held, held_rising
         # Write the state back: the rings (their last w / nr entries), the tracker, the flips.
         k = k0 + n
         m = min(n, w)
@@ -421,4 +460,4 @@ class DelayedPhase:
                 j += 1
             runs.append((a, b, ro[a], ranges[j]))
             a = b
-        return PhaseBlock(out_x, out_t, ro, po, eo, runs, xo)
+        return PhaseBlock(out_x, out_t, ro, po, eo, runs, xo, ho)

@@ -331,7 +331,7 @@ class StreamingMapper:
         for pr in self._pairs:
             trk = self._trk[pr.finger]
             c = self._curve(pr, trk.direction, trk.typical_range())
-            y = c(trk.x)
+            y = c(trk.x_held)
             rt = pr.res[trk.direction]
             if rt is not None:  # the curve's mean miss this far into the half-cycle (shrunk with it
                 # when Eq. 1 narrows the range; not enlarged when it widens it)

@@ -23,17 +23,19 @@ RESIDUAL_BINS = 36
 
 def phase_residuals(t: F, x: F, sync: SyncResult, joints: dict[str, tuple[dict[str, MappingCurve], F]],
                     rate_hz: float, bins: int = RESIDUAL_BINS) -> dict[str, dict[str, F]]:
-    """What each curve misses, as the streaming mapper will use it: the finger's flex ``x (T,)`` at
-    times ``t (T,)`` s goes through the mapper's own phase tracker
-    (:class:`~simglove.mapping.online.DelayedPhase`, same smoothing and delay), and for every frame in
-    the synchronised span the joint's target (``joints[name] = (curves, target (T,))`` rad: the smoothed
-    joint after the time warp) minus the curve of the tracked direction at the tracked flex is averaged
-    per direction over ``bins`` equal bins of the tracked half-cycle's ``elapsed`` (its progress, not
-    clipped at 1 but at :data:`~simglove.mapping.online.ELAPSED_MAX`: a half-cycle that outlasts the last
-    one has most likely passed its extremum, not yet confirmed, and what the joint does then is learnt
-    too). A bin no frame fell in takes its populated neighbours' values (linearly; held past the ends),
-    then the table is smoothed by a (1, 2, 1) / 4 kernel (ends held): bin-to-bin noise would otherwise
-    become frame-to-frame steps at a fast cadence. Returns ``{joint: {direction: (bins,) rad}}``.
+    """What each curve misses, as the streaming mapper will use it: the finger's flex ``x (T,)`` at times
+    ``t (T,)`` s goes through the mapper's own phase tracker
+    (:class:`~simglove.mapping.online.DelayedPhase`, same smoothing and delay), and for every frame in the
+    synchronised span the joint's target (``joints[name] = (curves, target (T,))`` rad: the smoothed joint
+    after the time warp) minus the curve of the tracked direction at the tracked flex (held monotone
+    within its half-cycle, :attr:`~simglove.mapping.online.DelayedPhase.x_held`, as the mapper reads it)
+    is averaged per direction over ``bins`` equal bins of the tracked half-cycle's ``elapsed`` (its
+    progress, not clipped at 1 but at :data:`~simglove.mapping.online.ELAPSED_MAX`: a half-cycle that
+    outlasts the last one has most likely passed its extremum, not yet confirmed, and what the joint does
+    then is learnt too). A bin no frame fell in takes its populated neighbours' values (linearly; held
+    past the ends), then the table is smoothed by a (1, 2, 1) / 4 kernel (ends held): bin-to-bin noise
+    would otherwise become frame-to-frame steps at a fast cadence. Returns ``{joint: {direction: (bins,)
+    rad}}``.
 
     Where the finger is flat (near a tip or pit) the joint still moves (a knee extends ~50 deg in
     terminal swing), and a real knee's swing is not monotone in the hip's (it flexes and extends within
@@ -44,7 +46,7 @@ def phase_residuals(t: F, x: F, sync: SyncResult, joints: dict[str, tuple[dict[s
     window, delay = tracker_frames(rate_hz)
     dp = DelayedPhase(window=window, delay=delay, fs=rate_hz)
     pb = dp.push_block(x, t)
-    tt, xs = np.array(pb.t), np.array(pb.x)
+    tt, xs = np.array(pb.t), np.array(pb.x_held)
     up = np.array(pb.rising, dtype=bool)
     b = np.minimum((np.array(pb.elapsed) * (bins / ELAPSED_MAX)).astype(np.intp), bins - 1)
     ok = (np.arange(t.size) >= delay) & (tt > sync.t_finger[0]) & (tt < sync.t_finger[-1])
