@@ -151,11 +151,11 @@ class DelayedPhase:
 
     Why held: a reversal smaller than the hysteresis is, by the tracker's own reckoning, no extremum,
     so the half-cycle goes on; but read as it is, a finger that stalls near a pit and creeps up by a
-    count moves its joint back along the falling curve, where the curve is steep there by up to 6° a
-    count. The edited walks' stance hips flexed forward by 10-13° so, the swing leg's foot moving
-    forward too: both feet moved forward relative to the pelvis at once, which the foot lock turns
-    into a backward recoil of the body (``docs/physics.md``, *The edited starts*). Held, a joint moves
-    one way along each half-cycle's curve, as the paper's monotone half-cycles assume.
+    count moves its joint back along the falling curve, which is steep there (up to 6° a count). The
+    edited walks' stance hips flexed forward so by 10-13° while the other leg swung: both feet moved
+    forward relative to the pelvis at once, which the foot lock turns into a backward recoil of the
+    body (``docs/physics.md``, *The flex held within its half-cycle*). Held, a joint moves one way along
+    each half-cycle's curve, as the paper's half-cycles of one direction each assume.
     """
 
     def __init__(self, *, window: int = 7, delay: int = 8, hysteresis_counts: float = 1.2,
@@ -414,13 +414,19 @@ class DelayedPhase:
             eo[f] = el
         out_x = (out_x + xo)[:n]
         out_x[:n_wait] = xo[:n_wait]
+        # x_held (_hold, inlined): before ready and before the first dated extremum, the flex itself.
         held, held_rising = self.x_held, self._held_rising
-        ho = [0.0] * n
-        for f in range(n):
-            if f < n_wait:
-                held, held_rising = out_x[f], None
-            else:
-                held, held_rising = _hold(held, held_rising, out_x[f], ro[f] if ko[f] else None)
+        if n_wait:
+            held, held_rising = out_x[n_wait - 1], None
+        ho = out_x[:]
+        for f in range(n_wait, n):
+            xf, rf = out_x[f], ro[f]
+            if not ko[f]:
+                held, held_rising = xf, None
+            elif held_rising is None or rf != held_rising:
+                held, held_rising = xf, rf
+            elif (xf > held) if rf else (xf < held):
+                held = xf
             ho[f] = held
         self.x_held, self._held_rising = held, held_rising
         # Write the state back: the rings (their last w / nr entries), the tracker, the flips.
