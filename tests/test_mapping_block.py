@@ -450,12 +450,6 @@ def test_a_rescaled_curve_takes_over_without_a_jump(walk) -> None:
     flex[late, i] = np.clip(mid + 1.7 * (flex[late, i] - mid), 0.0, 1.0)
     big = replace(take, flex=flex)
     sm_a, sm_b = StreamingMapper(mapping), StreamingMapper(mapping)
-    for trk in sm_a._trk + sm_b._trk:
-        # The tracker's hysteresis at 1.2 counts alone: there each tip and pit is confirmed before the
-        # delayed moment reaches it, so the new typical range (and Eq. 1's curve) arrives inside the
-        # half-cycle. With the relative hysteresis most of this take's flips come later, with the range,
-        # and the curve changes at the direction switch itself (no same-direction takeover to test).
-        trk._rel = 0.0
     t, fx, wp, tr = _arrays(big)
     pairs = [p for p in sm_a._pairs if JOINT_NAMES[p.hinge] in ("left_hip_flex", "left_knee")]
     rows, used = [], []

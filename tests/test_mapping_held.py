@@ -1,14 +1,11 @@
-"""The flex the mapping curves read, held monotone within each half-cycle (``DelayedPhase.x_held``), and
-the tracker's hysteresis relative to the finger's typical range (``RELATIVE_HYSTERESIS``)."""
+"""The flex the mapping curves read: held monotone within each half-cycle (``DelayedPhase.x_held``)."""
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from simglove.errors import MappingError
 from simglove.mapping.online import DelayedPhase
 
 COUNT = 1.0 / 63.0
@@ -104,40 +101,3 @@ def test_held_flex_is_monotone_in_each_run_and_starts_from_the_flex(steps: list[
         run = (ui, xi)
         ref.append(run[1])
     assert held == ref
-
-
-def _wobbly_triangle() -> tuple[np.ndarray, np.ndarray]:
-    """The 1 Hz triangle (19 counts pit to tip) with a wobble in the rise after its pit at 4 s: over
-    4.15-4.3 s the flex falls back 4 counts (2 once smoothed), and then rises on."""
-    t = np.arange(360) / 60.0
-    x = _triangle(t)
-    wob = (t >= 4.15) & (t < 4.3)
-    x[wob] = _triangle(np.array([4.15]))[0] - 4 * COUNT
-    return t, np.round(x / COUNT) * COUNT
-
-
-@pytest.mark.parametrize("path", ["push", "block"])
-def test_a_wobble_of_a_few_counts_is_no_step(path: str) -> None:
-    """Once the typical range (19 counts) is known, the hysteresis is a quarter of it (4.75 counts): a
-    wobble of 2 counts in a rise dates no tip-pit pair, where 1.2 counts alone dated one."""
-    from simglove.mapping.online import RELATIVE_HYSTERESIS
-
-    t, x = _wobbly_triangle()
-    near = {}
-    for rel in (RELATIVE_HYSTERESIS, 0.0):
-        d = DelayedPhase(relative_hysteresis=rel)
-        if path == "block":
-            d.push_block(x, t)
-        else:
-            for k in range(t.size):
-                d.push(float(x[k]), float(t[k]))
-        assert d.typical_range() is not None
-        near[rel] = [a for a, _ in d._flips if 3.9 < a < 4.4]
-    assert len(near[RELATIVE_HYSTERESIS]) == 1, near  # the pit at 4 s alone
-    assert len(near[0.0]) == 3, near  # the pit, and the wobble's tip and pit
-
-
-@pytest.mark.parametrize("bad", [-0.1, 0.5, float("nan")])
-def test_relative_hysteresis_out_of_range_is_refused(bad: float) -> None:
-    with pytest.raises(MappingError, match="relative_hysteresis"):
-        DelayedPhase(relative_hysteresis=bad)

@@ -80,13 +80,12 @@ def test_identity_on_other_takes_of_the_mimic(walk, seed: int) -> None:
 @pytest.mark.parametrize("seed", [1, 2])
 def test_data_residual_helps_a_take_it_was_not_learnt_on(walk, seed: int) -> None:
     """Captured on one take, performed on another (its own sync gives the time warp): the data residual
-    is not a memory of its take. Measured (left / right), hips and knees with it: seed 1 5.0 / 3.8,
-    8.7 / 7.4 against 5.9 / 4.4, 9.3 / 8.5 without; seed 2 2.9 / 5.0, 5.4 / 10.5 against 4.1 / 5.5,
-    6.7 / 11.5 deg: gains of 0.5-1.0 and 0.5-1.3, means 0.75 and 1.00. (Before the curves read the
-    flex held monotone within its half-cycle and the tracker's hysteresis grew with the typical range,
-    ``DelayedPhase.x_held``, ``RELATIVE_HYSTERESIS``, the mean gains were 0.83 and 0.82: the mapping
-    without the data residual improved more than with it on seed 1, its right hip 4.9 to 4.4 against
-    4.2 to 3.8.)"""
+    is not a memory of its take. Measured (left / right), hips and knees with it: seed 1 5.1 / 4.1,
+    7.8 / 7.8 against 6.0 / 4.6, 8.4 / 8.9 without; seed 2 3.0 / 5.2, 5.1 / 10.8 against 4.2 / 5.6,
+    6.2 / 11.5 deg: gains of 0.5-1.1 and 0.3-1.2, means 0.77 and 0.82. (Before the curves read the
+    flex held monotone within its half-cycle, ``DelayedPhase.x_held``, the mean gains were 0.83 and
+    0.82: holding improved the mapping without the data residual more than with it, seed 1's right hip
+    4.9 to 4.6 against 4.2 to 4.1.)"""
     base, take, cap = walk
     plain = capture_stage(base, take, data_residual=False).mapping
     other = glove_take("virtual:mimic-walk", base=base, seed=seed)

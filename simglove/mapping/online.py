@@ -35,23 +35,6 @@ def _put(ring: list[float], vals: list[float], slot: int) -> None:
         ring[:e - n] = vals[n - slot:]
 
 
-#: The tracker's hysteresis grows to this fraction of the finger's typical range (median pit to median
-#: tip, :meth:`DelayedPhase.typical_range`) once that is known, never below ``hysteresis_counts``: a
-#: finger that wobbles by 2 counts near a pit of a 15-count stroke (the virtual hand's walks; big
-#: strides after every falling stroke) is not taking a step. At 1.2 counts alone each wobble was a
-#: tip-pit pair, the joints switched curves for 0.15-0.2 s (a knee 55 → 15°) while the other leg swung,
-#: and the foot lock pulled the body back (``docs/physics.md``, *The flex held within its half-cycle*).
-#: Measured on five 20-22 s edits, double swings 33 → 6 (0.2: 11; 0.3: 4, held-out identity 0.06° worse).
-RELATIVE_HYSTERESIS = 0.25
-
-
-def _rel_h(h0: float, typical: tuple[float, float] | None, frac: float) -> float:
-    """The tracker's hysteresis (flex units): ``h0``, or ``frac`` of the ``typical`` range if larger."""
-    if typical is None or frac <= 0:
-        return h0
-    return max(h0, frac * (typical[1] - typical[0]))
-
-
 def _hold(held: float, held_rising: bool | None, x: float, rising: bool | None) -> tuple[float, bool | None]:
     """:attr:`DelayedPhase.x_held` after a delayed moment of flex ``x`` in direction ``rising`` (None
     before the first dated extremum, where the direction is a guess: nothing is held): reset to ``x``
@@ -155,8 +138,7 @@ class DelayedPhase:
     ``(window - 1) / 2`` frames of the future), a :class:`PhaseTracker` with a small hysteresis runs on
     it in real time, and since it dates each tip and pit (when it flips, it knows when the extremum
     was), the direction at the delayed moment is right whenever the flip came within ``delay`` frames
-    of the extremum. Defaults (7-frame window, 8-frame delay, 1.2 counts, growing to
-    :data:`RELATIVE_HYSTERESIS` of the typical range once that is known): 133 ms at 60 Hz.
+    of the extremum. Defaults (7-frame window, 8-frame delay, 1.2 counts): 133 ms at 60 Hz.
     O(1) per frame.
 
     Attributes (after :meth:`push`): ``x`` the smoothed flex and ``t`` the time (s) of the delayed
@@ -177,16 +159,11 @@ class DelayedPhase:
     """
 
     def __init__(self, *, window: int = 7, delay: int = 8, hysteresis_counts: float = 1.2,
-                 counts: int = 63, fs: float = 60.0,
-                 relative_hysteresis: float = RELATIVE_HYSTERESIS) -> None:
+                 counts: int = 63, fs: float = 60.0) -> None:
         if window < 1 or window % 2 == 0 or delay < (window - 1) // 2:
             raise MappingError("delayed phase: window must be odd and delay >= (window - 1) / 2")
-        if not 0.0 <= relative_hysteresis < 0.5:
-            raise MappingError(f"delayed phase: relative_hysteresis must be in [0, 0.5) of the typical "
-                               f"range (0: counts alone), got {relative_hysteresis}")
         self.window, self.delay = window, delay
         self.tracker = PhaseTracker(hysteresis_counts=hysteresis_counts, counts=counts, fs=fs)
-        self._h0, self._rel = self.tracker._h, float(relative_hysteresis)
         self._raw = [0.0] * window
         self._traw = [0.0] * window
         self._sum = 0.0
@@ -258,7 +235,6 @@ class DelayedPhase:
                 if len(self.extrema) > 12:
                     del self.extrema[0]
                 self._typical = self._typical_range()
-                self.tracker._h = _rel_h(self._h0, self._typical, self._rel)
         n = len(self._xs)
         c = (k - 1 - half) % n  # ring slot of this centre frame
         self._xs[c], self._ts[c] = xs, tc
@@ -404,7 +380,6 @@ class DelayedPhase:
                     if len(extrema) > 12:
                         del extrema[0]
                     ranges.append(self._typical_range())
-                    h = _rel_h(self._h0, ranges[-1], self._rel)
                     flip_frames.append(f)
             elif xs >= vmin + h:
                 primed, rising, start = True, True, (tmin, vmin)
@@ -464,7 +439,6 @@ class DelayedPhase:
         _put(tsr, tc[n - m:], (k - m - half) % nr)
         self._sum, self._k = ssum, k
         tr._n, tr._t, tr._ext = tr._n + n, tc[-1], (tmax, vmax, tmin, vmin)
-        tr._h = h
         tr.primed, tr.phase, tr._start = primed, ("rising" if rising else "falling"), start
         tr.period, tr.last_tip, tr.last_pit, tr.previous_range = period, last_tip, last_pit, prev_range
         tr.n_flips, tr.flipped = n_flips, bool(flip_frames) and flip_frames[-1] == n - 1
