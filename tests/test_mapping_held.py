@@ -101,3 +101,30 @@ def test_held_flex_is_monotone_in_each_run_and_starts_from_the_flex(steps: list[
         run = (ui, xi)
         ref.append(run[1])
     assert held == ref
+
+
+def test_an_edited_walk_rarely_swings_both_legs_forward(walk_capture) -> None:
+    """Pipeline level: on the virtual hand's 21 s walk, edited for 20.5 s, the runs of three frames or
+    more where both feet move forward relative to the pelvis (faster than 0.3 m/s along its heading),
+    which the foot lock turns into a backward recoil, number 4 with the held flex and 13 without it."""
+    import mujoco
+
+    from simglove.metrics import runs
+    from simglove.pipeline import edit, glove_take
+
+    base, cap = walk_capture
+    ed = edit(base, cap.mapping, glove_take("virtual:walk", duration_s=21.0), seconds=20.5)
+    q, fps = ed.trajectory.qpos, ed.trajectory.fps
+    m = base.humanoid.model
+    d = mujoco.MjData(m)
+    feet = [m.body(f"{s}_foot").id for s in ("left", "right")]
+    rel, fwd = np.empty((q.shape[0], 2, 3)), np.empty((q.shape[0], 3))
+    for t in range(q.shape[0]):
+        d.qpos[:] = q[t]
+        d.qpos[:3] = 0.0
+        mujoco.mj_kinematics(m, d)
+        rel[t] = d.xpos[feet]
+        fwd[t] = d.xmat[m.body("pelvis").id].reshape(3, 3)[:, 0]
+    v = np.einsum("tkj,tj->tk", np.diff(rel, axis=0) * fps, fwd[1:])
+    both = [(a, b) for a, b in runs((v > 0.3).all(axis=1)) if b - a >= 3]
+    assert len(both) <= 6, [(a / fps, b / fps) for a, b in both]
