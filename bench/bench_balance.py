@@ -343,11 +343,11 @@ def _options(p: argparse.ArgumentParser) -> None:
 def main(argv: list[str]) -> None:
     a = parse_args(__doc__, argv, _options)
     try:
-        balance_config(a.mode, a.settings)
+        cfg = balance_config(a.mode, a.settings)
     except (ValueError, SimgloveError) as err:
         sys.exit(f"bench_balance.py: error: {err}")
     if a.figures or a.grid:
-        bal = False if a.no_balance else balance_config(a.mode, a.settings)
+        bal = False if a.no_balance else cfg
         only = tuple(a.only.split(";")) if a.only else GRID if a.grid else None
         starts = tuple(int(x) for x in a.starts.split(","))
         takes = tuple(float(x) for x in a.takes.split(",")) if a.takes else None
@@ -358,13 +358,13 @@ def main(argv: list[str]) -> None:
         print(f"mean fall (length if standing): {np.mean(held):.2f} s; "
               f"standing: {sum(r['fall_s'] is None for r in rows)} of {len(rows)}")
     elif a.seeds is not None:
-        print(seeds(a.seeds, balance=balance_config(a.mode, a.settings), first=a.first, jobs=a.jobs,
+        print(seeds(a.seeds, balance=cfg, first=a.first, jobs=a.jobs,
                     report=lambda r: print(r, flush=True)))
     elif a.push:
-        print(push(balance_config(a.mode, a.settings)))
+        print(push(cfg))
     else:
         # Without --mode / --set: both controllers' rows.
-        for r in run(balance_config(a.mode, a.settings) if a.mode or a.settings else None):
+        for r in run(cfg if a.mode or a.settings else None):
             print(f"{r['name']}: {r['value']:.2f} {r['unit']} (target {r['target']})")
 
 
