@@ -409,19 +409,14 @@ def test_walk_started_mid_step_stands_5s():
     assert stood >= 5 and old_stood <= 2
 
 
-def test_cmu_walk_looped_stands_20s_assist_off():
+def test_cmu_walk_looped_stands_20s_assist_off(mocap_dir):
     # CMU 07_01 looped to 20 s from its first frame: stands, hip / knee RMS within issue 7's 8° (measured
     # 4.3° / 7.3°; it stands from frames 5 / 10 / 15 too; the previous defaults fell at 2.9 s;
     # docs/physics.md, Balance).
-    from pathlib import Path
-
     from simglove.motion.bvh import read_bvh
     from simglove.pipeline import loop_trajectory, prepare_base
 
-    bvh = Path("/work/shared/mocap/07_01.bvh")
-    if not bvh.exists():
-        pytest.skip("the shared CMU mocap is not here")
-    b = prepare_base(read_bvh(bvh).motion.slice(1))
+    b = prepare_base(read_bvh(mocap_dir / "07_01.bvh").motion.slice(1))
     ref = loop_trajectory(b.humanoid, b.trajectory, 20.0)
     rec = play_physical(b.humanoid, ref, assist="off", balance=True)
     assert _fall_time(rec) is None

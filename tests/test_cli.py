@@ -27,8 +27,16 @@ def test_play_kinematic_writes_metrics_and_bvh(tmp_path, capsys) -> None:
 
 
 def test_play_cmu_clip(cmu_clip, tmp_path) -> None:
-    assert main(["play", "--motion", str(cmu_clip), "--seconds", "0.5",
-                 "--metrics", str(tmp_path / "m.json")]) == 0
+    """A shared CMU clip plays kinematically for the seconds asked, its metrics file saying so, with
+    the retargeted feet on the floor (measured: retarget error 1.9-4.8 mm mean, penetration 3-4 mm)."""
+    import json
+
+    out = tmp_path / "m.json"
+    assert main(["play", "--motion", str(cmu_clip), "--seconds", "0.5", "--metrics", str(out)]) == 0
+    m = json.loads(out.read_text())
+    assert m["mode"] == "kinematic"
+    assert m["duration_s"] == pytest.approx(0.5, abs=1.0 / 60.0)
+    assert m["retarget_error_mean_mm"] < 10.0 and m["penetration_max_mm"] < 10.0
 
 
 @pytest.mark.parametrize(

@@ -46,7 +46,17 @@ def test_perform_rejects_a_bad_cut_off_and_a_too_short_take(mapping_file, tmp_pa
     assert main([*args, "--seconds", "2", "--smooth-hz", "-1"]) == 2
     assert "cut-off" in capsys.readouterr().err
     assert main([*args, "--seconds", "0.1"]) == 2
-    assert "0.1" in capsys.readouterr().err  # the virtual hand needs 1 s; a shorter file take: "too short"
+    assert "must be >= 1 s in perform mode" in capsys.readouterr().err  # the virtual hand's own floor
+    from simglove.glove.take import save_take
+    from simglove.hand import synthesize_take
+
+    short = synthesize_take("hop", duration_s=1.0).take.first_seconds(0.1)  # a file take of 7 frames
+    path = save_take(short, tmp_path / "short.npz")
+    out = tmp_path / "short.bvh"
+    assert main(["perform", "--mapping", mapping_file, "--glove", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "too short to edit" in err and f"got {short.n_frames}" in err
+    assert not out.exists()
 
 
 def test_perform_help_names_the_low_pass(capsys) -> None:

@@ -111,6 +111,7 @@ def test_regress_without_runs_is_a_clear_error(capsys) -> None:
     assert main(["regress", "--seeds", "0", "--no-physics"]) == 2
     assert "--seeds >= 1" in capsys.readouterr().err
     assert main(["regress", "--scenarios", "", "--no-physics"]) == 2
+    assert "at least one scenario" in capsys.readouterr().err
 
 
 def test_unwritable_outputs_are_one_error_line(tmp_path, capsys) -> None:
@@ -178,9 +179,14 @@ def test_probe_specs_are_validated() -> None:
     from simglove.motion.bvh_write import frame_time_text
     from simglove.motion.probes import probe_motion
 
-    for kw in ({"radius": 0.0}, {"duration": -1.0}, {"fps": 1e9}, {"speed": 0.0}):
-        with pytest.raises(ValidationError):
-            probe_motion("turn", **kw)
+    for name, kw, msg in (("turn", {"radius": 0.0}, "radius must be a non-zero"),
+                          ("turn", {"duration": -1.0}, "duration must be in"),
+                          ("turn", {"fps": 1e9}, "fps must be in"),
+                          ("turn", {"speed": 0.0}, r"speed must be in \(0, 15\)"),
+                          ("run", {"speed": 0.0}, r"speed must be in \(0, 15\)"),
+                          ("hop", {"speed": 20.0}, r"speed must be in \(0, 15\)")):
+        with pytest.raises(ValidationError, match=f"probe {name}: {msg}"):
+            probe_motion(name, **kw)
     assert frame_time_text(np.float64(59.94)) == frame_time_text(59.94)
     assert float(frame_time_text(np.float64(120.0))) == pytest.approx(1 / 120)
 
@@ -214,7 +220,7 @@ def test_durations_must_be_positive_and_sane(bad, capsys) -> None:
         assert err.startswith("simglove: error:") and "\n" not in err and "seconds" in err and bad in err
 
 
-def test_bad_files_are_named_errors_not_tracebacks(tmp_path, mapping_file) -> None:
+def test_bad_files_are_named_errors_not_tracebacks(tmp_path, mapping_file, capsys) -> None:
     """Files that used to escape as TypeError / UnicodeDecodeError / AttributeError: an .npy saved as a
     take, a CSV take or a scenario with a byte that is not UTF-8, a mapping whose finger domains are a
     list or whose provenance names its motion with a number."""
@@ -248,8 +254,11 @@ def test_bad_files_are_named_errors_not_tracebacks(tmp_path, mapping_file) -> No
     d = _json.loads(Path(mapping_file).read_text())
     d.setdefault("provenance", {})["base_motion_spec"] = 5
     bad.write_text(_json.dumps(d))
+    capsys.readouterr()
     assert main(["perform", "--mapping", str(bad), "--glove", "virtual:walk", "--seconds", "2",
                  "--out", str(tmp_path / "e.bvh")]) == 2
+    assert "provenance.base_motion_spec must be a motion spec" in capsys.readouterr().err
+    assert not (tmp_path / "e.bvh").exists()
 
 
 def test_raw_counts_beyond_int32_are_refused_and_csv_takes_perform(tmp_path, mapping_file) -> None:

@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from simglove.glove.p5_batch import decode_batch
 from simglove.glove.p5_codec import P5Decoder
 from simglove.glove.source import open_source
 from simglove.glove.take import load_take, save_take
@@ -179,10 +178,16 @@ def test_tracker_noise_and_dropouts(takes: dict[str, HandPerformance]) -> None:
 
 
 def test_take_is_the_p5_decode_of_its_reports(takes: dict[str, HandPerformance]) -> None:
+    """The take is what a live P5 driver would read from its reports: decoded one report at a time
+    (the live path, not the batch decoder the take was built with)."""
     p = takes["run"]
-    arrays = decode_batch(P5Decoder(calibration=p.take.calibration), p.reports, p.take.t)
-    for key in ("flex_raw", "flex", "wrist_pos", "wrist_quat", "tracked"):
-        np.testing.assert_array_equal(arrays[key], getattr(p.take, key))
+    dec = P5Decoder(calibration=p.take.calibration)
+    frames = [dec.decode(bytes(r), float(t)) for r, t in zip(p.reports, p.take.t, strict=True)]
+    for key in ("flex_raw", "flex", "wrist_pos", "wrist_quat", "tracked", "buttons"):
+        got = np.array([getattr(f, key) for f in frames])
+        np.testing.assert_allclose(got.astype(float), np.asarray(getattr(p.take, key), float), atol=1e-9,
+                                   rtol=0, err_msg=key)
+    assert 0 < p.take.tracked.mean() < 1  # the run hides LEDs: the tracked flags are exercised too
     assert p.take.device == "virtual:run"
 
 

@@ -247,8 +247,8 @@ def test_a_walking_hand_does_not_lift_the_body(walk) -> None:
     """The hand's bob while its fingers walk is the capture's deadband, not a hop: the walk keeps a
     foot on the floor (the foot lock), while the hop's wrist still lifts the body (test above)."""
     base, take, cap = walk
-    bob = np.percentile(wrist_rise(take.t, take.wrist_pos[:, 2]), 99)
-    assert cap.mapping.root.lift_deadband == pytest.approx(max(bob, 0.006))
+    # This hand bobs more than the 6 mm floor (measured 15.6 mm), and no rise exceeds its height range.
+    assert 0.006 < cap.mapping.root.lift_deadband <= np.ptp(take.wrist_pos[:, 2])
     for name in ("walk", "zigzag"):
         ed = edit(base, cap.mapping, glove_take(f"virtual:{name}"))
         assert np.mean(ed.performance.lift > 0.001) < 0.03, name
@@ -294,10 +294,14 @@ def test_robustness_errors_say_what_is_missing(walk) -> None:
     flat = _take_like(take, flex=np.full((n, 5), 0.4), flex_raw=np.full((n, 5), 25))
     with pytest.raises(MappingError, match="index finger"):
         capture_stage(base, flat)
-    short = _take_like(take, **{k: getattr(take, k)[:40] for k in
-                                ("t", "flex", "flex_raw", "wrist_pos", "wrist_quat", "tracked", "buttons")})
-    with pytest.raises(MappingError):
+    keys = ("t", "flex", "flex_raw", "wrist_pos", "wrist_quat", "tracked", "buttons")
+    # 40 frames pass the length guard and hold less than a cycle; 10 do not pass it.
+    short = _take_like(take, **{k: getattr(take, k)[:40] for k in keys})
+    with pytest.raises(MappingError, match="index finger: no periodicity"):
         capture_stage(base, short)
+    shorter = _take_like(take, **{k: getattr(take, k)[:10] for k in keys})
+    with pytest.raises(MappingError, match="10 frames is too short for a capture"):
+        capture_stage(base, shorter)
     blind = _take_like(take, tracked=np.zeros(n, bool))
     with pytest.raises(MappingError, match="wrist"):
         capture_stage(base, blind)

@@ -163,10 +163,15 @@ def test_kinematic_playback_reports_lean_and_the_root_residual() -> None:
     is not exactly physical: above 0, and far under the 1 m·g of a body held up by nothing)."""
     from simglove import playback
     from simglove.motion.gait import builtin_walk
+    from simglove.sim.compare import compare
 
-    m = playback.play(builtin_walk(duration=2.0), mode="kinematic").metrics
+    walk = builtin_walk(duration=2.0)
+    m = playback.play(walk, mode="kinematic").metrics
     assert m["turn_share"] == 0.0 and m["lean_in_turn_deg"] is None
     assert 0.0 < m["root_residual_rms_mg"] < 1.0
+    col = compare(walk, assist="auto").metrics["kinematic"]
+    assert col["turn_share"] == m["turn_share"] and col["lean_in_turn_deg"] is None
+    assert col["root_residual_rms_mg"] == pytest.approx(m["root_residual_rms_mg"], rel=1e-9)
 
 
 def test_tight_turn_lean_is_not_shrunk_by_the_smoothing() -> None:

@@ -36,20 +36,21 @@ def test_stance_turn_by_hand() -> None:
 
 
 @settings(max_examples=30, deadline=None)
-@given(st.integers(0, 200), st.lists(st.integers(3, 40), min_size=2, max_size=12))
-def test_stance_turn_looks_ahead_only_as_far_as_it_says(at: int, lengths: list[int]) -> None:
-    """A change of the heading from frame ``at`` on changes nothing before ``at - ahead``."""
+@given(st.lists(st.integers(3, 40), min_size=2, max_size=12), st.data())
+def test_stance_turn_looks_ahead_only_as_far_as_it_says(lengths: list[int], data: st.DataObject) -> None:
+    """A change of the heading at frame ``at`` changes the output (it is not ignored: a step would be
+    absorbed where a whole run reads the stepped heading), and nothing before ``at - ahead``."""
     T = sum(lengths)
+    at = data.draw(st.integers(0, T - 1), label="at")
     stance = np.concatenate([np.full(n, i % 2 == 0) for i, n in enumerate(lengths)])
     rng = np.random.default_rng(at)
     yaw = np.cumsum(rng.normal(0.0, 0.02, T))
     base = stance_turn(yaw, stance, ahead=9, ease=9)
-    if at >= T:
-        return
     yaw2 = yaw.copy()
-    yaw2[at:] += 0.3
+    yaw2[at] += 0.3
     changed = np.flatnonzero(np.abs(stance_turn(yaw2, stance, ahead=9, ease=9) - base) > 1e-12)
-    assert changed.size == 0 or changed.min() >= at - 9
+    assert changed.size > 0
+    assert changed.min() >= at - 9
 
 
 @pytest.fixture(scope="module")

@@ -28,7 +28,6 @@ MALFORMED = [
                 "wrist_quat": [2, 0, 0, 0]}).encode(),
     json.dumps({"t": 1.0, "flex": [0.1] * 5, "buttons": -1}).encode(),
     json.dumps({"t": 1.0, "flex": [0.1] * 5, "tracked": True}).encode(),
-    b"{" + b" " * 3000 + b"}",
 ]
 
 
@@ -130,5 +129,27 @@ def test_a_reopened_source_is_a_new_session() -> None:
             assert len(frames) == 5, start
             np.testing.assert_allclose([f.t for f in frames], np.arange(5) * 0.01, atol=1e-9)
             assert src.n_received == 5 and src.n_out_of_order == 0
+    finally:
+        sock.close()
+
+
+def test_an_oversize_datagram_is_malformed_even_if_it_parses() -> None:
+    """A datagram over MAX_DATAGRAM bytes is counted malformed, naming the limit, though its JSON is a
+    valid frame (which the parser alone accepts); the frames around it come through."""
+    from simglove.glove.udp import MAX_DATAGRAM
+
+    big = json.dumps({"t": 0.5, "flex": [0.3] * 5, "pad": "x" * (MAX_DATAGRAM + 100)}).encode()
+    assert len(big) > MAX_DATAGRAM and parse_datagram(big)["t"] == 0.5
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        with UdpSource(0) as src:
+            send_frame(sock, src.address, 0.0, [0.2] * 5)
+            sock.sendto(big, src.address)
+            send_frame(sock, src.address, 1.0, [0.4] * 5)
+            frames = collect(src, 2)
+            time.sleep(0.05)
+        assert [f.flex[0] for f in frames] == pytest.approx([0.2, 0.4])
+        assert src.n_malformed == 1 and src.n_received == 3
+        assert f"longer than {MAX_DATAGRAM} bytes" in src.last_error
     finally:
         sock.close()
