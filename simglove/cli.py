@@ -56,6 +56,11 @@ def _cmd_play(args: argparse.Namespace) -> int:
           f"foot skate {fmt(m['foot_skate_mm_per_frame'])} mm/frame, "
           f"penetration {m['penetration_max_mm']:.1f} mm; retargeting error "
           f"{m['retarget_error_mean_mm']:.1f} mm mean, {m['retarget_error_max_mm']:.1f} mm max")
+    if m.get("fell"):
+        hint = (" (with --assist off, --balance keeps it up)" if args.assist == "off" and args.balance is None
+                else "")
+        print(f"the humanoid FELL at {m['fall_time_s']:.2f} s ({m['fall_cause']}); the playback stops "
+              f"there{hint}")
     if args.metrics:
         playback.write_json(m, args.metrics)
         print(f"metrics -> {args.metrics}")

@@ -88,6 +88,17 @@ def test_play_physical_with_balance(tmp_path) -> None:
     assert m["mode"] == "physical" and m["assist_force_rms_mg"] == 0.0
 
 
+def test_play_physical_says_when_the_humanoid_falls(capsys) -> None:
+    """With the assist off and no balance controller the walk falls (at 1.38 s): the command says so,
+    when, why and what keeps it up; with the assist it stands and says nothing of a fall."""
+    args = ["play", "--motion", "builtin:walk", "--mode", "physical", "--seconds", "3"]
+    assert main([*args, "--assist", "off"]) == 0
+    out = capsys.readouterr().out
+    assert "FELL at 1." in out and "(pelvis height)" in out and "--balance keeps it up" in out
+    assert main(args) == 0
+    assert "FELL" not in capsys.readouterr().out
+
+
 def test_play_physical_balance_modes(tmp_path, capsys) -> None:
     from simglove.cli import _BALANCE_MODES
     from simglove.sim.balance import BALANCE_MODES
