@@ -255,3 +255,39 @@ def test_guided_calibration(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
                           "--settle", "0.3"])
     assert args.func(args) == 0
     assert load_calibration("scripted").tolist() == [[4, 40], [2, 40], [1, 40], [3, 40], [5, 40]]
+
+
+def test_a_saved_take_has_the_permissions_of_any_new_file(tmp_path) -> None:
+    """Written through a private temporary file, a take still gets ``0666 & ~umask`` (as a BVH or JSON
+    does), not the temporary file's 0600; the CSV writer too."""
+    import os
+
+    from simglove.hand import synthesize_take
+
+    take = synthesize_take("walk", duration_s=1.0).take
+    old = os.umask(0o022)
+    try:
+        for name in ("t.npz", "t.csv"):
+            path = save_take(take, tmp_path / name)
+            assert path.stat().st_mode & 0o777 == 0o644, name
+            (tmp_path / f"plain_{name}").write_text("x")
+            assert path.stat().st_mode & 0o777 == (tmp_path / f"plain_{name}").stat().st_mode & 0o777
+    finally:
+        os.umask(old)
+
+
+def test_csv_take_messages_name_the_problem_in_plain_numbers(tmp_path) -> None:
+    from simglove.glove.take_csv import take_from_csv, take_to_csv
+    from simglove.hand import synthesize_take
+
+    good = take_to_csv(synthesize_take("walk", duration_s=1.0).take, tmp_path / "g.csv")
+    lines = good.read_text().splitlines()
+    (tmp_path / "empty.csv").write_text("\n".join(lines[:2]) + "\n")
+    with pytest.raises(TakeFormatError, match="no frames"):
+        take_from_csv(tmp_path / "empty.csv")
+    rows = lines[2:]
+    rows[10], rows[11] = rows[11], rows[10]  # frames 10 and 11 swapped
+    (tmp_path / "swap.csv").write_text("\n".join(lines[:2] + rows) + "\n")
+    with pytest.raises(TakeFormatError, match=r"frame 11 is at t = 0\.16666\d* s, not after frame 10's") as e:
+        take_from_csv(tmp_path / "swap.csv")
+    assert "np.float64" not in str(e.value)

@@ -110,8 +110,8 @@ class GloveTake:
         if np.any(dt <= 0.0):
             i = int(np.argmax(dt <= 0.0))
             raise InvalidTakeError(
-                f"t must be strictly increasing; t[{i + 1}] = {self.t[i + 1]!r} <= t[{i}] = "
-                f"{self.t[i]!r}"
+                f"t must be strictly increasing; frame {i + 1} is at t = {float(self.t[i + 1]):.6g} s, "
+                f"not after frame {i}'s {float(self.t[i]):.6g} s"
             )
         if np.any(self.flex < -_FLEX_TOL) or np.any(self.flex > 1.0 + _FLEX_TOL):
             frame = int(np.argwhere((self.flex < 0.0) | (self.flex > 1.0))[0, 0])
@@ -249,11 +249,19 @@ def _metadata(take: GloveTake) -> dict[str, object]:
     }
 
 
+def _umask() -> int:
+    """The process's umask (read by setting it, then put back)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _atomic_write(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` via a fsynced temporary file and ``os.replace``."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would hide the take from the user's group
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -265,8 +273,14 @@ def _atomic_write(path: Path, data: bytes) -> None:
 
 
 def save_take(take: GloveTake, path: str | os.PathLike[str]) -> Path:
-    """Write ``take`` to ``path`` (``.npz``, no pickles) atomically; returns the path."""
+    """Write ``take`` to ``path`` (``.npz``, no pickles) atomically; returns the path. A ``.csv`` path
+    is written as :func:`~simglove.glove.take_csv.take_to_csv` writes it, which :func:`load_take` reads
+    back by the same suffix (an ``.npz`` archive under a ``.csv`` name read as neither)."""
     path = Path(path)
+    if path.suffix.lower() == ".csv":
+        from simglove.glove.take_csv import take_to_csv
+
+        return take_to_csv(take, path)
     buf = io.BytesIO()
     arrays = {name: getattr(take, name) for name, _, _ in ARRAY_KEYS}
     np.savez(
@@ -302,6 +316,15 @@ def load_take(path: str | os.PathLike[str]) -> GloveTake:
         from simglove.glove.take_csv import take_from_csv
 
         return take_from_csv(path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(6)
+    except OSError as err:
+        raise TakeFormatError(f"{path}: cannot read ({err.strerror})") from None
+    if not head.startswith((b"PK", b"\x93NUMPY")):  # neither a zip archive (.npz) nor a NumPy array
+        what = ("a CSV take: name it .csv" if head.startswith(b"# {") else
+                "an empty file" if not head else "neither a zip archive (.npz) nor a CSV take")
+        raise TakeFormatError(f"{path}: not a readable .npz take: it is {what}")
     try:
         loaded = np.load(path, allow_pickle=False)
         if not isinstance(loaded, np.lib.npyio.NpzFile):  # an .npy array saved under the take's name

@@ -82,6 +82,8 @@ def take_from_csv(path: str | os.PathLike[str]) -> GloveTake:
             except ValueError:
                 raise TakeFormatError(f"{path}: line {i}: non-numeric cell {v!r}") from None
         values.append(row)
+    if not values:
+        raise TakeFormatError(f"{path}: no frames (a header and no rows)")
     table = np.array(values, dtype=np.float64)
     if table.ndim != 2 or table.shape[1] != len(csv_columns()):
         raise TakeFormatError(f"{path}: every row needs {len(csv_columns())} cells")
