@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from simglove.mapping.sync import SYNC_SCORE_MIN
 from simglove.metrics import playback_metrics
 
 SCENARIOS = ("walk", "big-strides", "run", "hop", "zigzag", "turn")
@@ -33,7 +34,7 @@ class Threshold:
 _OPS = {"<=": operator.le, ">=": operator.ge, "==": operator.eq}
 
 THRESHOLDS: tuple[Threshold, ...] = (
-    Threshold("sync_score_min", ">=", 0.6, "the capture found the mimic's cycles"),
+    Threshold("sync_score_min", ">=", SYNC_SCORE_MIN, "the capture found the mimic's cycles"),
     Threshold("identity_hip_rms_deg", "<=", 7.0, "the capture take maps back onto the base (hips)"),
     Threshold("identity_knee_rms_deg", "<=", 12.0, "the capture take maps back onto the base (knees)"),
     Threshold("hip_rom_ratio_min", ">=", 1.2, "big moves of the hand give big moves of the body",

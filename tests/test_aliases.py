@@ -158,7 +158,7 @@ def test_errors_name_missing_roles_and_conventions() -> None:
     with pytest.raises(SkeletonError, match="cmu, sfu, mixamo, lafan1, poser, daz"):
         al.detect_convention(["root", "child", "grandchild"])
     pairs = [p for p in SAMPLES["lafan1"] if not p[0].startswith("Right")]
-    with pytest.raises(SkeletonError, match=r"lafan1.*right_knee.*right_wrist"):
+    with pytest.raises(SkeletonError, match=r"lafan1.*right_knee: none of rightleg;.*right_wrist"):
         al.resolve_roles(_skeleton([*pairs, ("RightUpLeg", "Hips")]))
     with pytest.raises(SkeletonError, match="valid options"):
         al.export_name("tail")

@@ -56,6 +56,11 @@ class HalfCycle:
             raise MappingError(f"half-cycle must end after it starts: {self.finger}, {self.joint}")
 
 
+#: Sync score (:attr:`SyncResult.score`) below which a capture's take did not follow the base motion's
+#: cycles: the capture warns, ``simglove regress`` fails (the virtual hand's mimic scores 0.9 or more).
+SYNC_SCORE_MIN = 0.6
+
+
 @dataclass(frozen=True, eq=False)
 class SyncResult:
     """Matched extrema, the time warp and the quality report of :func:`sync_extrema`.
@@ -275,8 +280,9 @@ def _result(pairs: list[tuple[int, int]], finger: Extrema, joint: Extrema, p: fl
     n_half = len(res.half_cycles())
     if n_half < 2 * min_cycles:
         raise MappingError(f"sync: only {n_half} clean half-cycles matched ({n} extrema); need "
-                           f"{2 * min_cycles} ({min_cycles} full cycles). Mimic more cycles, or "
-                           f"check expected_lag ({lag:.2f} s found)")
+                           f"{2 * min_cycles} ({min_cycles} full cycles). Mimic more cycles (a longer "
+                           f"take, or capture --loop S to play a short clip longer), following the clip "
+                           f"more closely (the finger lagged it by {lag:.2f} s)")
     return res
 
 

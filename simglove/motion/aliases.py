@@ -236,9 +236,12 @@ def resolve_roles(skeleton: Skeleton, convention: str | None = None) -> dict[str
     roles = find_roles(skeleton, conv)
     missing = [r for r in REQUIRED_ROLES if r not in roles]
     if missing:
-        raise SkeletonError(
-            f"skeleton (detected convention {conv!r}) lacks required roles: {', '.join(missing)}"
-        )
+        comp = _COMPILED.get(conv) if isinstance(conv, str) else None
+        looked = "; ".join(f"{r}: none of {', '.join(comp.roles[r])}" for r in missing) if comp else \
+            ", ".join(missing)
+        raise SkeletonError(f"the skeleton (its joint names read as the {conv!r} convention) has no joint for "
+                            f"{looked} (joint names are matched case-insensitively; rename the joint in "
+                            f"the BVH)")
     return roles
 
 
