@@ -1,12 +1,15 @@
 """The ``simglove`` command line: parses arguments and calls the library, nothing more.
 
-Exit codes: 0 success, 2 bad input (one-line message on stderr), 1 unexpected failure.
+Exit codes: 0 success, 2 bad input (one-line message on stderr), 1 unexpected failure, 130 interrupted
+(Ctrl-C), 141 the output's reader went away (a closed pipe, as a SIGPIPE death reads in a shell).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -40,14 +43,31 @@ def _balance(mode: str | None) -> Any:
     return BalanceConfig(mode=mode)
 
 
+def _warn_balance_with_assist(balance: str | None, assist: str) -> None:
+    if balance is not None and assist != "off":
+        print(f"warning: --balance with the root assist on ({assist}): the assist still holds the body up; "
+              f"add --assist off for balance without help", file=sys.stderr)
+
+
 def _cmd_play(args: argparse.Namespace) -> int:
     from simglove import playback
     from simglove.metrics import fmt
 
-    motion = playback.trim(playback.load_motion(args.motion, length_unit=args.unit), args.seconds)
+    if args.mode != "physical" and (args.balance is not None or args.assist is not None):
+        from simglove.errors import ValidationError
+
+        raise ValidationError(f"--{'balance' if args.balance is not None else 'assist'} is for physical "
+                              f"playback: add --mode physical (the default mode is kinematic)")
+    from simglove.motion.probes import load_any
+
+    notes: list[str] = []
+    motion = load_any(args.motion, length_unit=args.unit, seconds=args.seconds, notes=notes)
+    print_notes(notes)
     physics = {}
+    _warn_balance_with_assist(args.balance, args.assist or "auto")
     if args.mode == "physical":
-        physics = {"assist": args.assist, "balance": _balance(args.balance)}
+        physics = {"assist": args.assist or "auto", "balance": _balance(args.balance),
+                   "progress": not args.quiet}
     t0 = time.perf_counter()
     pb = playback.play(motion, mode=args.mode, **physics)
     wall = time.perf_counter() - t0
@@ -68,28 +88,109 @@ def _cmd_play(args: argparse.Namespace) -> int:
         playback.export_recording_bvh(pb.humanoid, pb.recording, args.out, motion.name)
         print(f"BVH -> {args.out}")
     if args.render:
-        n = playback.render_recording(pb, args.render, label=f"{args.mode}: {motion.name}")
+        n = playback.render_recording(pb, args.render, label=f"{args.mode}: {motion.name}",
+                                      progress=not args.quiet)
         print(f"video ({n} frames) -> {args.render}")
     return 0
 
 
+def _demo_clips(out: Path) -> list[Path]:
+    """The demo's side-by-side clips in ``out``, the one copied to OUT.mp4 first."""
+    return [out / "compare.mp4", *sorted(out.glob("*/compare.mp4"))]
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
+    import filecmp
     import shutil
 
     from simglove.demo import run_demo
+    from simglove.errors import OutputError
 
     out = Path(args.out)
+    top = out.resolve()
+    # The top-level clip a newcomer looks for first, OUT.mp4 beside OUT (with --scenario all: the first
+    # scenario's). A file of that name is replaced only if it is an earlier demo's copy of its clip.
+    sibling = top.parent / f"{top.name}.mp4"
+    if sibling.exists() and not any(c.is_file() and filecmp.cmp(c, sibling, shallow=False)
+                                    for c in _demo_clips(out)):
+        raise OutputError(f"{sibling} exists and is not this demo's video (the demo writes OUT.mp4 beside "
+                          f"--out {args.out}): move it away or choose another --out")
+    _warn_balance_with_assist(args.balance, args.assist)
     data = run_demo(out, args.scenario, assist=args.assist, seconds=args.seconds,
                     balance=_balance(args.balance))
-    # The top-level clip a newcomer looks for first (with --scenario all: the first scenario's).
-    clips = [out / "compare.mp4", *sorted(out.glob("*/compare.mp4"))]
-    single = next((c for c in clips if c.exists()), None)
+    single = next((c for c in _demo_clips(out) if c.exists()), None)
     if single is not None:
-        top = out.resolve()
-        shutil.copyfile(single, top.parent / f"{top.name}.mp4")
-        print(f"video -> {top.parent / f'{top.name}.mp4'}")
+        shutil.copyfile(single, sibling)
+        print(f"video -> {sibling}")
     print(f"open {out / 'report.md'} ({data['wall_s']:.0f} s)")
     return 0
+
+
+def print_notes(notes: list[str]) -> None:
+    """Print what loading an input inferred or tolerated (``load_motion(..., notes=...)``) on stderr."""
+    for line in notes:
+        print(line, file=sys.stderr)
+
+
+#: argparse destinations of the files a command reads, and of the files it writes (``demo --out`` and
+#: ``--plots`` are folders, created; ``export-csv``'s default output is derived in the command).
+_INPUTS = ("motion", "glove", "mapping", "path", "partial", "scenario", "topology")
+_OUTPUTS = ("out", "render", "metrics", "take_out", "record", "stats", "report")
+#: Video file suffixes ``--render`` takes (ffmpeg's containers for H.264).
+VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi")
+#: ``(command, destination)`` of the outputs that are glove takes: a take is a performance that cannot
+#: be made again, so an existing one is never replaced (as ``record`` and ``live --record`` refuse).
+_TAKE_OUTPUTS = {("hand", "out"), ("capture", "take_out"), ("perform", "take_out")}
+
+
+def _option(dest: str, positional: bool) -> str:
+    return dest.upper() if positional else "--" + dest.replace("_", "-")
+
+
+def refuse_existing_take(path: Path, option: str) -> None:
+    """Raise OutputError if the take file ``path`` (given by ``option``) exists."""
+    from simglove.errors import OutputError
+
+    if path.exists():
+        raise OutputError(f"{option} {path} exists: a take is never overwritten; write it to another path "
+                          f"or move it away first")
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Refuse, before any work, a file output that is one of the command's input files or another
+    output, that is a folder, or whose folder does not exist (a typo would otherwise lose the input or
+    leave stray folders; a live performance would end in a failed write). Raises OutputError."""
+    from simglove.errors import OutputError
+
+    positional = {"path", "partial"}
+    inputs: dict[Path, str] = {}
+    for dest in _INPUTS:
+        v = getattr(args, dest, None)
+        if isinstance(v, str) and v and Path(v).is_file():
+            inputs[Path(v).resolve()] = _option(dest, dest in positional)
+    seen: dict[Path, str] = {}
+    for dest in _OUTPUTS:
+        v = getattr(args, dest, None)
+        if not isinstance(v, str) or not v or (dest == "out" and args.command == "demo"):
+            continue
+        p, opt = Path(v).resolve(), _option(dest, False)
+        if p in inputs:
+            raise OutputError(f"{opt} {v} is the input {inputs[p]}: it would be overwritten; write to "
+                              f"another path")
+        if p in seen:
+            raise OutputError(f"{opt} and {seen[p]} are the same file {v}: give each its own path")
+        if p.is_dir():
+            raise OutputError(f"{opt} {v} is a folder: give a file path")
+        if dest == "render" and p.suffix.lower() not in VIDEO_SUFFIXES:
+            raise OutputError(f"{opt} {v}: a video's name ends in {', '.join(VIDEO_SUFFIXES)} (ffmpeg picks "
+                              f"the container by it)")
+        if (args.command, dest) in _TAKE_OUTPUTS and p.exists():
+            refuse_existing_take(p, opt)
+        if not p.parent.is_dir():
+            what = ("is a file, not a folder" if p.parent.exists()
+                    else "is no folder here (create it first)")
+            raise OutputError(f"{opt} {v}: {p.parent} {what}")
+        seen[p] = opt
 
 
 class _Parser(argparse.ArgumentParser):
@@ -131,9 +232,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     play = sub.add_parser("play", help="play a motion on the humanoid (kinematic or physical)",
                           description="Retarget a motion onto a humanoid sized from it and play it.")
-    play.add_argument("--motion", required=True, help="a BVH file, or builtin:walk")
-    play.add_argument("--mode", choices=("kinematic", "physical"), default="kinematic")
-    play.add_argument("--assist", choices=("off", "auto", "full"), default="auto",
+    play.add_argument("--motion", required=True,
+                      help="a BVH file, builtin:walk[?speed=M/S&cadence=STEPS/MIN&duration=S], or "
+                           "probe:walk|turn|zigzag|hop|run")
+    play.add_argument("--mode", choices=("kinematic", "physical"), default="kinematic",
+                      help="kinematic: the retargeted clip as it is; physical: MuJoCo physics with PD "
+                           "servos on the clip's joints (default: kinematic)")
+    play.add_argument("--assist", choices=("off", "auto", "full"), default=None,
                       help="root assist for physical playback (default: auto)")
     play.add_argument("--balance", nargs="?", const="sampling", choices=_BALANCE_MODES, metavar="MODE",
                       help="physical playback: balance without help (use with --assist off; "
@@ -146,6 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--render", metavar="OUT.mp4", help="render a video")
     play.add_argument("--metrics", metavar="OUT.json", help="write the metrics as JSON")
     play.add_argument("--out", metavar="OUT.bvh", help="export what was played as BVH")
+    play.add_argument("--quiet", action="store_true", help="no progress bars")
     play.set_defaults(func=_cmd_play)
 
     for mod in _PLUGINS:
@@ -192,10 +298,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        check_outputs(args)
         return int(args.func(args))
     except SimgloveError as exc:
         print(f"simglove: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (`simglove take info x | head`): quietly, as SIGPIPE
+        with contextlib.suppress(OSError, ValueError):  # no second error at the interpreter's flush
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except OSError as exc:  # a path the command could not write or read (read-only, missing folder...)
         where = f": {exc.filename}" if exc.filename else ""
         print(f"simglove: error: {exc.strerror or exc}{where}", file=sys.stderr)

@@ -21,7 +21,7 @@ from simglove.glove.source import FINGERS, GloveSource, SourceStatus, open_sourc
 
 
 def _err(msg: str) -> None:
-    print(f"error: {msg}", file=sys.stderr)
+    print(f"simglove: error: {msg}", file=sys.stderr)
 
 
 def _guard(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
@@ -119,20 +119,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     tk = res.take
     print(f"saved {tk.n_frames} frames ({tk.duration:.1f} s, {tk.rate_hz:.1f} Hz, "
           f"tracked {tk.tracked.mean():.0%}) to {res.path}")
-    if res.n_dropped:
-        print(f"warning: {res.n_dropped} frames were dropped because the recorder fell behind",
-              file=sys.stderr)
-    bad, late = getattr(src, "n_malformed", 0), getattr(src, "n_out_of_order", 0)
-    if bad or late:  # a UDP stream's datagrams that were skipped
-        why = f" (last: {src.last_error})" if bad and getattr(src, "last_error", "") else ""
-        print(f"warning: skipped {bad} malformed and {late} out-of-order datagram(s){why}",
-              file=sys.stderr)
-    if getattr(src, "n_skipped", 0):  # a P5's reads that formed no usable report
-        print(f"warning: {_driver_note(src)}", file=sys.stderr)
-    shown_msgs = {st.message for st in getattr(src, "status_log", [])}
-    for w in getattr(src, "warnings", []):  # driver warnings raised after the last status was shown
-        if w not in shown_msgs:
-            print(f"warning: {w}", file=sys.stderr)
+    print_source_warnings(src, res.n_dropped)
     if res.stopped_by == "unplug":
         _err(f"the glove failed ({res.error}); everything received before that is saved")
         return 1
@@ -216,12 +203,36 @@ def cmd_take_recover(args: argparse.Namespace) -> int:
     return 0
 
 
+def print_source_warnings(src: GloveSource, n_dropped: int = 0) -> None:
+    """After a live session, say on stderr what the source skipped or warned of: frames the recorder
+    dropped, a UDP stream's malformed and out-of-order datagrams, a P5's unusable reads, driver warnings
+    not shown yet."""
+    if n_dropped:
+        print(f"warning: {n_dropped} frames were dropped because the recorder fell behind", file=sys.stderr)
+    bad, late = getattr(src, "n_malformed", 0), getattr(src, "n_out_of_order", 0)
+    if bad or late:  # a UDP stream's datagrams that were skipped
+        why = f" (last: {src.last_error})" if bad and getattr(src, "last_error", "") else ""
+        print(f"warning: skipped {bad} malformed and {late} out-of-order datagram(s){why}",
+              file=sys.stderr)
+    if getattr(src, "n_skipped", 0):  # a P5's reads that formed no usable report
+        print(f"warning: {_driver_note(src)}", file=sys.stderr)
+    shown_msgs = {st.message for st in getattr(src, "status_log", [])}
+    for w in getattr(src, "warnings", []):  # driver warnings raised after the last status was shown
+        if w not in shown_msgs:
+            print(f"warning: {w}", file=sys.stderr)
+
+
 @_guard
 def cmd_take_export_csv(args: argparse.Namespace) -> int:
     """Export a take as CSV."""
+    from simglove.cli import refuse_existing_take
+    from simglove.errors import OutputError
     from simglove.glove.take import load_take, take_to_csv
 
     out = Path(args.out) if args.out else Path(args.path).with_suffix(".csv")
+    if out.suffix.lower() != ".csv":
+        raise OutputError(f"--out {out}: a CSV take's name ends in .csv (load_take reads it by its suffix)")
+    refuse_existing_take(out, "--out" if args.out else "the CSV (PATH with .csv)")
     take_to_csv(load_take(args.path), out)
     print(f"wrote {out}")
     return 0
@@ -260,21 +271,26 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 def register(subparsers: Any) -> None:
     """Add ``record``, ``devices``, ``take`` and ``calibrate`` to an argparse subparsers object."""
     specs = ", ".join(f"{p}:..." for p in source_prefixes())
-    p = subparsers.add_parser("record", help="record a glove take (every frame goes to disk)")
+    p = subparsers.add_parser("record", help="record a glove take (every frame goes to disk)",
+                              description="Record a take from a P5 glove or a UDP stream. Frames are "
+                              "journalled to OUT.partial as they arrive, so an unplugged glove or Ctrl-C "
+                              "loses nothing; an existing OUT is never replaced.")
     p.add_argument("--glove", required=True, help=f"p5 or udp:PORT (registered: {specs})")
-    p.add_argument("--out", required=True, help="take file to write (.npz)")
+    p.add_argument("--out", required=True, help="take file to write (.npz, or .csv for text)")
     p.add_argument("--seconds", type=seconds_arg, default=None, help="stop after S seconds")
     p.add_argument("--no-reconnect", action="store_true",
                    help="stop (and save) when the glove unplugs instead of waiting for it")
     p.set_defaults(func=cmd_record)
 
-    p = subparsers.add_parser("devices", help="list HID devices and mark a P5 glove")
+    p = subparsers.add_parser("devices", help="list HID devices and mark a P5 glove",
+                              description="List the HID devices hidapi sees; the P5's 24-byte data "
+                              "interface (0d7f:0100) is marked. See docs/glove.md for the udev rule.")
     p.set_defaults(func=cmd_devices)
 
     p = subparsers.add_parser("take", help="inspect, recover or export glove takes")
-    sub = p.add_subparsers(dest="take_command", required=True)
+    sub = p.add_subparsers(dest="take_command", metavar="{info,recover,export-csv}", required=True)
     q = sub.add_parser("info", help="summary: duration, rate, finger ranges, tracking")
-    q.add_argument("path")
+    q.add_argument("path", help="the take (.npz or .csv)")
     q.set_defaults(func=cmd_take_info)
     q = sub.add_parser("recover", help="rebuild a take from an interrupted recording")
     q.add_argument("partial", help="the OUT.npz.partial journal")
@@ -282,12 +298,16 @@ def register(subparsers: Any) -> None:
     q.add_argument("--keep", action="store_true", help="keep the journal afterwards")
     q.set_defaults(func=cmd_take_recover)
     q = sub.add_parser("export-csv", help="write the take as CSV")
-    q.add_argument("path")
-    q.add_argument("--out", default=None, help="CSV path (default: PATH with .csv)")
+    q.add_argument("path", help="the take (.npz)")
+    q.add_argument("--out", default=None, help="CSV path (default: PATH with .csv; never replaced)")
     q.set_defaults(func=cmd_take_export_csv)
 
-    p = subparsers.add_parser("calibrate", help="guided bend calibration: open hand, then fist")
+    p = subparsers.add_parser("calibrate", help="guided bend calibration: open hand, then fist",
+                              description="Record the open hand, then the fist, and keep each finger's "
+                              "range as the user's calibration (used by every later p5 session).")
     p.add_argument("--glove", default="p5", help="glove source spec (default p5)")
-    p.add_argument("--seconds", type=seconds_arg, default=3.0, help="seconds recorded per pose")
-    p.add_argument("--settle", type=seconds_or_zero_arg, default=1.0, help="seconds to get into each pose")
+    p.add_argument("--seconds", type=seconds_arg, default=3.0,
+                   help="seconds recorded per pose (default 3)")
+    p.add_argument("--settle", type=seconds_or_zero_arg, default=1.0,
+                   help="seconds to get into each pose (default 1)")
     p.set_defaults(func=cmd_calibrate)

@@ -19,11 +19,25 @@ from simglove.errors import SimgloveError
 
 
 def _reference(spec: str, duration: float | None) -> Any:
+    from simglove.cli import print_notes
     from simglove.pipeline import mimic_reference, prepare_base
     from simglove.playback import load_motion, trim
 
-    motion = trim(load_motion(spec), None if duration is None else duration + 0.5)
+    notes: list[str] = []
+    motion = trim(load_motion(spec, notes=notes), None if duration is None else duration + 0.5)
+    print_notes(notes)
     return mimic_reference(prepare_base(motion))
+
+
+def _rate(text: str) -> float:
+    """argparse type of ``--rate``: a glove frame rate in Hz, 10 to 500 (the virtual hand's range)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a frame rate in Hz") from None
+    if not 10.0 <= value <= 500.0:  # false for nan too
+        raise argparse.ArgumentTypeError(f"{text!r}: a glove frame rate must be 10 to 500 Hz")
+    return value
 
 
 def run_hand(args: argparse.Namespace) -> int:
@@ -31,7 +45,7 @@ def run_hand(args: argparse.Namespace) -> int:
     try:
         return _run(args)
     except SimgloveError as err:
-        print(f"error: {err}", file=sys.stderr)
+        print(f"simglove: error: {err}", file=sys.stderr)
         return 2
 
 
@@ -81,11 +95,13 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--scenario", required=True, help="bundled scenario name or a .toml file")
     p.add_argument("--motion", help="mimic this motion (a BVH file, or builtin:walk)")
-    p.add_argument("--out", required=True, metavar="TAKE.npz", help="output take")
+    p.add_argument("--out", required=True, metavar="TAKE.npz",
+                   help="output take (.npz, or .csv for text); an existing take is never replaced")
     p.add_argument("--render", metavar="HAND.mp4", help="also render the hand to a video")
     p.add_argument("--render-seconds", type=seconds_arg, default=None,
                    help="render only the first S seconds (default: all)")
     p.add_argument("--seed", type=int, help="override the scenario's seed")
-    p.add_argument("--duration", type=seconds_arg, help="take length in seconds")
-    p.add_argument("--rate", type=float, help="glove frame rate in Hz (default 60)")
+    p.add_argument("--seconds", "--duration", dest="duration", type=seconds_arg,
+                   help="take length in seconds (default: the scenario's; a mimic: the motion's)")
+    p.add_argument("--rate", type=_rate, help="glove frame rate, 10 to 500 Hz (default 60)")
     p.set_defaults(func=run_hand)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -13,14 +14,21 @@ from simglove.errors import MappingError, ValidationError
 
 
 def _base(spec: str, loop_seconds: float | None = None):
+    from simglove.cli import print_notes
     from simglove.pipeline import prepare_base
     from simglove.playback import load_motion
 
-    return prepare_base(load_motion(spec), loop_seconds=loop_seconds)
+    notes: list[str] = []
+    motion = load_motion(spec, notes=notes)
+    print_notes(notes)
+    return prepare_base(motion, loop_seconds=loop_seconds)
 
 
 def _is_live(spec: str) -> bool:
-    return not (spec.startswith(("virtual:", "file:")) or spec.lower().endswith((".npz", ".csv")))
+    """Whether ``--glove SPEC`` is a device (``p5``, ``udp:PORT``), not a take file or the virtual hand."""
+    if spec.startswith(("virtual:", "file:")) or spec.lower().endswith((".npz", ".csv")):
+        return False
+    return not Path(spec).is_file()  # a take file of another name is still a file
 
 
 def _take(args: argparse.Namespace, base, seconds: float | None):
@@ -40,7 +48,7 @@ def _take(args: argparse.Namespace, base, seconds: float | None):
         return take
     import sys
 
-    from simglove.cli_glove import open_glove
+    from simglove.cli_glove import open_glove, print_source_warnings
     from simglove.glove.recorder import record
 
     if seconds is None:
@@ -51,6 +59,7 @@ def _take(args: argparse.Namespace, base, seconds: float | None):
     res = record(src, keep, seconds=seconds)
     take = res.take
     print(f"take: {take.n_frames} frames, {take.duration:.1f} s at {take.rate_hz:.1f} Hz -> {res.path}")
+    print_source_warnings(src, res.n_dropped)
     if res.stopped_by == "unplug":
         print(f"warning: the glove failed ({res.error}); going on with the frames recorded before",
               file=sys.stderr)
@@ -60,6 +69,12 @@ def _take(args: argparse.Namespace, base, seconds: float | None):
         raise MappingError(f"--glove {spec}: only {take.n_frames} frames arrived in {seconds:g} s "
                            f"(saved to {res.path})")
     return take
+
+
+def _spec_path(spec: str) -> str:
+    """A motion or glove spec as a mapping records it: a file by its absolute path, so that ``perform``
+    finds it from any folder; ``builtin:`` and device specs as they are."""
+    return str(Path(spec).resolve()) if Path(spec).is_file() else spec
 
 
 def _mapping_and_base(args: argparse.Namespace):
@@ -73,11 +88,19 @@ def _mapping_and_base(args: argparse.Namespace):
                            f"{spec!r}; pass --motion")
     if not spec:
         raise MappingError("the mapping does not name its base motion; pass --motion")
+    if args.motion is None and ":" not in spec and not Path(spec).is_file():
+        # A mapping captured before base motions were recorded by absolute path: try beside the mapping.
+        beside = Path(args.mapping).parent / spec
+        if not beside.is_file():
+            raise MappingError(f"the base motion the mapping was captured with, {spec}, is not here, nor "
+                               f"beside {args.mapping}; pass --motion PATH")
+        spec = str(beside)
     return mapping, _base(spec)
 
 
 def cmd_capture(args: argparse.Namespace) -> int:
     from simglove.mapping.model import save_mapping
+    from simglove.mapping.sync import SYNC_SCORE_MIN
     from simglove.mapping.topology import Topology
     from simglove.pipeline import capture_stage
 
@@ -87,11 +110,15 @@ def cmd_capture(args: argparse.Namespace) -> int:
     take = _take(args, base, args.seconds if args.seconds is not None or not live else args.loop)
     topo = Topology.from_file(args.topology) if args.topology else None
     cap = capture_stage(base, take, topology=topo, data_residual=args.data_residual,
-                        provenance={"base_motion_spec": args.motion, "glove_spec": args.glove})
+                        provenance={"base_motion_spec": _spec_path(args.motion), "glove_spec": args.glove})
     save_mapping(cap.mapping, args.out)
     for f, r in cap.mapping.sync.items():
         print(f"{f}: {r['matched']} extrema matched, {r['half_cycles']} half-cycles, "
               f"lag {r['mean_lag_s']:.3f} s, sync score {r['score']:.2f}")
+        if r["score"] < SYNC_SCORE_MIN:
+            print(f"warning: {f}: sync score {r['score']:.2f} < {SYNC_SCORE_MIN}: the take does not follow "
+                  f"the base motion's cycles, so this finger's mapping will be poor (mimic the motion as "
+                  f"it plays)", file=sys.stderr)
     dr = cap.mapping.data_residual
     if dr is not None:
         rows = ", ".join(f"{f} {r.features.shape[0]}" for f, r in dr.fingers.items())
@@ -116,6 +143,12 @@ def cmd_perform(args: argparse.Namespace) -> int:
     mapping, base = _mapping_and_base(args)
     take = _take(args, base, args.seconds)
     smooth = None if args.smooth_hz == 0 else args.smooth_hz
+    from simglove.pipeline import DUAL_PASS_CORRECTION
+
+    if smooth is not None and smooth / DUAL_PASS_CORRECTION >= 0.5 * take.rate_hz:
+        print(f"warning: --smooth-hz {smooth:g} reaches the take's Nyquist frequency "
+              f"({0.5 * take.rate_hz:g} Hz at {take.rate_hz:g} Hz): the joint angles are not smoothed",
+              file=sys.stderr)
     ed = edit(base, mapping, take, seconds=args.seconds, block=None,  # per-frame latency, as live
               smooth_hz=smooth, hops=HOPS_CHOICES[args.hops], runs=HOPS_CHOICES[args.runs])
     write_bvh(ed.motion, args.out)
@@ -142,7 +175,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                        "per-phase B-spline mappings and save them as JSON.")
     c.add_argument("--motion", required=True, help="base motion: a BVH file or builtin:walk")
     c.add_argument("--glove", required=True, help="the mimic take: take.npz or virtual:mimic-walk")
-    c.add_argument("--out", required=True, metavar="mapping.json")
+    c.add_argument("--out", required=True, metavar="mapping.json", help="the fitted mapping to write")
     c.add_argument("--plots", metavar="DIR", help="write the Fig. 5/6-style figures here")
     c.add_argument("--topology", metavar="FILE", help="finger → joint table (JSON/TOML); default the paper's")
     c.add_argument("--seed", type=int, help="seed of the virtual hand")
@@ -159,9 +192,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     c.set_defaults(func=cmd_capture)
     p = sub.add_parser("perform", help="reproduction stage: a new hand performance → edited motion (BVH)",
                        description="Map a glove performance through a mapping onto the base motion.")
-    p.add_argument("--mapping", required=True, metavar="mapping.json")
+    p.add_argument("--mapping", required=True, metavar="mapping.json", help="the mapping capture wrote")
     p.add_argument("--glove", required=True, help="take.npz, virtual:SCENARIO, p5 or udp:PORT")
-    p.add_argument("--out", required=True, metavar="edited.bvh")
+    p.add_argument("--out", required=True, metavar="edited.bvh", help="the edited motion to write (BVH)")
     p.add_argument("--seconds", type=seconds_arg, help="perform only (or, live, for) S seconds")
     p.add_argument("--motion", help="base motion (default: the one the mapping was captured with)")
     p.add_argument("--take-out", metavar="take.npz",
@@ -193,6 +226,11 @@ def cmd_regress(args: argparse.Namespace) -> int:
         raise ValidationError(f"regress needs --seeds >= 1 and at least one scenario (of "
                               f"{', '.join(SCENARIOS)}); got --seeds {args.seeds}, --scenarios "
                               f"{args.scenarios!r}")
+    unknown = [x for x in scen if x not in SCENARIOS]
+    if unknown:  # before the capture, not after it
+        from simglove.errors import unknown_choice
+
+        raise ValidationError(unknown_choice("regress scenario", unknown[0], SCENARIOS))
     runs, bad = run_regression(args.seeds, scenarios=scen, seconds=args.seconds,
                                physics=not args.no_physics)
     keys = [k for k in runs[0] if k not in ("scenario", "seed")]
@@ -258,13 +296,16 @@ def register_live(sub: argparse._SubParsersAction) -> None:  # type: ignore[type
                         description="Glove frames -> streaming mapper -> PD targets -> MuJoCo, paced by the "
                         "glove. With a display, --viewer opens MuJoCo's viewer; headless, rolling "
                         "statistics are printed.")
-    lv.add_argument("--mapping", required=True, metavar="mapping.json")
+    lv.add_argument("--mapping", required=True, metavar="mapping.json", help="the mapping capture wrote")
     lv.add_argument("--glove", required=True,
                     help="p5, udp:PORT, or take.npz / virtual:SCENARIO (paced in real time)")
     lv.add_argument("--viewer", action="store_true", help="show MuJoCo's viewer (needs a display)")
-    lv.add_argument("--record", metavar="take.npz", help="keep the take (crash-safe journal)")
+    lv.add_argument("--take-out", "--record", dest="record", metavar="take.npz",
+                    help="keep the take (crash-safe journal; never replaces a file)")
     lv.add_argument("--seconds", type=seconds_arg, help="stop after S seconds")
-    lv.add_argument("--assist", choices=("off", "auto", "full"), default="auto")
+    lv.add_argument("--assist", choices=("off", "auto", "full"), default="auto",
+                    help="root assist of the simulated humanoid (default: auto)")
     lv.add_argument("--motion", help="base motion (default: the mapping's)")
-    lv.add_argument("--stats", metavar="OUT.json", help="write the final statistics as JSON")
+    lv.add_argument("--metrics", "--stats", dest="stats", metavar="OUT.json",
+                    help="write the final statistics as JSON")
     lv.set_defaults(func=cmd_live)

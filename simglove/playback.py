@@ -26,8 +26,16 @@ BUILTIN_MOTIONS = ("builtin:walk",)
 MODES = ("kinematic", "physical")
 
 
-def load_motion(spec: str, *, length_unit: str | float | None = None) -> Motion:
-    """``builtin:walk`` (optionally ``builtin:walk?speed=1.5&cadence=120``) or a BVH path."""
+#: Standing heights (m) of a person; a BVH read outside them most likely has the wrong length unit.
+PERSON_HEIGHT_M = (1.0, 2.3)
+
+
+def load_motion(spec: str, *, length_unit: str | float | None = None,
+                notes: list[str] | None = None) -> Motion:
+    """``builtin:walk`` (optionally ``builtin:walk?speed=1.5&cadence=120``: m/s, steps/min, s, Hz, m) or
+    a BVH path. ``notes``, if given, gets what reading a BVH inferred or tolerated, a line each: its
+    unit and standing height, the parser's warnings, a dropped reference frame, and a warning when
+    the height is outside :data:`PERSON_HEIGHT_M` (the wrong ``length_unit``)."""
     if spec.startswith("builtin:"):
         from simglove.motion.gait import builtin_walk
 
@@ -47,7 +55,20 @@ def load_motion(spec: str, *, length_unit: str | float | None = None) -> Motion:
         return builtin_walk(**kwargs)
     from simglove.motion.bvh import read_bvh
 
-    return drop_reference_frame(read_bvh(spec, length_unit=length_unit).motion)
+    res = read_bvh(spec, length_unit=length_unit)
+    motion = drop_reference_frame(res.motion)
+    if notes is not None:
+        how = "inferred from its height" if res.unit_inferred else "as given"
+        notes.append(f"{spec}: unit {res.unit_name} ({how}), standing height {res.height_m:.2f} m, "
+                     f"{res.motion.n_frames} frames at {res.motion.fps:g} Hz")
+        notes.extend(f"{spec}: {w}" for w in res.warnings)
+        if motion.n_frames < res.motion.n_frames:
+            notes.append(f"{spec}: frame 0 is a reference pose (a T-pose), not part of the take: dropped")
+        lo, hi = PERSON_HEIGHT_M
+        if not lo <= res.height_m <= hi:
+            notes.append(f"warning: {spec}: a standing height of {res.height_m:.2f} m is not a person's "
+                         f"({lo:g}-{hi:g} m): check the length unit (--unit m, cm, mm, inch or cmu)")
+    return motion
 
 
 #: Largest joint rotation (rad) between the first two frames beyond which frame 0 is a reference pose.

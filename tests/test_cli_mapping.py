@@ -39,6 +39,11 @@ def test_perform_writes_an_edited_bvh_and_smooths_it_by_default(mapping_file, tm
     m = read_bvh(smooth).motion
     assert m.fps == pytest.approx(60.0) and m.n_frames == pytest.approx(4 * 60, abs=30)
     assert _knee_steps(smooth) < _knee_steps(raw)
+    capsys.readouterr()
+    high = tmp_path / "hop_high.bvh"  # a cut-off past 30 Hz smooths nothing, and says so
+    assert main([*args, "--out", str(high), "--smooth-hz", "1000"]) == 0
+    assert "reaches the take's Nyquist frequency (30 Hz" in capsys.readouterr().err
+    assert high.read_text() == raw.read_text()
 
 
 def test_perform_rejects_a_bad_cut_off_and_a_too_short_take(mapping_file, tmp_path, capsys) -> None:
@@ -93,3 +98,18 @@ def test_perform_rebuilds_hops_and_runs_as_told(mapping_file, tmp_path, capsys, 
     assert np.array_equal(motion["default"].root_pos, motion[default].root_pos)
     assert main([*base, "--out", str(out["on"]), flag, "sometimes"]) == 2
     assert "auto" in capsys.readouterr().err
+
+
+def test_capture_warns_when_the_take_does_not_mimic_the_motion(tmp_path, capsys) -> None:
+    """A hop performed against the walk syncs badly (score 0.15-0.3): the capture says so on stderr and
+    still writes the mapping; the mimic syncs well and gets no warning."""
+    from simglove.mapping.sync import SYNC_SCORE_MIN
+
+    assert main(["capture", "--motion", "builtin:walk", "--glove", "virtual:hop",
+                 "--out", str(tmp_path / "bad.json")]) == 0
+    cap = capsys.readouterr()
+    assert f"< {SYNC_SCORE_MIN}: the take does not follow the base motion's cycles" in cap.err
+    assert (tmp_path / "bad.json").exists()
+    assert main(["capture", "--motion", "builtin:walk", "--glove", "virtual:mimic-walk",
+                 "--out", str(tmp_path / "good.json")]) == 0
+    assert "warning" not in capsys.readouterr().err

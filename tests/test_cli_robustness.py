@@ -118,8 +118,15 @@ def test_unwritable_outputs_are_one_error_line(tmp_path, capsys) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("x")  # a file where a folder is needed
     args = ["play", "--motion", "builtin:walk?duration=1", "--mode", "physical", "--seconds", "0.5"]
+    # The command refuses before it plays; the library's writer, called anyway, names the path too.
     assert main([*args, "--metrics", str(blocker / "m.json")]) == 2
-    assert "cannot write" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{blocker} is a file, not a folder" in err
+    from simglove.errors import OutputError
+    from simglove.playback import write_json
+
+    with pytest.raises(OutputError, match=f"cannot write {blocker / 'm.json'}"):
+        write_json({"a": 1}, blocker / "m.json")
     from simglove.render import VideoWriter
 
     with pytest.raises(RenderError, match="cannot write the video"), VideoWriter(blocker / "v.mp4") as w:

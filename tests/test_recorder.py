@@ -251,3 +251,34 @@ def test_an_invalid_frame_is_dropped_not_fatal_and_nothing_is_overwritten(tmp_pa
     assert load_take(out).n_frames == 99 and again.exists()
     with pytest.raises(OutputError, match="exists"):
         record(FileSource(out), out)  # record into an existing take: refused before anything starts
+
+
+def test_cli_perform_on_udp_says_what_it_skipped(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A live performance reports the datagrams it skipped, as ``record`` does."""
+    from simglove.cli import main
+
+    port = free_udp_port()
+    mapping = tmp_path / "m.json"
+    assert main(["capture", "--motion", "builtin:walk", "--glove", "virtual:mimic-walk",
+                 "--out", str(mapping)]) == 0
+
+    def sender() -> None:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        time.sleep(0.3)
+        for i in range(60):
+            send_frame(s, ("127.0.0.1", port), i / 60, [0.5 + 0.2 * np.sin(i / 5)] * 5, [0.0, 0.0, 0.1],
+                       [1, 0, 0, 0])
+            if i in (20, 30):
+                s.sendto(b"garbage", ("127.0.0.1", port))
+            time.sleep(0.01)
+        s.close()
+
+    th = threading.Thread(target=sender)
+    th.start()
+    capsys.readouterr()
+    rc = main(["perform", "--mapping", str(mapping), "--glove", f"udp:{port}", "--seconds", "1.2",
+               "--out", str(tmp_path / "e.bvh")])
+    th.join()
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert "skipped 2 malformed and 0 out-of-order datagram(s) (last: not JSON" in err

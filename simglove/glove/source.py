@@ -199,7 +199,9 @@ def open_source(spec: str, **kwargs: Any) -> GloveSource:
         return _REGISTRY[prefix](arg, **kwargs)
     if spec.endswith(".npz"):
         return _REGISTRY["file"](spec, **kwargs)
-    raise GloveError(unknown_choice("glove source", spec, [f"{p}:..." for p in _REGISTRY]))
+    named = [f"{p}:..." for p in _REGISTRY if p != "virtual"]
+    raise GloveError(unknown_choice("glove source", spec, [*named, "virtual:SCENARIO (the virtual hand)",
+                                                           "PATH.npz or PATH.csv (a take file)"]))
 
 
 def _file_factory(arg: str, **kw: Any) -> GloveSource:

@@ -245,9 +245,9 @@ def probe_motion(name: str, *, duration: float = 5.0, fps: float = 60.0, height:
 
 
 def load_any(spec: str, *, length_unit: str | float | None = None, seconds: float | None = None,
-             ) -> Motion:
+             notes: list[str] | None = None) -> Motion:
     """A motion from ``probe:NAME`` (:func:`probe_motion`; ``probe:hop?duration=20``), or anything
-    :func:`simglove.playback.load_motion` reads; trimmed to ``seconds``."""
+    :func:`simglove.playback.load_motion` reads (``notes`` as there); trimmed to ``seconds``."""
     from simglove import playback
 
     if spec.startswith("probe:"):
@@ -266,5 +266,5 @@ def load_any(spec: str, *, length_unit: str | float | None = None, seconds: floa
             kwargs["duration"] = max(float(seconds), 1.0)
         motion = probe_motion(name, **kwargs)
     else:
-        motion = playback.load_motion(spec, length_unit=length_unit)
+        motion = playback.load_motion(spec, length_unit=length_unit, notes=notes)
     return playback.trim(motion, seconds)

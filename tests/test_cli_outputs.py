@@ -1,0 +1,177 @@
+"""Output paths on the command line: an output never replaces an input or an existing take, a folder
+that is not there is named before any work, and what a take's suffix says is what it holds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from simglove.cli import main
+from simglove.glove.take import load_take, save_take
+from simglove.hand import synthesize_take
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory) -> dict[str, Path]:
+    """A BVH clip, a take and a mapping, made once."""
+    d = tmp_path_factory.mktemp("io")
+    bvh, take, mapping = d / "walk.bvh", d / "hop.npz", d / "mapping.json"
+    assert main(["play", "--motion", "builtin:walk?duration=2", "--out", str(bvh)]) == 0
+    save_take(synthesize_take("hop", duration_s=2.0).take, take)
+    assert main(["capture", "--motion", "builtin:walk", "--glove", "virtual:mimic-walk",
+                 "--out", str(mapping)]) == 0
+    return {"bvh": bvh, "take": take, "mapping": mapping}
+
+
+def _refused(argv: list[str], capsys, *needles: str) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("simglove: error:") and err.count("\n") == 1, err
+    for n in needles:
+        assert n in err, err
+    return err
+
+
+def test_an_output_that_is_an_input_is_refused_and_the_input_kept(files, capsys) -> None:
+    bvh, take, mapping = files["bvh"], files["take"], files["mapping"]
+    before = {p: p.read_bytes() for p in (bvh, take, mapping)}
+    _refused(["play", "--motion", str(bvh), "--out", str(bvh)], capsys, "--out", "is the input --motion")
+    _refused(["perform", "--mapping", str(mapping), "--glove", str(take), "--out", str(take)], capsys,
+             "is the input --glove")
+    _refused(["perform", "--mapping", str(mapping), "--glove", str(take), "--out", str(mapping)], capsys,
+             "is the input --mapping")
+    _refused(["capture", "--motion", str(bvh), "--glove", "virtual:mimic-walk", "--out", str(bvh)], capsys,
+             "is the input --motion")
+    _refused(["compare", "--motion", str(bvh), "--out", str(bvh), "--quiet"], capsys, "is the input --motion")
+    _refused(["take", "export-csv", str(take), "--out", str(take)], capsys, "is the input PATH")
+    # The same path given to two outputs, through another spelling of it.
+    other = bvh.parent / "." / "m.json"
+    _refused(["play", "--motion", str(bvh), "--metrics", str(other), "--out", str(bvh.parent / "m.json")],
+             capsys, "are the same file")
+    assert {p: p.read_bytes() for p in before} == before
+
+
+def test_an_existing_take_is_never_replaced(files, tmp_path, capsys) -> None:
+    take, mapping = files["take"], files["mapping"]
+    kept = tmp_path / "kept.npz"
+    save_take(synthesize_take("walk", duration_s=1.0).take, kept)
+    data = kept.read_bytes()
+    exists = "exists: a take is never overwritten"
+    _refused(["hand", "--scenario", "walk", "--duration", "1", "--out", str(kept)], capsys, exists)
+    _refused(["perform", "--mapping", str(mapping), "--glove", str(take), "--out", str(tmp_path / "e.bvh"),
+              "--take-out", str(kept)], capsys, "--take-out", exists)
+    _refused(["capture", "--motion", "builtin:walk", "--glove", "virtual:mimic-walk",
+              "--out", str(tmp_path / "m.json"), "--take-out", str(kept)], capsys, exists)
+    csv = kept.with_suffix(".csv")
+    csv.write_text("hand-edited\n")
+    _refused(["take", "export-csv", str(kept)], capsys, str(csv), exists)
+    _refused(["take", "export-csv", str(kept), "--out", str(tmp_path / "x.txt")], capsys, "ends in .csv")
+    assert kept.read_bytes() == data and csv.read_text() == "hand-edited\n"
+    assert not (tmp_path / "e.bvh").exists() and not (tmp_path / "m.json").exists()
+
+
+def test_output_folders_are_checked_before_any_work(files, tmp_path, capsys) -> None:
+    missing = tmp_path / "nowhere" / "x.bvh"
+    _refused(["perform", "--mapping", str(files["mapping"]), "--glove", "udp:0", "--seconds", "5",
+              "--out", str(missing)], capsys, f"{missing.parent} is no folder here")
+    _refused(["play", "--motion", str(files["bvh"]), "--render", str(tmp_path / "nope" / "v.mp4")], capsys,
+             "is no folder here")
+    _refused(["play", "--motion", str(files["bvh"]), "--metrics", str(tmp_path)], capsys, "is a folder")
+    assert not (tmp_path / "nope").exists() and not missing.parent.exists()
+
+
+def test_a_take_is_what_its_suffix_says(tmp_path, capsys) -> None:
+    """``hand --out x.csv`` writes a CSV take (read back by the suffix); a CSV under an .npz name, or an
+    empty file, is named as such, with no pickle advice."""
+    csv = tmp_path / "walk.csv"
+    assert main(["hand", "--scenario", "walk", "--duration", "1", "--out", str(csv)]) == 0
+    assert csv.read_text().startswith("# {")
+    back = load_take(csv)
+    assert back.n_frames > 50
+    disguised = tmp_path / "walk.npz"
+    disguised.write_bytes(csv.read_bytes())
+    err = _refused(["take", "info", str(disguised)], capsys, "it is a CSV take: name it .csv")
+    assert "pickle" not in err
+    (tmp_path / "empty.npz").write_bytes(b"")
+    _refused(["take", "info", str(tmp_path / "empty.npz")], capsys, "it is an empty file")
+
+
+def test_play_options_for_physics_need_the_physical_mode(files, capsys) -> None:
+    _refused(["play", "--motion", str(files["bvh"]), "--balance"], capsys, "--balance is for physical",
+             "--mode physical")
+    _refused(["play", "--motion", str(files["bvh"]), "--assist", "off"], capsys, "--assist is for physical")
+    assert main(["play", "--motion", str(files["bvh"]), "--mode", "physical", "--balance", "wrench",
+                 "--seconds", "0.5", "--quiet"]) == 0
+    assert "warning: --balance with the root assist on (auto)" in capsys.readouterr().err
+
+
+def test_demo_does_not_replace_a_file_it_did_not_write(tmp_path, capsys) -> None:
+    mine = tmp_path / "walk.mp4"
+    mine.write_bytes(b"someone's video")
+    _refused(["demo", "--out", str(tmp_path / "walk"), "--seconds", "2"], capsys,
+             "is not this demo's video", "choose another --out")
+    assert mine.read_bytes() == b"someone's video" and not (tmp_path / "walk").exists()
+
+
+def test_loading_a_bvh_says_its_unit_and_warns_at_a_height_no_person_has(files, capsys) -> None:
+    assert main(["play", "--motion", str(files["bvh"]), "--seconds", "0.5"]) == 0
+    err = capsys.readouterr().err
+    assert "(inferred from its height), standing height 1.7" in err and "warning" not in err
+    assert main(["play", "--motion", str(files["bvh"]), "--seconds", "0.5", "--unit", "m"]) == 0  # a cm file
+    err = capsys.readouterr().err
+    assert "unit m (as given), standing height 17" in err and "is not a person's" in err and "--unit" in err
+
+
+def test_perform_finds_the_base_motion_from_another_folder(files, tmp_path, monkeypatch, capsys) -> None:
+    """The capture records its BVH by absolute path; an older mapping's relative one is looked for
+    beside the mapping, and when it is nowhere the error names the mapping and --motion."""
+    import json
+    import shutil
+
+    work = tmp_path / "capture_here"
+    work.mkdir()
+    shutil.copy(files["bvh"], work / "clip.bvh")
+    monkeypatch.chdir(work)
+    assert main(["capture", "--motion", "clip.bvh", "--glove", "virtual:mimic-walk", "--out", "m.json"]) == 0
+    d = json.loads((work / "m.json").read_text())
+    assert d["provenance"]["base_motion_spec"] == str(work / "clip.bvh")
+    monkeypatch.chdir(tmp_path)
+    args = ["perform", "--glove", str(files["take"]), "--out"]
+    assert main(["perform", "--mapping", str(work / "m.json"), *args[1:], "a.bvh"]) == 0
+    d["provenance"]["base_motion_spec"] = "clip.bvh"  # as captures before this recorded it
+    (work / "old.json").write_text(json.dumps(d))
+    assert main(["perform", "--mapping", str(work / "old.json"), *args[1:], "b.bvh"]) == 0
+    (work / "clip.bvh").unlink()
+    capsys.readouterr()
+    _refused(["perform", "--mapping", str(work / "old.json"), *args[1:], "c.bvh"], capsys,
+             "clip.bvh, is not here, nor beside", "pass --motion PATH")
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly(files, monkeypatch, capsys) -> None:
+    """``simglove take info x | head``: a closed pipe is neither bad input nor a traceback (141, as a
+    SIGPIPE death reads in a shell), and nothing is said on stderr."""
+    import sys
+
+    class ClosedPipe:
+        def write(self, _text: str) -> int:
+            raise BrokenPipeError(32, "Broken pipe")
+
+        def flush(self) -> None:
+            raise BrokenPipeError(32, "Broken pipe")
+
+        def fileno(self) -> int:
+            raise ValueError("no descriptor")
+
+    capsys.readouterr()
+    monkeypatch.setattr(sys, "stdout", ClosedPipe())
+    assert main(["take", "info", str(files["take"])]) == 141
+    monkeypatch.undo()
+    assert capsys.readouterr().err == ""
+
+
+def test_a_video_without_a_video_suffix_and_an_unknown_scenario_are_refused_first(files, capsys) -> None:
+    _refused(["play", "--motion", str(files["bvh"]), "--render", str(files["bvh"].parent / "clip")], capsys,
+             "a video's name ends in .mp4")
+    _refused(["regress", "--scenarios", "walk,jump", "--no-physics"], capsys,
+             "unknown regress scenario 'jump'", "walk")
