@@ -225,7 +225,7 @@ def print_source_warnings(src: GloveSource, n_dropped: int = 0) -> None:
 @_guard
 def cmd_take_export_csv(args: argparse.Namespace) -> int:
     """Export a take as CSV."""
-    from simglove.cli import refuse_existing_take
+    from simglove.cli_paths import refuse_existing_take
     from simglove.errors import OutputError
     from simglove.glove.take import load_take, take_to_csv
 

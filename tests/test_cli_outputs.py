@@ -74,9 +74,9 @@ def test_an_existing_take_is_never_replaced(files, tmp_path, capsys) -> None:
 def test_output_folders_are_checked_before_any_work(files, tmp_path, capsys) -> None:
     missing = tmp_path / "nowhere" / "x.bvh"
     _refused(["perform", "--mapping", str(files["mapping"]), "--glove", "udp:0", "--seconds", "5",
-              "--out", str(missing)], capsys, f"{missing.parent} is no folder here")
+              "--out", str(missing)], capsys, f"{missing.parent} does not exist (create it first)")
     _refused(["play", "--motion", str(files["bvh"]), "--render", str(tmp_path / "nope" / "v.mp4")], capsys,
-             "is no folder here")
+             "does not exist (create it first)")
     _refused(["play", "--motion", str(files["bvh"]), "--metrics", str(tmp_path)], capsys, "is a folder")
     assert not (tmp_path / "nope").exists() and not missing.parent.exists()
 

@@ -237,11 +237,11 @@ def resolve_roles(skeleton: Skeleton, convention: str | None = None) -> dict[str
     missing = [r for r in REQUIRED_ROLES if r not in roles]
     if missing:
         comp = _COMPILED.get(conv) if isinstance(conv, str) else None
-        looked = "; ".join(f"{r}: none of {', '.join(comp.roles[r])}" for r in missing) if comp else \
-            ", ".join(missing)
-        raise SkeletonError(f"the skeleton (its joint names read as the {conv!r} convention) has no joint for "
-                            f"{looked} (joint names are matched case-insensitively; rename the joint in "
-                            f"the BVH)")
+        looked = ("; ".join(f"{r}: none of {', '.join(comp.roles[r])}" for r in missing) if comp
+                  else ", ".join(missing))
+        raise SkeletonError(f"the skeleton (its joint names read as the {conv!r} convention) has no joint "
+                            f"for {looked} (joint names are matched case-insensitively; rename the joint "
+                            f"in the BVH)")
     return roles
 
 
