@@ -72,8 +72,8 @@ def _take(args: argparse.Namespace, base, seconds: float | None):
 
 
 def _spec_path(spec: str) -> str:
-    """A motion or glove spec as a mapping records it: a file by its absolute path, so that ``perform``
-    finds it from any folder; ``builtin:`` and device specs as they are."""
+    """A motion spec as a mapping records it: a file by its absolute path, so that ``perform`` and
+    ``live`` find it from any folder; ``builtin:`` specs as they are."""
     return str(Path(spec).resolve()) if Path(spec).is_file() else spec
 
 

@@ -250,8 +250,16 @@ def _metadata(take: GloveTake) -> dict[str, object]:
 
 
 def _umask() -> int:
-    """The process's umask (read by setting it, then put back)."""
-    mask = os.umask(0)
+    """The process's umask: from /proc on Linux (setting it to read it back would, for that moment,
+    leave another thread's new files open to all), else by setting it and putting it back."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o077)
     os.umask(mask)
     return mask
 
