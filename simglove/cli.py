@@ -81,7 +81,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
         hint = (" (with --assist off, --balance keeps it up)" if args.assist == "off" and args.balance is None
                 else "")
         print(f"the humanoid FELL at {m['fall_time_s']:.2f} s ({m['fall_cause']}); the playback stops "
-              f"there{hint}")
+              f"shortly after{hint}")
     if args.metrics:
         playback.write_json(m, args.metrics)
         print(f"metrics -> {args.metrics}")
@@ -121,7 +121,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
                     balance=_balance(args.balance))
     single = next((c for c in _demo_clips(out) if c.exists()), None)
     if single is not None:
-        shutil.copyfile(single, sibling)
+        if not (sibling.exists() and sibling.samefile(single)):  # OUT.mp4 may be a link to the clip
+            shutil.copyfile(single, sibling)
         print(f"video -> {sibling}")
     print(f"open {out / 'report.md'} ({data['wall_s']:.0f} s)")
     return 0

@@ -1,27 +1,64 @@
 """Output paths of the command line, checked before any work (:func:`check_outputs`): an output is never
-one of the command's inputs or another output, a folder, or in a folder that is not there, and an
-existing take is never replaced (:func:`refuse_existing_take`)."""
+one of the command's inputs (the mapping's base motion included) or another output, by path or by hard
+link; never a folder, an empty name, or in a folder that is not there; and no output replaces an
+existing take (:func:`refuse_existing_take`), a performance that cannot be made again. ``demo --out``
+is a folder of its own (:func:`check_demo_folder`)."""
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 from pathlib import Path
 
 from simglove.errors import OutputError
 
-#: argparse destinations of the files a command reads, and of the files it writes (``demo --out`` and
-#: ``--plots`` are folders, created; ``export-csv``'s default output is derived in the command).
+#: argparse destinations of the files a command reads, and of the files it writes; ``--plots`` names a
+#: folder (created); ``export-csv``'s default output is derived in the command.
 _INPUTS = ("motion", "glove", "mapping", "path", "partial", "scenario", "topology")
 _OUTPUTS = ("out", "render", "metrics", "take_out", "record", "stats", "report")
+_FOLDERS = ("plots",)
+#: Options whose destination is spelt otherwise, ``(command, destination)``: the name to say.
+_SPELLING = {("live", "record"): "--take-out", ("live", "stats"): "--metrics"}
 #: Video file suffixes ``--render`` takes (ffmpeg's containers for H.264).
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi")
-#: ``(command, destination)`` of the outputs that are glove takes: a take is a performance that cannot
-#: be made again, so an existing one is never replaced (as ``record`` and ``live --record`` refuse).
-_TAKE_OUTPUTS = {("hand", "out"), ("capture", "take_out"), ("perform", "take_out")}
+#: ``(command, destination)`` of the outputs that are glove takes.
+_TAKE_OUTPUTS = {("hand", "out"), ("capture", "take_out"), ("perform", "take_out"), ("live", "record"),
+                 ("record", "out")}
+#: The first line of the report a demo writes into its folder (``simglove.demo.DEMO_TITLE``, as a
+#: Markdown heading; a copy keeps the command line's start fast, and a test checks they agree).
+DEMO_REPORT_HEADING = "# simglove demo"
 
 
-def _option(dest: str, positional: bool) -> str:
-    return dest.upper() if positional else "--" + dest.replace("_", "-")
+def _option(args: argparse.Namespace, dest: str) -> str:
+    if dest in ("path", "partial"):
+        return dest.upper()
+    return _SPELLING.get((args.command, dest), "--" + dest.replace("_", "-"))
+
+
+def _key(p: Path) -> tuple[object, ...]:
+    """What makes two paths one file: device and inode where it exists (hard links, case-insensitive
+    disks), else the resolved path."""
+    try:
+        st = p.stat()
+    except OSError:
+        return ("path", str(p.resolve()))
+    return ("inode", st.st_dev, st.st_ino)
+
+
+def is_take_file(p: Path) -> bool:
+    """Whether ``p`` is an existing take (by content: a zip archive or a recording's journal, or a CSV
+    whose first line is a take's metadata)."""
+    if not p.is_file():
+        return False
+    if p.suffix.lower() in (".npz", ".partial"):
+        return True
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(64)
+    except OSError:
+        return False
+    return head.startswith(b"# {") and b'"kind": "simglove.glove_take"' in head
 
 
 def refuse_existing_take(path: Path, option: str) -> None:
@@ -31,36 +68,99 @@ def refuse_existing_take(path: Path, option: str) -> None:
                           f"or move it away first")
 
 
-def check_outputs(args: argparse.Namespace) -> None:
-    """Refuse, before any work, a file output that is one of the command's input files or another
-    output, that is a folder, or whose folder does not exist (a typo would otherwise lose the input or
-    leave stray folders; a live performance would end in a failed write). Raises OutputError."""
-    positional = {"path", "partial"}
-    inputs: dict[Path, str] = {}
+def _mapping_motion(mapping: str) -> str | None:
+    """The base motion file a mapping file records (None if it records none, or is unreadable: the
+    command itself then says why)."""
+    try:
+        spec = json.loads(Path(mapping).read_text()).get("provenance", {}).get("base_motion_spec")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return spec if isinstance(spec, str) and Path(spec).is_file() else None
+
+
+def _inputs(args: argparse.Namespace) -> dict[tuple[object, ...], str]:
+    inputs: dict[tuple[object, ...], str] = {}
     for dest in _INPUTS:
         v = getattr(args, dest, None)
-        if isinstance(v, str) and v and Path(v).is_file():
-            inputs[Path(v).resolve()] = _option(dest, dest in positional)
-    seen: dict[Path, str] = {}
-    for dest in _OUTPUTS:
+        if isinstance(v, str) and v:
+            f = v.removeprefix("file:") if dest == "glove" else v
+            if Path(f).is_file():
+                inputs[_key(Path(f))] = _option(args, dest)
+    mapping = getattr(args, "mapping", None)
+    if isinstance(mapping, str) and getattr(args, "motion", None) is None and Path(mapping).is_file():
+        base = _mapping_motion(mapping)
+        if base is not None:
+            inputs[_key(Path(base))] = f"base motion {base} (the one {mapping} was captured with)"
+    return inputs
+
+
+def _check_place(p: Path, v: str, opt: str) -> None:
+    """The folder of output ``v`` must exist as given (a ``..`` through a missing folder fails)."""
+    parent = os.path.dirname(v) or "."
+    if not os.path.isdir(parent):
+        what = "is a file, not a folder" if os.path.exists(parent) else "does not exist (create it first)"
+        raise OutputError(f"{opt} {v}: {parent} {what}")
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Refuse, before any work, an output that would lose an input or a take, or could not be written
+    (see the module docstring). Raises OutputError."""
+    inputs = _inputs(args)
+    seen: dict[tuple[object, ...], str] = {}
+    for dest in (*_OUTPUTS, *_FOLDERS):
         v = getattr(args, dest, None)
-        if not isinstance(v, str) or not v or (dest == "out" and args.command == "demo"):
+        if v is None or (dest == "out" and args.command == "demo"):
             continue
-        p, opt = Path(v).resolve(), _option(dest, False)
-        if p in inputs:
-            raise OutputError(f"{opt} {v} is the input {inputs[p]}: it would be overwritten; write to "
+        opt = _option(args, dest)
+        if not isinstance(v, str) or not v.strip():
+            raise OutputError(f"{opt} is empty: give a path")
+        p = Path(v)
+        try:
+            p.resolve()
+        except (OSError, RuntimeError) as err:  # a symlink loop (RuntimeError before Python 3.13)
+            raise OutputError(f"{opt} {v}: cannot resolve the path ({err})") from None
+        k = _key(p)
+        if k in inputs:
+            raise OutputError(f"{opt} {v} is the input {inputs[k]}: it would be overwritten; write to "
                               f"another path")
-        if p in seen:
-            raise OutputError(f"{opt} and {seen[p]} are the same file {v}: give each its own path")
+        if k in seen:
+            raise OutputError(f"{opt} and {seen[k]} are the same path {v}: give each its own")
+        seen[k] = opt
+        _check_place(p, v, opt)
+        if dest in _FOLDERS:
+            if p.exists() and not p.is_dir():
+                raise OutputError(f"{opt} {v} is a file: give a folder")
+            continue
         if p.is_dir():
             raise OutputError(f"{opt} {v} is a folder: give a file path")
         if dest == "render" and p.suffix.lower() not in VIDEO_SUFFIXES:
             raise OutputError(f"{opt} {v}: a video's name ends in {', '.join(VIDEO_SUFFIXES)} (ffmpeg picks "
                               f"the container by it)")
-        if (args.command, dest) in _TAKE_OUTPUTS and p.exists():
+        if (args.command, dest) in _TAKE_OUTPUTS:
             refuse_existing_take(p, opt)
-        if not p.parent.is_dir():
-            what = ("is a file, not a folder" if p.parent.exists()
-                    else "does not exist (create it first)")
-            raise OutputError(f"{opt} {v}: {p.parent} {what}")
-        seen[p] = opt
+        elif is_take_file(p):
+            raise OutputError(f"{opt} {v} is a glove take: a take is never overwritten; write to another "
+                              f"path")
+    if args.command == "demo":
+        check_demo_folder(Path(args.out))
+
+
+def check_demo_folder(out: Path) -> None:
+    """``demo --out OUT`` fills a folder of its own: OUT is new, empty or an earlier demo's (its
+    ``report.md`` the demo's), and not the current folder or one above it (OUT.mp4 goes beside OUT)."""
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"--out {out} is a file: the demo writes a folder")
+    here = Path.cwd().resolve()
+    top = out.resolve()
+    if top == here or top in here.parents:
+        raise OutputError(f"--out {out} is this folder or one above it: the demo writes its own folder "
+                          f"(and OUT.mp4 beside it); give a new folder name")
+    if out.is_dir() and any(out.iterdir()):
+        report = out / "report.md"
+        try:
+            ours = report.read_text().startswith(DEMO_REPORT_HEADING)
+        except OSError:
+            ours = False
+        if not ours:
+            raise OutputError(f"--out {out} is a folder that an earlier demo did not write: its files could "
+                              f"be replaced; give a new folder name")

@@ -37,6 +37,8 @@ from simglove.report import metrics_table, write_report
 from simglove.sim.kinematic import play_kinematic
 from simglove.sim.record import Recording
 
+#: Title of the demo's report.md (its first line, as a heading: how ``demo`` knows a folder of its own).
+DEMO_TITLE = "simglove demo"
 DEMO_SCENARIOS = ("hop", "run", "zigzag", "big-strides")
 Say = Callable[[str], None]
 
@@ -164,7 +166,7 @@ def run_demo(out: str | Path = "videos/demo", scenario: str = "hop", *, progress
         f"`{assist}`) → `physical.bvh`, `kinematic.mp4`, `physical.mp4`, `compare.mp4`; the hand itself "
         "→ `hand.mp4`.",
     ]
-    write_report(folder, title="simglove demo", steps=steps, tables=tables, figures=figures, data=data)
+    write_report(folder, title=DEMO_TITLE, steps=steps, tables=tables, figures=figures, data=data)
     say(f"demo done in {data['wall_s']:.0f} s -> {folder}/report.md")
     return data
 

@@ -48,7 +48,7 @@ def test_an_output_that_is_an_input_is_refused_and_the_input_kept(files, capsys)
     # The same path given to two outputs, through another spelling of it.
     other = bvh.parent / "." / "m.json"
     _refused(["play", "--motion", str(bvh), "--metrics", str(other), "--out", str(bvh.parent / "m.json")],
-             capsys, "are the same file")
+             capsys, "are the same path")
     assert {p: p.read_bytes() for p in before} == before
 
 
@@ -175,3 +175,72 @@ def test_a_video_without_a_video_suffix_and_an_unknown_scenario_are_refused_firs
              "a video's name ends in .mp4")
     _refused(["regress", "--scenarios", "walk,jump", "--no-physics"], capsys,
              "unknown regress scenario 'jump'", "walk")
+
+
+def test_no_spelling_of_a_path_gets_an_input_or_a_take_overwritten(files, tmp_path, capsys) -> None:
+    """``file:`` prefixes, the mapping's recorded base motion, hard links and symlinks are all the same
+    file; an output that is an existing take is refused whatever command writes it."""
+    import json
+    import os
+    import shutil
+
+    take, mapping = files["take"], files["mapping"]
+    clip = tmp_path / "clip.bvh"
+    shutil.copy(files["bvh"], clip)
+    m = json.loads(mapping.read_text())
+    m["provenance"]["base_motion_spec"] = str(clip)
+    mb = tmp_path / "mb.json"
+    mb.write_text(json.dumps(m))
+    before = {p: p.read_bytes() for p in (take, clip, mb)}
+    _refused(["perform", "--mapping", str(mapping), "--glove", f"file:{take}", "--out", str(take)], capsys,
+             "is the input --glove")
+    _refused(["perform", "--mapping", str(mb), "--glove", "virtual:walk", "--out", str(clip)], capsys,
+             f"is the input base motion {clip} (the one {mb} was captured with)")
+    os.link(clip, tmp_path / "hard.bvh")
+    _refused(["play", "--motion", str(clip), "--out", str(tmp_path / "hard.bvh")], capsys, "is the input")
+    (tmp_path / "soft.bvh").symlink_to(clip)
+    _refused(["play", "--motion", str(tmp_path / "soft.bvh"), "--out", str(clip)], capsys, "is the input")
+    other_take = tmp_path / "other.npz"
+    shutil.copy(take, other_take)
+    _refused(["play", "--motion", str(clip), "--metrics", str(other_take)], capsys, "is a glove take")
+    _refused(["live", "--mapping", str(mapping), "--glove", "virtual:walk", "--take-out", str(other_take)],
+             capsys, f"--take-out {other_take} exists")
+    assert {p: p.read_bytes() for p in before} == before
+
+
+def test_odd_output_paths_are_refused_before_any_work(files, tmp_path, capsys) -> None:
+    bvh = str(files["bvh"])
+    _refused(["play", "--motion", bvh, "--out", ""], capsys, "--out is empty")
+    _refused(["play", "--motion", bvh, "--out", str(tmp_path / "nodir" / ".." / "a.bvh")], capsys,
+             "does not exist")
+    loop = tmp_path / "loop.bvh"
+    loop.symlink_to(loop)
+    _refused(["play", "--motion", bvh, "--out", str(loop)], capsys, "cannot resolve the path")
+    _refused(["compare", "--motion", bvh, "--report", str(tmp_path / "r.md"), "--plots",
+              str(tmp_path / "r.md"), "--quiet"], capsys, "are the same path")
+    _refused(["capture", "--motion", bvh, "--glove", "virtual:mimic-walk", "--out", str(tmp_path / "m.json"),
+              "--plots", bvh], capsys, "--plots", "is the input --motion")
+    assert not (tmp_path / "nodir").exists() and not (tmp_path / "r.md").exists()
+
+
+def test_demo_writes_only_a_folder_of_its_own(tmp_path, monkeypatch, capsys) -> None:
+    from simglove.cli_paths import DEMO_REPORT_HEADING
+    from simglove.demo import DEMO_TITLE
+
+    assert DEMO_REPORT_HEADING == f"# {DEMO_TITLE}"
+    mine = tmp_path / "mine"
+    (mine / "takes").mkdir(parents=True)
+    (mine / "takes" / "hop.npz").write_bytes(b"a real take")
+    _refused(["demo", "--out", str(mine), "--seconds", "2"], capsys, "an earlier demo did not write")
+    monkeypatch.chdir(mine)
+    _refused(["demo", "--out", ".", "--seconds", "2"], capsys, "is this folder or one above it")
+    assert (mine / "takes" / "hop.npz").read_bytes() == b"a real take"
+
+
+def test_a_csv_take_plays_live_as_an_npz_one_does(files, tmp_path) -> None:
+    from simglove.glove.file import FileSource
+    from simglove.glove.source import open_source
+
+    csv = save_take(load_take(files["take"]), tmp_path / "t.csv")
+    src = open_source(str(csv))
+    assert isinstance(src, FileSource) and src.take.n_frames == load_take(files["take"]).n_frames

@@ -14,6 +14,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from types import TracebackType
 from typing import Any
 
@@ -197,7 +198,7 @@ def open_source(spec: str, **kwargs: Any) -> GloveSource:
     prefix, _, arg = spec.partition(":")
     if prefix in _REGISTRY:
         return _REGISTRY[prefix](arg, **kwargs)
-    if spec.endswith(".npz"):
+    if spec.lower().endswith((".npz", ".csv")) or Path(spec).is_file():
         return _REGISTRY["file"](spec, **kwargs)
     named = [f"{p}:..." for p in _REGISTRY if p != "virtual"]
     raise GloveError(unknown_choice("glove source", spec, [*named, "virtual:SCENARIO (the virtual hand)",
