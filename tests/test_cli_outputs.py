@@ -227,7 +227,7 @@ def test_demo_writes_only_a_folder_of_its_own(tmp_path, monkeypatch, capsys) -> 
     from simglove.cli_paths import DEMO_REPORT_HEADING
     from simglove.demo import DEMO_TITLE
 
-    assert DEMO_REPORT_HEADING == f"# {DEMO_TITLE}"
+    assert f"# {DEMO_TITLE}" == DEMO_REPORT_HEADING
     mine = tmp_path / "mine"
     (mine / "takes").mkdir(parents=True)
     (mine / "takes" / "hop.npz").write_bytes(b"a real take")
