@@ -39,6 +39,9 @@ def load_motion(spec: str, *, length_unit: str | float | None = None,
     if spec.startswith("builtin:"):
         from simglove.motion.gait import builtin_walk
 
+        if length_unit is not None and notes is not None:
+            notes.append(f"note: {spec} is built in (metres): the length unit {length_unit} is for BVH files")
+
         name, _, query = spec.partition("?")
         if name not in BUILTIN_MOTIONS:
             raise ValidationError(unknown_choice("built-in motion", name, BUILTIN_MOTIONS))

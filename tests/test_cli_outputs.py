@@ -121,6 +121,9 @@ def test_loading_a_bvh_says_its_unit_and_warns_at_a_height_no_person_has(files, 
     assert main(["play", "--motion", str(files["bvh"]), "--seconds", "0.5", "--unit", "m"]) == 0  # a cm file
     err = capsys.readouterr().err
     assert "unit m (as given), standing height 17" in err and "is not a person's" in err and "--unit" in err
+    for spec in ("probe:turn", "builtin:walk?duration=1"):
+        assert main(["play", "--motion", spec, "--seconds", "0.5", "--unit", "cm"]) == 0
+        assert "the length unit cm is for BVH files" in capsys.readouterr().err
 
 
 def test_perform_finds_the_base_motion_from_another_folder(files, tmp_path, monkeypatch, capsys) -> None:

@@ -265,6 +265,8 @@ def load_any(spec: str, *, length_unit: str | float | None = None, seconds: floa
         if seconds is not None and "duration" not in kwargs:
             kwargs["duration"] = max(float(seconds), 1.0)
         motion = probe_motion(name, **kwargs)
+        if length_unit is not None and notes is not None:
+            notes.append(f"note: {spec} is built in (metres): the length unit {length_unit} is for BVH files")
     else:
         motion = playback.load_motion(spec, length_unit=length_unit, notes=notes)
     return playback.trim(motion, seconds)
