@@ -95,31 +95,30 @@ def _cmd_play(args: argparse.Namespace) -> int:
     return 0
 
 
-def _demo_clips(out: Path) -> list[Path]:
-    """The demo's side-by-side clips in ``out``, the one copied to OUT.mp4 first."""
-    return [out / "compare.mp4", *sorted(out.glob("*/compare.mp4"))]
-
-
 def _cmd_demo(args: argparse.Namespace) -> int:
     import filecmp
     import shutil
 
-    from simglove.demo import run_demo
+    from simglove.demo import DEMO_SCENARIOS, run_demo
     from simglove.errors import OutputError
+    from simglove.render import is_simglove_video
 
     out = Path(args.out)
     top = out.resolve()
-    # The top-level clip a newcomer looks for first, OUT.mp4 beside OUT (with --scenario all: the first
-    # scenario's). A file of that name is replaced only if it is an earlier demo's copy of its clip.
+    # The top-level clip a newcomer looks for first, OUT.mp4 beside OUT: this run's side-by-side clip
+    # (with --scenario all, the first scenario's). A file of that name is replaced only if simglove
+    # rendered it.
     sibling = top.parent / f"{top.name}.mp4"
-    if sibling.exists() and not any(c.is_file() and filecmp.cmp(c, sibling, shallow=False)
-                                    for c in _demo_clips(out)):
-        raise OutputError(f"{sibling} exists and is not this demo's video (the demo writes OUT.mp4 beside "
-                          f"--out {args.out}): move it away or choose another --out")
+    earlier = [out / "compare.mp4", *sorted(out.glob("*/compare.mp4"))]  # a demo's before the tag
+    if sibling.exists() and not is_simglove_video(sibling) and not any(
+            c.is_file() and filecmp.cmp(c, sibling, shallow=False) for c in earlier):
+        raise OutputError(f"{sibling} exists and is not a video simglove rendered (the demo writes OUT.mp4 "
+                          f"beside --out {args.out}): move it away or choose another --out")
     _warn_balance_with_assist(args.balance, args.assist)
     data = run_demo(out, args.scenario, assist=args.assist, seconds=args.seconds,
                     balance=_balance(args.balance))
-    single = next((c for c in _demo_clips(out) if c.exists()), None)
+    clip = out / DEMO_SCENARIOS[0] / "compare.mp4" if args.scenario == "all" else out / "compare.mp4"
+    single = clip if clip.exists() else None
     if single is not None:
         if not (sibling.exists() and sibling.samefile(single)):  # OUT.mp4 may be a link to the clip
             shutil.copyfile(single, sibling)
@@ -228,6 +227,28 @@ def seconds_or_zero_arg(text: str) -> float:
     return seconds_arg(text, zero=True)
 
 
+def _stdout_gone() -> bool:
+    """Whether stdout's reader has gone away; if so, stdout is pointed at /dev/null, so that nothing
+    more fails on it (at the interpreter's exit flush either)."""
+    import select
+
+    try:
+        fd = sys.stdout.fileno()
+        poll = select.poll()
+        poll.register(fd, select.POLLOUT)
+        if not any(ev & (select.POLLERR | select.POLLHUP) for _, ev in poll.poll(0)):
+            return False  # stdout is fine: the broken pipe was another one
+    except (OSError, ValueError, AttributeError):  # no descriptor to ask (replaced stdout) or no poll
+        pass
+    with contextlib.suppress(OSError, ValueError):
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, sys.stdout.fileno())
+        finally:
+            os.close(null)
+    return True
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``simglove`` console script."""
     parser = build_parser()
@@ -240,14 +261,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         check_outputs(args)
-        return int(args.func(args))
+        rc = int(args.func(args))
+        sys.stdout.flush()  # a reader gone away shows here, not at the interpreter's exit
+        return rc
     except SimgloveError as exc:
         print(f"simglove: error: {exc}", file=sys.stderr)
         return 2
-    except BrokenPipeError:  # the reader went away (`simglove take info x | head`): quietly, as SIGPIPE
-        with contextlib.suppress(OSError, ValueError):  # no second error at the interpreter's flush
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 141
+    except BrokenPipeError as exc:
+        if not _stdout_gone():  # a pipe to something else: an error like any other
+            print(f"simglove: error: {exc.strerror or exc}", file=sys.stderr)
+            return 2
+        return 141  # the reader of stdout went away (`simglove take info x | head`): quietly, as SIGPIPE
     except OSError as exc:  # a path the command could not write or read (read-only, missing folder...)
         where = f": {exc.filename}" if exc.filename else ""
         print(f"simglove: error: {exc.strerror or exc}{where}", file=sys.stderr)

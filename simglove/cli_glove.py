@@ -232,7 +232,7 @@ def cmd_take_export_csv(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path(args.path).with_suffix(".csv")
     if out.suffix.lower() != ".csv":
         raise OutputError(f"--out {out}: a CSV take's name ends in .csv (load_take reads it by its suffix)")
-    refuse_existing_take(out, "--out" if args.out else "the CSV (PATH with .csv)")
+    refuse_existing_take(out, "--out" if args.out else "the CSV (PATH with .csv; --out names another)")
     take_to_csv(load_take(args.path), out)
     print(f"wrote {out}")
     return 0

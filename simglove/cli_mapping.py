@@ -25,7 +25,13 @@ def _base(spec: str, loop_seconds: float | None = None):
 
 
 def _is_live(spec: str) -> bool:
-    """Whether ``--glove SPEC`` is a device (``p5``, ``udp:PORT``), not a take file or the virtual hand."""
+    """Whether ``--glove SPEC`` is a device (``p5``, ``udp:PORT``), not a take file or the virtual hand;
+    a device's name wins over a file of that name, as in :func:`~simglove.glove.source.open_source`."""
+    from simglove.glove.source import source_prefixes
+
+    prefix = spec.partition(":")[0]
+    if prefix in source_prefixes() and prefix not in ("file", "virtual"):
+        return True
     if spec.startswith(("virtual:", "file:")) or spec.lower().endswith((".npz", ".csv")):
         return False
     return not Path(spec).is_file()  # a take file of another name is still a file
@@ -88,13 +94,14 @@ def _mapping_and_base(args: argparse.Namespace):
                            f"{spec!r}; pass --motion")
     if not spec:
         raise MappingError("the mapping does not name its base motion; pass --motion")
-    if args.motion is None and ":" not in spec and not Path(spec).is_file():
-        # A mapping captured before base motions were recorded by absolute path: try beside the mapping.
-        beside = Path(args.mapping).parent / spec
-        if not beside.is_file():
-            raise MappingError(f"the base motion the mapping was captured with, {spec}, is not here, nor "
-                               f"beside {args.mapping}; pass --motion PATH")
-        spec = str(beside)
+    if args.motion is None:  # as recorded, else beside the mapping (a folder moved with its clip)
+        from simglove.cli_paths import base_motion_file
+
+        found = base_motion_file(spec, args.mapping)
+        if found is None:
+            raise MappingError(f"the base motion the mapping was captured with, {spec}, is not there, "
+                               f"nor beside {args.mapping} as {Path(spec).name}; pass --motion PATH")
+        spec = found
     return mapping, _base(spec)
 
 
@@ -127,6 +134,7 @@ def cmd_capture(args: argparse.Namespace) -> int:
     if args.plots:
         from simglove.mapping.plots import capture_figures
 
+        print(f"drawing the capture's figures into {args.plots} ...", flush=True)
         paths = capture_figures(cap, take, base.signals, args.plots)
         print(f"{len(paths)} figures -> {args.plots}")
     return 0

@@ -25,15 +25,17 @@ VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi")
 #: ``(command, destination)`` of the outputs that are glove takes.
 _TAKE_OUTPUTS = {("hand", "out"), ("capture", "take_out"), ("perform", "take_out"), ("live", "record"),
                  ("record", "out")}
-#: The first line of the report a demo writes into its folder (``simglove.demo.DEMO_TITLE``, as a
+#: The file a demo writes first into its folder (before anything else: an interrupted demo's folder is
+#: still its own), and the first line of the report it writes last (``simglove.demo.DEMO_TITLE``, as a
 #: Markdown heading; a copy keeps the command line's start fast, and a test checks they agree).
+DEMO_MARKER = ".simglove-demo"
 DEMO_REPORT_HEADING = "# simglove demo"
 
 
 def _option(args: argparse.Namespace, dest: str) -> str:
     if dest in ("path", "partial"):
         return dest.upper()
-    return _SPELLING.get((args.command, dest), "--" + dest.replace("_", "-"))
+    return _SPELLING.get((getattr(args, "command", None), dest), "--" + dest.replace("_", "-"))
 
 
 def _key(p: Path) -> tuple[object, ...]:
@@ -47,35 +49,67 @@ def _key(p: Path) -> tuple[object, ...]:
 
 
 def is_take_file(p: Path) -> bool:
-    """Whether ``p`` is an existing take (by content: a zip archive or a recording's journal, or a CSV
-    whose first line is a take's metadata)."""
-    if not p.is_file():
-        return False
-    if p.suffix.lower() in (".npz", ".partial"):
-        return True
+    """Whether ``p`` is an existing take, by its content whatever its name: an ``.npz`` archive whose
+    ``kind`` is a take's, a recording's journal, or a CSV whose first line is a take's metadata."""
+    import zipfile
+
+    from simglove.glove.recorder import MAGIC
+    from simglove.glove.take import TAKE_KIND
+
     try:
         with open(p, "rb") as fh:
-            head = fh.read(64)
+            head = fh.read(4096)
     except OSError:
         return False
-    return head.startswith(b"# {") and b'"kind": "simglove.glove_take"' in head
+    if head.startswith(MAGIC):
+        return True
+    if head.startswith(b"# {"):
+        try:
+            meta = json.loads(head[2:].split(b"\n", 1)[0])
+        except ValueError:
+            return False
+        return isinstance(meta, dict) and meta.get("kind") == TAKE_KIND
+    if head.startswith(b"PK"):
+        try:
+            with zipfile.ZipFile(p) as z, z.open("kind.npy") as fh:
+                return TAKE_KIND.encode("utf-32-le") in fh.read(4096)
+        except (OSError, KeyError, zipfile.BadZipFile):
+            return False
+    return False
 
 
 def refuse_existing_take(path: Path, option: str) -> None:
-    """Raise OutputError if the take file ``path`` (given by ``option``) exists."""
-    if path.exists():
+    """Raise OutputError if the take file ``path`` (given by ``option``) exists (an empty file, a
+    placeholder such as ``mktemp`` makes, holds no take and may be written)."""
+    if path.exists() and not (path.is_file() and path.stat().st_size == 0):
         raise OutputError(f"{option} {path} exists: a take is never overwritten; write it to another path "
                           f"or move it away first")
 
 
+#: Motion spec prefixes that name no file.
+MOTION_PREFIXES = ("builtin:", "probe:")
+
+
+def base_motion_file(spec: str, mapping: str | os.PathLike[str]) -> str | None:
+    """The file a mapping's recorded base motion ``spec`` reads: the path as recorded, else the file of
+    that name beside the mapping (a folder moved or shared with its clip); None if neither is there.
+    ``builtin:`` and ``probe:`` specs come back as they are."""
+    if spec.startswith(MOTION_PREFIXES) or Path(spec).is_file():
+        return spec
+    beside = Path(mapping).parent / Path(spec).name
+    return str(beside) if beside.is_file() else None
+
+
 def _mapping_motion(mapping: str) -> str | None:
-    """The base motion file a mapping file records (None if it records none, or is unreadable: the
-    command itself then says why)."""
+    """The base motion file a mapping file records, as :func:`base_motion_file` finds it (None if it
+    records none or is unreadable: the command itself then says why)."""
     try:
         spec = json.loads(Path(mapping).read_text()).get("provenance", {}).get("base_motion_spec")
     except (OSError, ValueError, AttributeError):
         return None
-    return spec if isinstance(spec, str) and Path(spec).is_file() else None
+    if not isinstance(spec, str) or spec.startswith(MOTION_PREFIXES):
+        return None
+    return base_motion_file(spec, mapping)
 
 
 def _inputs(args: argparse.Namespace) -> dict[tuple[object, ...], str]:
@@ -105,11 +139,12 @@ def _check_place(p: Path, v: str, opt: str) -> None:
 def check_outputs(args: argparse.Namespace) -> None:
     """Refuse, before any work, an output that would lose an input or a take, or could not be written
     (see the module docstring). Raises OutputError."""
+    command = getattr(args, "command", None)
     inputs = _inputs(args)
     seen: dict[tuple[object, ...], str] = {}
     for dest in (*_OUTPUTS, *_FOLDERS):
         v = getattr(args, dest, None)
-        if v is None or (dest == "out" and args.command == "demo"):
+        if v is None or (dest == "out" and command == "demo"):
             continue
         opt = _option(args, dest)
         if not isinstance(v, str) or not v.strip():
@@ -126,41 +161,56 @@ def check_outputs(args: argparse.Namespace) -> None:
         if k in seen:
             raise OutputError(f"{opt} and {seen[k]} are the same path {v}: give each its own")
         seen[k] = opt
-        _check_place(p, v, opt)
-        if dest in _FOLDERS:
+        if dest in _FOLDERS:  # created with its parents
             if p.exists() and not p.is_dir():
                 raise OutputError(f"{opt} {v} is a file: give a folder")
             continue
+        if v.endswith(("/", os.sep)) or p.is_dir():
+            raise OutputError(f"{opt} {v} is a folder: give a file path")
+        _check_place(p, v, opt)
         if p.is_dir():
             raise OutputError(f"{opt} {v} is a folder: give a file path")
         if dest == "render" and p.suffix.lower() not in VIDEO_SUFFIXES:
             raise OutputError(f"{opt} {v}: a video's name ends in {', '.join(VIDEO_SUFFIXES)} (ffmpeg picks "
                               f"the container by it)")
-        if (args.command, dest) in _TAKE_OUTPUTS:
+        if (command, dest) in _TAKE_OUTPUTS:
             refuse_existing_take(p, opt)
         elif is_take_file(p):
             raise OutputError(f"{opt} {v} is a glove take: a take is never overwritten; write to another "
                               f"path")
-    if args.command == "demo":
+    if command == "demo":
         check_demo_folder(Path(args.out))
 
 
+def _resolve(p: Path, opt: str) -> Path:
+    try:
+        return p.resolve()
+    except (OSError, RuntimeError) as err:  # a symlink loop (RuntimeError before Python 3.13)
+        raise OutputError(f"{opt} {p}: cannot resolve the path ({err})") from None
+
+
+def is_demo_folder(out: Path) -> bool:
+    """Whether ``out`` is a folder an earlier demo wrote into: it holds the demo's marker (written
+    first, so an interrupted demo's folder counts) or a report that starts as the demo's."""
+    if (out / DEMO_MARKER).is_file():
+        return True
+    try:
+        with open(out / "report.md", "rb") as fh:
+            return fh.read(len(DEMO_REPORT_HEADING)) == DEMO_REPORT_HEADING.encode()
+    except OSError:
+        return False
+
+
 def check_demo_folder(out: Path) -> None:
-    """``demo --out OUT`` fills a folder of its own: OUT is new, empty or an earlier demo's (its
-    ``report.md`` the demo's), and not the current folder or one above it (OUT.mp4 goes beside OUT)."""
+    """``demo --out OUT`` fills a folder of its own: OUT is new, empty or an earlier demo's
+    (:func:`is_demo_folder`), and not the current folder or one above it (OUT.mp4 goes beside OUT)."""
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out} is a file: the demo writes a folder")
-    here = Path.cwd().resolve()
-    top = out.resolve()
+    here = _resolve(Path.cwd(), "the current folder")
+    top = _resolve(out, "--out")
     if top == here or top in here.parents:
         raise OutputError(f"--out {out} is this folder or one above it: the demo writes its own folder "
                           f"(and OUT.mp4 beside it); give a new folder name")
-    if out.is_dir() and any(out.iterdir()):
-        report = out / "report.md"
-        try:
-            ours = report.read_text().startswith(DEMO_REPORT_HEADING)
-        except OSError:
-            ours = False
-        if not ours:
-            raise OutputError(f"--out {out} is a folder that an earlier demo did not write: its files could "
-                              f"be replaced; give a new folder name")
+    if out.is_dir() and any(out.iterdir()) and not is_demo_folder(out):
+        raise OutputError(f"--out {out} holds files an earlier demo did not write, which it would "
+                          f"replace: give a new folder name")

@@ -105,6 +105,9 @@ def run_demo(out: str | Path = "videos/demo", scenario: str = "hop", *, progress
             raise ValidationError(unknown_choice("demo scenario", n, (*DEMO_SCENARIOS, "all")))
     folder = Path(out)
     (folder / "takes").mkdir(parents=True, exist_ok=True)
+    from simglove.cli_paths import DEMO_MARKER
+
+    (folder / DEMO_MARKER).write_text("written by simglove demo: this folder is the demo's to replace\n")
     t0 = time.perf_counter()
     say(f"1/5 base motion: the built-in walk ({CAPTURE_SECONDS:g} s)")
     base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))

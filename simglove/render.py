@@ -50,6 +50,19 @@ def render_rgb(
     return renderer.render()
 
 
+#: The comment every video simglove renders carries (its MP4 metadata): how ``demo`` knows a video
+#: beside its folder for one it may replace.
+VIDEO_TAG = "rendered by simglove"
+
+
+def is_simglove_video(path: Path) -> bool:
+    """Whether the file ``path`` is a video simglove rendered (it carries :data:`VIDEO_TAG`)."""
+    try:
+        return VIDEO_TAG.encode() in path.read_bytes()
+    except OSError:
+        return False
+
+
 class VideoWriter:
     """Write RGB frames to an H.264 (yuv420p) MP4. A context manager; the file is complete on exit.
 
@@ -90,7 +103,8 @@ class VideoWriter:
                 self._gen = imageio_ffmpeg.write_frames(
                     str(self.path), (w, h), fps=self.fps, codec="libx264", pix_fmt_out="yuv420p",
                     macro_block_size=1, quality=None,
-                    output_params=["-crf", "20", "-preset", "veryfast", "-loglevel", "error"],
+                    output_params=["-crf", "20", "-preset", "veryfast", "-loglevel", "error",
+                                   "-metadata", f"comment={VIDEO_TAG}"],
                 )
                 self._gen.send(None)
             except (OSError, RuntimeError) as err:

@@ -110,7 +110,7 @@ def test_demo_does_not_replace_a_file_it_did_not_write(tmp_path, capsys) -> None
     mine = tmp_path / "walk.mp4"
     mine.write_bytes(b"someone's video")
     _refused(["demo", "--out", str(tmp_path / "walk"), "--seconds", "2"], capsys,
-             "is not this demo's video", "choose another --out")
+             "is not a video simglove rendered", "choose another --out")
     assert mine.read_bytes() == b"someone's video" and not (tmp_path / "walk").exists()
 
 
@@ -148,30 +148,28 @@ def test_perform_finds_the_base_motion_from_another_folder(files, tmp_path, monk
     (work / "clip.bvh").unlink()
     capsys.readouterr()
     _refused(["perform", "--mapping", str(work / "old.json"), *args[1:], "c.bvh"], capsys,
-             "clip.bvh, is not here, nor beside", "pass --motion PATH")
+             "clip.bvh, is not there, nor beside", "pass --motion PATH")
 
 
-def test_a_reader_that_goes_away_ends_the_command_quietly(files, monkeypatch, capsys) -> None:
-    """``simglove take info x | head``: a closed pipe is neither bad input nor a traceback (141, as a
-    SIGPIPE death reads in a shell), and nothing is said on stderr."""
+def test_a_reader_that_goes_away_ends_the_command_quietly(files) -> None:
+    """``simglove take info x | true``: a closed pipe is neither bad input nor a traceback (141, as a
+    SIGPIPE death reads in a shell), and nothing is said on stderr; a run that can write says its
+    summary and exits 0."""
+    import os
+    import subprocess
     import sys
 
-    class ClosedPipe:
-        def write(self, _text: str) -> int:
-            raise BrokenPipeError(32, "Broken pipe")
-
-        def flush(self) -> None:
-            raise BrokenPipeError(32, "Broken pipe")
-
-        def fileno(self) -> int:
-            raise ValueError("no descriptor")
-
-    capsys.readouterr()
-    monkeypatch.setattr(sys, "stdout", ClosedPipe())
-    assert main(["take", "info", str(files["take"])]) == 141
-    monkeypatch.undo()
-    assert capsys.readouterr().err == ""
-
+    cmd = [sys.executable, "-c", "import sys; from simglove.cli import main; sys.exit(main(sys.argv[1:]))",
+           "take", "info", str(files["take"])]
+    r, w = os.pipe()
+    os.close(r)  # the reader is gone before the first write
+    try:
+        gone = subprocess.run(cmd, stdout=w, stderr=subprocess.PIPE, timeout=120)
+    finally:
+        os.close(w)
+    assert gone.returncode == 141 and gone.stderr == b""
+    ok = subprocess.run(cmd, capture_output=True, timeout=120)
+    assert ok.returncode == 0 and b"frames" in ok.stdout
 
 def test_a_video_without_a_video_suffix_and_an_unknown_scenario_are_refused_first(files, capsys) -> None:
     _refused(["play", "--motion", str(files["bvh"]), "--render", str(files["bvh"].parent / "clip")], capsys,
@@ -247,3 +245,81 @@ def test_a_csv_take_plays_live_as_an_npz_one_does(files, tmp_path) -> None:
     csv = save_take(load_take(files["take"]), tmp_path / "t.csv")
     src = open_source(str(csv))
     assert isinstance(src, FileSource) and src.take.n_frames == load_take(files["take"]).n_frames
+
+
+def test_review_cases_of_the_output_checks(files, tmp_path, monkeypatch, capsys) -> None:
+    """What a review found the first checks got wrong: a take under another name is still a take (and
+    an unrelated .npz is not one), an empty placeholder may become a take, the base motion found beside
+    its mapping is protected, a folder moved with its clip still plays, a device name wins over a file
+    of that name, and a namespace without a command is checked too."""
+    import argparse
+    import json
+    import shutil
+
+    import numpy as np
+
+    from simglove.cli_mapping import _is_live
+    from simglove.cli_paths import check_outputs, is_take_file
+
+    bvh, take, mapping = files["bvh"], files["take"], files["mapping"]
+    renamed = tmp_path / "hop.take"
+    shutil.copy(take, renamed)
+    arrays = tmp_path / "arrays.npz"
+    np.savez(arrays, a=np.arange(3))
+    assert is_take_file(renamed) and not is_take_file(arrays) and not is_take_file(bvh)
+    _refused(["play", "--motion", str(bvh), "--metrics", str(renamed)], capsys, "is a glove take")
+    assert main(["play", "--motion", str(bvh), "--seconds", "0.2", "--metrics", str(arrays)]) == 0
+    placeholder = tmp_path / "placeholder.npz"
+    placeholder.write_bytes(b"")
+    assert main(["hand", "--scenario", "walk", "--seconds", "1", "--out", str(placeholder)]) == 0
+    assert load_take(placeholder).n_frames > 50
+    # A mapping whose base motion is a relative name, found beside it, from another folder.
+    w = tmp_path / "w"
+    w.mkdir()
+    shutil.copy(bvh, w / "clip.bvh")
+    m = json.loads(mapping.read_text())
+    m["provenance"]["base_motion_spec"] = "clip.bvh"
+    (w / "old.json").write_text(json.dumps(m))
+    m["provenance"]["base_motion_spec"] = str(tmp_path / "elsewhere" / "clip.bvh")  # moved since
+    (w / "moved.json").write_text(json.dumps(m))
+    monkeypatch.chdir(tmp_path)
+    clip = (w / "clip.bvh").read_bytes()
+    capsys.readouterr()
+    _refused(["perform", "--mapping", "w/old.json", "--glove", str(take), "--out", "w/clip.bvh"], capsys,
+             "is the input base motion w/clip.bvh")
+    assert (w / "clip.bvh").read_bytes() == clip
+    assert main(["perform", "--mapping", "w/moved.json", "--glove", str(take), "--out", "e.bvh"]) == 0
+    (tmp_path / "p5").write_text("not a take")
+    assert _is_live("p5") and not _is_live(str(take))
+    check_outputs(argparse.Namespace(out=str(tmp_path / "x.bvh")))  # no command: checked all the same
+
+
+def test_plots_folders_are_created_with_their_parents(files, tmp_path) -> None:
+    figs = tmp_path / "a" / "figs"
+    assert main(["capture", "--motion", str(files["bvh"]), "--glove", "virtual:mimic-walk",
+                 "--out", str(tmp_path / "m.json"), "--plots", f"{figs}/"]) == 0
+    assert len(list(figs.glob("*.png"))) > 3
+
+
+def test_the_demo_knows_its_own_folder_and_video(tmp_path) -> None:
+    import numpy as np
+
+    from simglove.cli_paths import DEMO_MARKER, check_demo_folder
+    from simglove.errors import OutputError
+    from simglove.render import VideoWriter, is_simglove_video
+
+    interrupted = tmp_path / "interrupted"  # a demo stopped before its report: its marker came first
+    (interrupted / "takes").mkdir(parents=True)
+    (interrupted / DEMO_MARKER).write_text("x")
+    (interrupted / "mapping.json").write_text("{}")
+    check_demo_folder(interrupted)
+    (interrupted / DEMO_MARKER).unlink()
+    with pytest.raises(OutputError, match="holds files an earlier demo did not write"):
+        check_demo_folder(interrupted)
+    video = tmp_path / "v.mp4"
+    with VideoWriter(video) as vw:
+        for _ in range(3):
+            vw.write(np.zeros((16, 16, 3), np.uint8))
+    junk = tmp_path / "junk.mp4"
+    junk.write_bytes(b"someone's video")
+    assert is_simglove_video(video) and not is_simglove_video(junk)

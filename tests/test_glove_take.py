@@ -259,7 +259,8 @@ def test_guided_calibration(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
 
 def test_a_saved_take_has_the_permissions_of_any_new_file(tmp_path) -> None:
     """Written through a private temporary file, a take still gets ``0666 & ~umask`` (as a BVH or JSON
-    does), not the temporary file's 0600; the CSV writer too."""
+    does), not the temporary file's 0600; the CSV writer too. (A default ACL on the folder would change
+    a plain file's mode too; the tests' temporary folders have none.)"""
     import os
 
     from simglove.hand import synthesize_take
@@ -270,8 +271,6 @@ def test_a_saved_take_has_the_permissions_of_any_new_file(tmp_path) -> None:
         for name in ("t.npz", "t.csv"):
             path = save_take(take, tmp_path / name)
             assert path.stat().st_mode & 0o777 == 0o644, name
-            (tmp_path / f"plain_{name}").write_text("x")
-            assert path.stat().st_mode & 0o777 == (tmp_path / f"plain_{name}").stat().st_mode & 0o777
     finally:
         os.umask(old)
 

@@ -7,6 +7,7 @@ Every key, dtype, shape and unit is documented in ``docs/glove.md``. Files are r
 
 from __future__ import annotations
 
+import contextlib
 import io
 import math
 import os
@@ -250,8 +251,8 @@ def _metadata(take: GloveTake) -> dict[str, object]:
 
 
 def _umask() -> int:
-    """The process's umask: from /proc on Linux (setting it to read it back would, for that moment,
-    leave another thread's new files open to all), else by setting it and putting it back."""
+    """The process's umask: from /proc on Linux (reading it by setting it changes, for that moment,
+    the mode of files other threads create), else by setting it to 0o077 and putting it back."""
     try:
         with open("/proc/self/status") as fh:
             for line in fh:
@@ -269,8 +270,10 @@ def _atomic_write(path: Path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would hide the take from the user's group
         with os.fdopen(fd, "wb") as fh:
+            # mkstemp's 0600 would hide the take from the user's group; a disk without modes keeps its own.
+            with contextlib.suppress(OSError):
+                os.fchmod(fh.fileno(), 0o666 & ~_umask())
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
