@@ -150,10 +150,7 @@ def check_outputs(args: argparse.Namespace) -> None:
         if not isinstance(v, str) or not v.strip():
             raise OutputError(f"{opt} is empty: give a path")
         p = Path(v)
-        try:
-            p.resolve()
-        except (OSError, RuntimeError) as err:  # a symlink loop (RuntimeError before Python 3.13)
-            raise OutputError(f"{opt} {v}: cannot resolve the path ({err})") from None
+        _resolve(p, opt)
         k = _key(p)
         if k in inputs:
             raise OutputError(f"{opt} {v} is the input {inputs[k]}: it would be overwritten; write to "
@@ -168,8 +165,6 @@ def check_outputs(args: argparse.Namespace) -> None:
         if v.endswith(("/", os.sep)) or p.is_dir():
             raise OutputError(f"{opt} {v} is a folder: give a file path")
         _check_place(p, v, opt)
-        if p.is_dir():
-            raise OutputError(f"{opt} {v} is a folder: give a file path")
         if dest == "render" and p.suffix.lower() not in VIDEO_SUFFIXES:
             raise OutputError(f"{opt} {v}: a video's name ends in {', '.join(VIDEO_SUFFIXES)} (ffmpeg picks "
                               f"the container by it)")
