@@ -25,11 +25,6 @@ VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi")
 #: ``(command, destination)`` of the outputs that are glove takes.
 _TAKE_OUTPUTS = {("hand", "out"), ("capture", "take_out"), ("perform", "take_out"), ("live", "record"),
                  ("record", "out")}
-#: The file a demo writes first into its folder (before anything else: an interrupted demo's folder is
-#: still its own), and the first line of the report it writes last (``simglove.demo.DEMO_TITLE``, as a
-#: Markdown heading; a copy keeps the command line's start fast, and a test checks they agree).
-DEMO_MARKER = ".simglove-demo"
-DEMO_REPORT_HEADING = "# simglove demo"
 
 
 def _option(args: argparse.Namespace, dest: str) -> str:
@@ -187,11 +182,14 @@ def _resolve(p: Path, opt: str) -> Path:
 def is_demo_folder(out: Path) -> bool:
     """Whether ``out`` is a folder an earlier demo wrote into: it holds the demo's marker (written
     first, so an interrupted demo's folder counts) or a report that starts as the demo's."""
+    from simglove.demo import DEMO_MARKER, DEMO_TITLE
+
     if (out / DEMO_MARKER).is_file():
         return True
+    heading = f"# {DEMO_TITLE}".encode()
     try:
         with open(out / "report.md", "rb") as fh:
-            return fh.read(len(DEMO_REPORT_HEADING)) == DEMO_REPORT_HEADING.encode()
+            return fh.read(len(heading)) == heading
     except OSError:
         return False
 

@@ -37,8 +37,11 @@ from simglove.report import metrics_table, write_report
 from simglove.sim.kinematic import play_kinematic
 from simglove.sim.record import Recording
 
-#: Title of the demo's report.md (its first line, as a heading: how ``demo`` knows a folder of its own).
+#: Title of the demo's report.md (its first line, as a heading), and the file the demo writes first
+#: into its folder: how ``simglove demo`` knows a folder of its own, an interrupted one's too
+#: (:func:`simglove.cli_paths.is_demo_folder`).
 DEMO_TITLE = "simglove demo"
+DEMO_MARKER = ".simglove-demo"
 DEMO_SCENARIOS = ("hop", "run", "zigzag", "big-strides")
 Say = Callable[[str], None]
 
@@ -105,8 +108,6 @@ def run_demo(out: str | Path = "videos/demo", scenario: str = "hop", *, progress
             raise ValidationError(unknown_choice("demo scenario", n, (*DEMO_SCENARIOS, "all")))
     folder = Path(out)
     (folder / "takes").mkdir(parents=True, exist_ok=True)
-    from simglove.cli_paths import DEMO_MARKER
-
     (folder / DEMO_MARKER).write_text("written by simglove demo: this folder is the demo's to replace\n")
     t0 = time.perf_counter()
     say(f"1/5 base motion: the built-in walk ({CAPTURE_SECONDS:g} s)")

@@ -225,10 +225,6 @@ def test_odd_output_paths_are_refused_before_any_work(files, tmp_path, capsys) -
 
 
 def test_demo_writes_only_a_folder_of_its_own(tmp_path, monkeypatch, capsys) -> None:
-    from simglove.cli_paths import DEMO_REPORT_HEADING
-    from simglove.demo import DEMO_TITLE
-
-    assert f"# {DEMO_TITLE}" == DEMO_REPORT_HEADING
     mine = tmp_path / "mine"
     (mine / "takes").mkdir(parents=True)
     (mine / "takes" / "hop.npz").write_bytes(b"a real take")
@@ -304,7 +300,8 @@ def test_plots_folders_are_created_with_their_parents(files, tmp_path) -> None:
 def test_the_demo_knows_its_own_folder_and_video(tmp_path) -> None:
     import numpy as np
 
-    from simglove.cli_paths import DEMO_MARKER, check_demo_folder
+    from simglove.cli_paths import check_demo_folder
+    from simglove.demo import DEMO_MARKER, DEMO_TITLE
     from simglove.errors import OutputError
     from simglove.render import VideoWriter, is_simglove_video
 
@@ -316,6 +313,8 @@ def test_the_demo_knows_its_own_folder_and_video(tmp_path) -> None:
     (interrupted / DEMO_MARKER).unlink()
     with pytest.raises(OutputError, match="holds files an earlier demo did not write"):
         check_demo_folder(interrupted)
+    (interrupted / "report.md").write_text(f"# {DEMO_TITLE}\n\n(a finished demo's report)\n")
+    check_demo_folder(interrupted)  # a demo from before the marker: known by its report
     video = tmp_path / "v.mp4"
     with VideoWriter(video) as vw:
         for _ in range(3):
