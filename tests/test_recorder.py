@@ -104,6 +104,9 @@ def test_record_seconds_and_stop(tmp_path: Path) -> None:
     res = record(src, tmp_path / "a.npz", seconds=0.5)
     assert res.stopped_by == "seconds" and 0.4 < time.monotonic() - t0 < 2.0
     assert 5 <= res.take.n_frames <= 30  # 50 Hz for 0.5 s, paced by the wall clock
+    # A file source reads far faster than its clock: --seconds is the take's time, not the wall's.
+    fast = record(FileSource(synthetic_take()), tmp_path / "fast.npz", seconds=0.5)
+    assert fast.stopped_by == "seconds" and fast.take.t[-1] <= 0.5 < fast.take.t[-1] + 0.04
     stop = threading.Event()
     stop.set()
     with pytest.raises(GloveError, match="no frames"):

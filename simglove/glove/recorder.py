@@ -303,6 +303,9 @@ def record(
                     stopped_by = "seconds"
                     break
                 frame = source.read(timeout=0.05)
+                if frame is not None and seconds is not None and frame.t > seconds:
+                    stopped_by = "seconds"  # the take's own clock: a file source reads faster than it
+                    break
                 if frame is not None:
                     writer.append(frame)
                 elif source.ended:
