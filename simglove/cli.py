@@ -59,11 +59,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
 
         raise ValidationError(f"--{'balance' if args.balance is not None else 'assist'} is for physical "
                               f"playback: add --mode physical (the default mode is kinematic)")
-    from simglove.motion.probes import load_any
-
-    notes: list[str] = []
-    motion = load_any(args.motion, length_unit=args.unit, seconds=args.seconds, notes=notes)
-    print_notes(notes)
+    motion = load_motion_arg(args.motion, length_unit=args.unit, seconds=args.seconds)
     physics = {}
     _warn_balance_with_assist(args.balance, args.assist or "auto")
     if args.mode == "physical":
@@ -127,10 +123,17 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def print_notes(notes: list[str]) -> None:
-    """Print what loading an input inferred or tolerated (``load_motion(..., notes=...)``) on stderr."""
+def load_motion_arg(spec: str, *, length_unit: str | None = None, seconds: float | None = None) -> Any:
+    """``--motion SPEC`` as every command reads it (:func:`simglove.motion.probes.load_any`: a BVH file,
+    ``builtin:walk``, ``probe:NAME``), trimmed to ``seconds``; what reading it inferred or tolerated
+    (a BVH's unit and height, the parser's warnings) is printed on stderr."""
+    from simglove.motion.probes import load_any
+
+    notes: list[str] = []
+    motion = load_any(spec, length_unit=length_unit, seconds=seconds, notes=notes)
     for line in notes:
         print(line, file=sys.stderr)
+    return motion
 
 
 class _Parser(argparse.ArgumentParser):

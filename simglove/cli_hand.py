@@ -19,13 +19,10 @@ from simglove.errors import SimgloveError
 
 
 def _reference(spec: str, duration: float | None) -> Any:
-    from simglove.cli import print_notes
+    from simglove.cli import load_motion_arg
     from simglove.pipeline import mimic_reference, prepare_base
-    from simglove.playback import load_motion, trim
 
-    notes: list[str] = []
-    motion = trim(load_motion(spec, notes=notes), None if duration is None else duration + 0.5)
-    print_notes(notes)
+    motion = load_motion_arg(spec, seconds=None if duration is None else duration + 0.5)
     return mimic_reference(prepare_base(motion))
 
 

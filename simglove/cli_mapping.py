@@ -14,14 +14,10 @@ from simglove.errors import MappingError, ValidationError
 
 
 def _base(spec: str, loop_seconds: float | None = None):
-    from simglove.cli import print_notes
+    from simglove.cli import load_motion_arg
     from simglove.pipeline import prepare_base
-    from simglove.playback import load_motion
 
-    notes: list[str] = []
-    motion = load_motion(spec, notes=notes)
-    print_notes(notes)
-    return prepare_base(motion, loop_seconds=loop_seconds)
+    return prepare_base(load_motion_arg(spec), loop_seconds=loop_seconds)
 
 
 def _is_live(spec: str) -> bool:
@@ -151,9 +147,9 @@ def cmd_perform(args: argparse.Namespace) -> int:
     mapping, base = _mapping_and_base(args)
     take = _take(args, base, args.seconds)
     smooth = None if args.smooth_hz == 0 else args.smooth_hz
-    from simglove.pipeline import DUAL_PASS_CORRECTION
+    from simglove.pipeline import lowpass_filters
 
-    if smooth is not None and smooth / DUAL_PASS_CORRECTION >= 0.5 * take.rate_hz:
+    if smooth is not None and not lowpass_filters(take.rate_hz, smooth):
         print(f"warning: --smooth-hz {smooth:g} reaches the take's Nyquist frequency "
               f"({0.5 * take.rate_hz:g} Hz at {take.rate_hz:g} Hz): the joint angles are not smoothed",
               file=sys.stderr)

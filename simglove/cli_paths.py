@@ -44,33 +44,18 @@ def _key(p: Path) -> tuple[object, ...]:
 
 
 def is_take_file(p: Path) -> bool:
-    """Whether ``p`` is an existing take, by its content whatever its name: an ``.npz`` archive whose
-    ``kind`` is a take's, a recording's journal, or a CSV whose first line is a take's metadata."""
-    import zipfile
-
+    """Whether ``p`` is an existing take, by its content whatever its name
+    (:func:`~simglove.glove.take.is_take`), or a recording's journal."""
     from simglove.glove.recorder import MAGIC
-    from simglove.glove.take import TAKE_KIND
+    from simglove.glove.take import is_take
 
     try:
         with open(p, "rb") as fh:
-            head = fh.read(4096)
+            if fh.read(len(MAGIC)) == MAGIC:
+                return True
     except OSError:
         return False
-    if head.startswith(MAGIC):
-        return True
-    if head.startswith(b"# {"):
-        try:
-            meta = json.loads(head[2:].split(b"\n", 1)[0])
-        except ValueError:
-            return False
-        return isinstance(meta, dict) and meta.get("kind") == TAKE_KIND
-    if head.startswith(b"PK"):
-        try:
-            with zipfile.ZipFile(p) as z, z.open("kind.npy") as fh:
-                return TAKE_KIND.encode("utf-32-le") in fh.read(4096)
-        except (OSError, KeyError, zipfile.BadZipFile):
-            return False
-    return False
+    return is_take(p)
 
 
 def refuse_existing_take(path: Path, option: str) -> None:

@@ -16,14 +16,11 @@ from simglove.cli import seconds_arg
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from simglove import playback
-    from simglove.cli import print_notes
+    from simglove.cli import load_motion_arg
     from simglove.metrics import fmt
-    from simglove.motion.probes import load_any
     from simglove.sim.compare import compare, render_side_by_side, write_report
 
-    notes: list[str] = []
-    motion = load_any(args.motion, length_unit=args.unit, seconds=args.seconds, notes=notes)
-    print_notes(notes)
+    motion = load_motion_arg(args.motion, length_unit=args.unit, seconds=args.seconds)
     t0 = time.perf_counter()
     cmp = compare(motion, assist=args.assist, mass_kg=args.mass, progress=not args.quiet)
     mk, mp = cmp.metrics["kinematic"], cmp.metrics["physical"]

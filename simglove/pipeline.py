@@ -226,6 +226,12 @@ def edit(
 DUAL_PASS_CORRECTION = 0.802
 
 
+def lowpass_filters(fps: float, cutoff_hz: float) -> bool:
+    """Whether :func:`lowpass` at ``cutoff_hz`` filters a series sampled at ``fps`` Hz at all: its
+    design cut-off stays under Nyquist."""
+    return cutoff_hz / DUAL_PASS_CORRECTION < 0.5 * fps
+
+
 def lowpass(x: F, fps: float, cutoff_hz: float) -> F:
     """Zero-phase low-pass of ``x (T, ...)`` sampled at ``fps`` Hz along axis 0: a 2nd-order Butterworth
     run forwards and backwards (``scipy.signal.sosfiltfilt``; no lag), designed at ``cutoff_hz /``
@@ -237,9 +243,9 @@ def lowpass(x: F, fps: float, cutoff_hz: float) -> F:
 
     if not cutoff_hz > 0:
         raise ValidationError(f"low-pass cut-off must be > 0 Hz, got {cutoff_hz}")
-    design = cutoff_hz / DUAL_PASS_CORRECTION
-    if design >= 0.5 * fps:
+    if not lowpass_filters(fps, cutoff_hz):
         return np.array(x, dtype=np.float64)
+    design = cutoff_hz / DUAL_PASS_CORRECTION
     sos = butter(2, design, fs=fps, output="sos")
     if x.shape[0] <= 3 * (2 * sos.shape[0] + 1):  # sosfiltfilt's default pad length
         return np.array(x, dtype=np.float64)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import math
 import os
 import tempfile
@@ -315,6 +316,29 @@ def _scalar(data: dict[str, NDArray], key: str, kinds: str, path: Path) -> objec
             f"{path}: key {key!r} must be a scalar of kind {kinds!r}, got {a.dtype} {a.shape}"
         )
     return a.item()
+
+
+def is_take(path: str | os.PathLike[str]) -> bool:
+    """Whether the file at ``path`` holds a take, by its content whatever its name: an ``.npz`` archive
+    whose ``kind`` is :data:`TAKE_KIND`, or a CSV whose first line is a take's metadata."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4096)
+    except OSError:
+        return False
+    if head.startswith(b"# {"):
+        try:
+            meta = json.loads(head[2:].split(b"\n", 1)[0])
+        except ValueError:
+            return False
+        return isinstance(meta, dict) and meta.get("kind") == TAKE_KIND
+    if head.startswith(b"PK"):
+        try:
+            with zipfile.ZipFile(path) as z, z.open("kind.npy") as fh:
+                return TAKE_KIND.encode("utf-32-le") in fh.read(4096)  # NumPy's unicode is UTF-32
+        except (OSError, KeyError, zipfile.BadZipFile):
+            return False
+    return False
 
 
 def load_take(path: str | os.PathLike[str]) -> GloveTake:
