@@ -44,10 +44,15 @@ def _balance(mode: str | None) -> Any:
     return BalanceConfig(mode=mode)
 
 
-def _warn_balance_with_assist(balance: str | None, assist: str) -> None:
+def _assist_of(balance: str | None, assist: str | None) -> str:
+    """The root assist of ``--assist`` (None when not given) with ``--balance``: off when balancing
+    unless given, else ``auto``; a warning when both are on (the assist still holds the body up)."""
+    if assist is None:
+        return "off" if balance is not None else "auto"
     if balance is not None and assist != "off":
         print(f"warning: --balance with the root assist on ({assist}): the assist still holds the body up; "
-              f"add --assist off for balance without help", file=sys.stderr)
+              f"leave --assist out (or give --assist off) for balance without help", file=sys.stderr)
+    return assist
 
 
 def _cmd_play(args: argparse.Namespace) -> int:
@@ -61,9 +66,8 @@ def _cmd_play(args: argparse.Namespace) -> int:
                               f"playback: add --mode physical (the default mode is kinematic)")
     motion = load_motion_arg(args.motion, length_unit=args.unit, seconds=args.seconds)
     physics = {}
-    _warn_balance_with_assist(args.balance, args.assist or "auto")
     if args.mode == "physical":
-        physics = {"assist": args.assist or "auto", "balance": _balance(args.balance),
+        physics = {"assist": _assist_of(args.balance, args.assist), "balance": _balance(args.balance),
                    "progress": not args.quiet}
     t0 = time.perf_counter()
     pb = playback.play(motion, mode=args.mode, **physics)
@@ -74,7 +78,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
           f"penetration {m['penetration_max_mm']:.1f} mm; retargeting error "
           f"{m['retarget_error_mean_mm']:.1f} mm mean, {m['retarget_error_max_mm']:.1f} mm max")
     if m.get("fell"):
-        hint = (" (with --assist off, --balance keeps it up)" if args.assist == "off" and args.balance is None
+        hint = (" (--balance keeps it up without the assist)" if args.assist == "off" and args.balance is None
                 else "")
         print(f"the humanoid FELL at {m['fall_time_s']:.2f} s ({m['fall_cause']}); the playback stops "
               f"shortly after{hint}")
@@ -110,8 +114,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             c.is_file() and filecmp.cmp(c, sibling, shallow=False) for c in earlier):
         raise OutputError(f"{sibling} exists and is not a video simglove rendered (the demo writes OUT.mp4 "
                           f"beside --out {args.out}): move it away or choose another --out")
-    _warn_balance_with_assist(args.balance, args.assist)
-    data = run_demo(out, args.scenario, assist=args.assist, seconds=args.seconds,
+    data = run_demo(out, args.scenario, assist=_assist_of(args.balance, args.assist), seconds=args.seconds,
                     balance=_balance(args.balance))
     clip = out / DEMO_SCENARIOS[0] / "compare.mp4" if args.scenario == "all" else out / "compare.mp4"
     single = clip if clip.exists() else None
@@ -162,10 +165,11 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="videos/demo", help="output folder (default: videos/demo)")
     demo.add_argument("--scenario", default="hop", choices=("hop", "run", "zigzag", "big-strides", "all"),
                       help="what the hand performs (default: hop)")
-    demo.add_argument("--assist", choices=("off", "auto", "full"), default="auto",
-                      help="root assist of the physical playback (default: auto)")
+    demo.add_argument("--assist", choices=("off", "auto", "full"), default=None,
+                      help="root assist of the physical playback (default: auto; off with --balance)")
     demo.add_argument("--balance", nargs="?", const="sampling", choices=_BALANCE_MODES, metavar="MODE",
-                      help="balance the physical playback without help (use with --assist off): "
+                      help="balance the physical playback without help (the assist is then off unless "
+                           "--assist is given): "
                            "sampling (the default when MODE is left out: model-predictive, slower than "
                            "real time), or the per-tick layers wrench and simbicon (experimental); "
                            "a run is then rebuilt with flights (perform --runs auto)")
@@ -182,10 +186,10 @@ def build_parser() -> argparse.ArgumentParser:
                       help="kinematic: the retargeted clip as it is; physical: MuJoCo physics with PD "
                            "servos on the clip's joints (default: kinematic)")
     play.add_argument("--assist", choices=("off", "auto", "full"), default=None,
-                      help="root assist for physical playback (default: auto)")
+                      help="root assist for physical playback (default: auto; off with --balance)")
     play.add_argument("--balance", nargs="?", const="sampling", choices=_BALANCE_MODES, metavar="MODE",
-                      help="physical playback: balance without help (use with --assist off; "
-                           "docs/physics.md): sampling (the default when MODE is left out: "
+                      help="physical playback: balance without help, the assist off unless --assist is "
+                           "given (docs/physics.md): sampling (the default when MODE is left out: "
                            "model-predictive, slower than real time), or the per-tick layers wrench and "
                            "simbicon (experimental)")
     play.add_argument("--seconds", type=seconds_arg, help="play only the first S seconds")

@@ -81,11 +81,22 @@ def test_cmu_reference_tpose_is_dropped(cmu_clip) -> None:
 
 
 def test_play_physical_with_balance(tmp_path) -> None:
+    """``--balance`` alone turns the assist off: the body stands on its own, no newton of help."""
     metrics = tmp_path / "p.json"
-    assert main(["play", "--motion", "builtin:walk", "--mode", "physical", "--assist", "off", "--balance",
+    assert main(["play", "--motion", "builtin:walk", "--mode", "physical", "--balance",
                  "--seconds", "2", "--metrics", str(metrics)]) == 0
     m = json.loads(metrics.read_text())
-    assert m["mode"] == "physical" and m["assist_force_rms_mg"] == 0.0
+    assert m["mode"] == "physical" and m["assist_force_rms_mg"] == 0.0 and m["fell"] is False
+
+
+def test_assist_follows_balance_unless_given(capsys) -> None:
+    from simglove.cli import _assist_of
+
+    assert _assist_of(None, None) == "auto" and _assist_of("sampling", None) == "off"
+    assert _assist_of(None, "full") == "full" and _assist_of("wrench", "off") == "off"
+    assert capsys.readouterr().err == ""
+    assert _assist_of("sampling", "auto") == "auto"  # given: kept, with a warning that it still helps
+    assert "the assist still holds the body up" in capsys.readouterr().err
 
 
 def test_play_physical_says_when_the_humanoid_falls(capsys) -> None:
