@@ -131,7 +131,7 @@ def cmd_capture(args: argparse.Namespace) -> int:
         from simglove.mapping.plots import capture_figures
 
         print(f"drawing the capture's figures into {args.plots} ...", flush=True)
-        paths = capture_figures(cap, take, base.signals, args.plots)
+        paths = capture_figures(cap, take, base.signals, args.plots, progress=True)
         print(f"{len(paths)} figures -> {args.plots}")
     return 0
 

@@ -290,11 +290,18 @@ def test_review_cases_of_the_output_checks(files, tmp_path, monkeypatch, capsys)
     check_outputs(argparse.Namespace(out=str(tmp_path / "x.bvh")))  # no command: checked all the same
 
 
-def test_plots_folders_are_created_with_their_parents(files, tmp_path) -> None:
+def test_plots_folders_are_created_with_their_parents(files, tmp_path, capsys) -> None:
+    """The folder is made with its parents; a Fig. 5 and a Fig. 6 per mapped pair (the topology's six),
+    drawn under a progress bar."""
+    from simglove.mapping.topology import Topology
+
     figs = tmp_path / "a" / "figs"
     assert main(["capture", "--motion", str(files["bvh"]), "--glove", "virtual:mimic-walk",
                  "--out", str(tmp_path / "m.json"), "--plots", f"{figs}/"]) == 0
-    assert len(list(figs.glob("*.png"))) > 3
+    names = {f"fig{n}-{f}-{j}.png".replace("_", "-") for n in (5, 6) for f, j in Topology.default().pairs}
+    assert len(names) == 12 and {p.name for p in figs.glob("*.png")} == names
+    out = capsys.readouterr()
+    assert "capture figures" in out.err and "12 figures ->" in out.out
 
 
 def test_the_demo_knows_its_own_folder_and_video(tmp_path) -> None:
