@@ -31,11 +31,37 @@ def cmu_clip(request: pytest.FixtureRequest, mocap_dir: Path) -> Path:
 
 
 @pytest.fixture(scope="session")
-def walk_capture():
-    """``(base, capture)``: the built-in walk prepared as a base and captured with the virtual hand's mimic
-    take (the mapping most edit tests play through; built once per session)."""
+def walk_take_capture():
+    """``(base, take, capture)``: the built-in walk prepared as a base, the virtual hand's mimic take of
+    it and their capture (the mapping most edit tests play through; built once per session)."""
     from simglove.motion.gait import builtin_walk
     from simglove.pipeline import CAPTURE_SECONDS, capture_stage, glove_take, prepare_base
 
     base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
-    return base, capture_stage(base, glove_take("virtual:mimic-walk", base=base))
+    take = glove_take("virtual:mimic-walk", base=base)
+    return base, take, capture_stage(base, take)
+
+
+@pytest.fixture(scope="session")
+def walk_capture(walk_take_capture):
+    """``(base, capture)`` of :func:`walk_take_capture`."""
+    base, _, cap = walk_take_capture
+    return base, cap
+
+
+def _box_feet(T: int, z: float = 0.0):
+    """(T, 2, 8, 3) corners of two flat 20 x 8 x 6 cm feet, soles at height ``z`` (m), 30 cm apart (left
+    at +y), standing still: the metrics tests' constructed cases."""
+    import numpy as np
+
+    c = np.array([[x, y, h] for x in (-0.1, 0.1) for y in (-0.04, 0.04) for h in (0.0, 0.06)])
+    feet = np.stack([c + np.array([0.0, 0.15, 0.0]), c + np.array([0.0, -0.15, 0.0])])
+    out = np.repeat(feet[None], T, axis=0)
+    out[..., 2] += z
+    return out
+
+
+@pytest.fixture(scope="session")
+def box_feet():
+    """:func:`_box_feet`, the builder of two flat feet's corners ``(T, 2, 8, 3)`` (m)."""
+    return _box_feet

@@ -15,15 +15,12 @@ from simglove.mapping.data_residual import DataResidual, FingerResidual
 from simglove.mapping.perform import StreamingMapper
 from simglove.mapping.performance import perform_take
 from simglove.mapping.residual_lookup import ResidualLookup
-from simglove.motion.gait import builtin_walk
-from simglove.pipeline import CAPTURE_SECONDS, capture_stage, glove_take, prepare_base
+from simglove.pipeline import glove_take
 
 
 @pytest.fixture(scope="module")
-def walk():
-    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
-    take = glove_take("virtual:mimic-walk", base=base)
-    return base, take, capture_stage(base, take)
+def walk(walk_take_capture):
+    return walk_take_capture
 
 
 def _features(mapping, take) -> dict[str, np.ndarray]:

@@ -165,13 +165,12 @@ def test_a_stance_foot_flicking_forward_for_a_few_frames_is_not_a_swing(walk, fl
         assert bent > np.radians(5.0)  # a real swing of the lower foot is lifted clear of the other
 
 
-def test_edited_big_strides_never_kneel() -> None:
+def test_edited_big_strides_never_kneel(walk_capture) -> None:
     """End to end: the glove-edited big strides keep the pelvis at a standing height (it dipped to
     0.40 m, a knee on the floor, when the clearance fix folded the stance leg)."""
-    from simglove.pipeline import CAPTURE_SECONDS, capture_stage, edit, glove_take, prepare_base
+    from simglove.pipeline import edit, glove_take
 
-    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
-    cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
+    base, cap = walk_capture
     ed = edit(base, cap.mapping, glove_take("virtual:big-strides", duration_s=11.0), seconds=10.5)
     assert ed.trajectory.qpos[:, 2].min() > 0.6
 

@@ -15,15 +15,12 @@ from simglove.glove.source import GloveFrame, SourceStatus
 from simglove.glove.take import load_take
 from simglove.glove.udp import UdpSource, send_frame
 from simglove.hand import VirtualSource, synthesize_take
-from simglove.motion.gait import builtin_walk
-from simglove.pipeline import CAPTURE_SECONDS, capture_stage, glove_take, prepare_base
 from simglove.sim.live import run_live
 
 
 @pytest.fixture(scope="module")
-def mapped():
-    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
-    cap = capture_stage(base, glove_take("virtual:mimic-walk", base=base))
+def mapped(walk_capture):
+    base, cap = walk_capture
     return base, cap.mapping
 
 

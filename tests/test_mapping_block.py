@@ -27,10 +27,9 @@ TOL = 1e-9
 
 
 @pytest.fixture(scope="module")
-def walk():
-    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
-    take = glove_take("virtual:mimic-walk", base=base)
-    return take, capture_stage(base, take).mapping
+def walk(walk_take_capture):
+    _, take, cap = walk_take_capture
+    return take, cap.mapping
 
 
 @pytest.fixture(scope="module")
@@ -328,13 +327,12 @@ def test_one_finger_topologies_agree_exactly(pairs) -> None:
     np.testing.assert_array_equal(mixed[0][:, 7:], ref[0][:, 7:])
 
 
-def test_data_residual_follows_at_the_capture_rate() -> None:
+def test_data_residual_follows_at_the_capture_rate(walk) -> None:
     """Performed at half the capture's rate, the rows followed between searches move on two captured
     frames per performed frame (the capture's rate is in the mapping)."""
     from simglove.mapping.residual_lookup import ResidualLookup
 
-    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
-    mapping = capture_stage(base, glove_take("virtual:mimic-walk", base=base)).mapping
+    mapping = walk[1]
     dr = mapping.data_residual
     assert dr.rate_hz == pytest.approx(60.0)
     fingers = list(mapping.topology.fingers)

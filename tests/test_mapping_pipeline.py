@@ -20,7 +20,6 @@ from simglove.mapping.perform import DELAY_FRAMES, StreamingMapper
 from simglove.mapping.performance import perform_take
 from simglove.metrics import foot_metrics
 from simglove.motion.bvh import read_bvh
-from simglove.motion.gait import builtin_walk
 from simglove.pipeline import CAPTURE_SECONDS, capture_stage, edit, glove_take, identity_rms, prepare_base
 from simglove.sim.kinematic import play_kinematic
 
@@ -28,10 +27,8 @@ LEGS = ("left_hip_flex", "right_hip_flex", "left_knee", "right_knee")
 
 
 @pytest.fixture(scope="module")
-def walk():
-    base = prepare_base(builtin_walk(duration=CAPTURE_SECONDS))
-    take = glove_take("virtual:mimic-walk", base=base)
-    return base, take, capture_stage(base, take)
+def walk(walk_take_capture):
+    return walk_take_capture
 
 
 def _rom(y: np.ndarray) -> float:

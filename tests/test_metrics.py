@@ -11,17 +11,8 @@ from simglove.metrics import foot_metrics, jitter, resample
 FPS = 60.0
 
 
-def _box_feet(T: int, z: float = 0.0) -> np.ndarray:
-    """(T, 2, 8, 3) two flat 20 x 8 cm feet with their soles at height z, 30 cm apart."""
-    c = np.array([[x, y, h] for x in (-0.1, 0.1) for y in (-0.04, 0.04) for h in (0.0, 0.06)])
-    feet = np.stack([c + np.array([0, 0.15, 0]), c + np.array([0, -0.15, 0])])
-    out = np.repeat(feet[None], T, axis=0)
-    out[..., 2] += z
-    return out
-
-
-def test_standing_still_is_clean() -> None:
-    m = foot_metrics(_box_feet(120), FPS)
+def test_standing_still_is_clean(box_feet) -> None:
+    m = foot_metrics(box_feet(120), FPS)
     assert m["foot_skate_mm_per_frame"] == 0.0
     assert m["skate_ratio"] == 0.0
     assert m["penetration_max_mm"] == 0.0
@@ -30,8 +21,8 @@ def test_standing_still_is_clean() -> None:
     assert m["contact_share"] == [1.0, 1.0]
 
 
-def test_sliding_foot_skates_at_its_speed() -> None:
-    feet = _box_feet(121)
+def test_sliding_foot_skates_at_its_speed(box_feet) -> None:
+    feet = box_feet(121)
     feet[:, 0, :, 0] += np.arange(121)[:, None] * (0.6 / FPS)  # left foot slides at 0.6 m/s
     m = foot_metrics(feet, FPS)
     # Per in-contact foot-frame: left moves 10 mm, right 0 -> mean 5 mm.
@@ -39,24 +30,24 @@ def test_sliding_foot_skates_at_its_speed() -> None:
     assert m["skate_ratio"] == pytest.approx(1.0)
 
 
-def test_skate_is_resampled_to_60hz() -> None:
-    feet = _box_feet(241)
+def test_skate_is_resampled_to_60hz(box_feet) -> None:
+    feet = box_feet(241)
     feet[:, :, :, 0] += np.arange(241)[:, None, None] * (0.3 / 120.0)  # both at 0.3 m/s, 120 Hz
     m = foot_metrics(feet, 120.0)
     assert m["foot_skate_mm_per_frame"] == pytest.approx(5.0, rel=1e-6)  # 0.3 m/s / 60 Hz
 
 
-def test_sinking_foot_penetrates() -> None:
-    feet = _box_feet(60)
+def test_sinking_foot_penetrates(box_feet) -> None:
+    feet = box_feet(60)
     feet[:, 1, :, 2] -= np.linspace(0, 0.012, 60)[:, None]
     m = foot_metrics(feet, FPS)
     assert m["penetration_max_mm"] == pytest.approx(12.0, rel=1e-6)
 
 
-def test_hovering_support_floats_and_jump_flies() -> None:
-    m = foot_metrics(_box_feet(60, z=0.015), FPS)  # 15 mm above: inside the 2 cm band, not touching
+def test_hovering_support_floats_and_jump_flies(box_feet) -> None:
+    m = foot_metrics(box_feet(60, z=0.015), FPS)  # 15 mm above: inside the 2 cm band, not touching
     assert m["float_mean_mm"] == pytest.approx(10.0, rel=1e-6)
-    feet = _box_feet(120)
+    feet = box_feet(120)
     feet[30:45, :, :, 2] += 0.1  # 15 frames = 250 ms in the air
     m = foot_metrics(feet, FPS)
     assert m["flight_phases"] == 1
@@ -75,42 +66,42 @@ def test_resample_linear() -> None:
     assert np.allclose(y[:, 0], np.arange(9) / 2.0)
 
 
-def test_bad_input() -> None:
+def test_bad_input(box_feet) -> None:
     with pytest.raises(ValidationError):
         foot_metrics(np.zeros((10, 2, 3)), FPS)
-    bad = _box_feet(10)
+    bad = box_feet(10)
     bad[3, 0, 0, 0] = np.nan
     with pytest.raises(ValidationError, match="NaN"):
         foot_metrics(bad, FPS)
 
 
-def test_contact_and_flight_are_taken_on_the_frames_as_sampled() -> None:
+def test_contact_and_flight_are_taken_on_the_frames_as_sampled(box_feet) -> None:
     """A 30 Hz foot exchange (one foot lifts on the frame the other lands) has no flight, though a
     60 Hz resampling would invent a frame with both feet up between them; a one-frame 5 mm dip at 120
     Hz is 5 mm of penetration (resampled to 60 Hz it fell between samples)."""
-    feet = _box_feet(60)
+    feet = box_feet(60)
     for i in range(60):
         up = 0 if (i // 6) % 2 else 1  # feet swap every 6 frames (0.2 s at 30 Hz)
         feet[i, up, :, 2] += 0.05
     m = foot_metrics(feet, 30.0)
     assert m["flight_phases"] == 0 and m["flight_time_mean_ms"] is None and m["flight_share"] == 0.0
-    dip = _box_feet(240)
+    dip = box_feet(240)
     dip[101, 0, :, 2] -= 0.005
     assert foot_metrics(dip, 120.0)["penetration_max_mm"] == pytest.approx(5.0)
-    hop = _box_feet(120)
+    hop = box_feet(120)
     hop[30:45, :, :, 2] += 0.1  # 15 frames at 30 Hz: 500 ms
     assert foot_metrics(hop, 30.0)["flight_time_max_ms"] == pytest.approx(500.0)
 
 
-def test_figures_that_do_not_apply_are_none_and_skate_ratio_counts_contact_frames() -> None:
+def test_figures_that_do_not_apply_are_none_and_skate_ratio_counts_contact_frames(box_feet) -> None:
     """Feet that never touch have no skate and no float (None, not 0); a walk without flight has no
     flight time. The skate ratio is the share of the frames with a foot in contact: a foot that slides
     on every ground frame of a run that is half flight skates on all of them (1.0, not 0.5)."""
-    air = foot_metrics(_box_feet(60, z=0.3), FPS)
+    air = foot_metrics(box_feet(60, z=0.3), FPS)
     assert air["foot_skate_mm_per_frame"] is None and air["skate_ratio"] is None
     assert air["float_mean_mm"] is None and air["flight_phases"] == 1
-    assert foot_metrics(_box_feet(60), FPS)["flight_time_mean_ms"] is None
-    feet = _box_feet(241)
+    assert foot_metrics(box_feet(60), FPS)["flight_time_mean_ms"] is None
+    feet = box_feet(241)
     feet[..., 0] += (np.arange(241) * (0.6 / FPS))[:, None, None]  # both feet slide at 0.6 m/s
     for a in range(0, 241, 20):
         feet[a + 10:a + 20, :, :, 2] += 0.1  # every other 10 frames in the air

@@ -18,22 +18,13 @@ from simglove.metrics import (
 FPS = 60.0
 
 
-def _box_feet(T: int, z: float = 0.0) -> np.ndarray:
-    """(T, 2, 8, 3) two flat 20 x 8 cm feet, soles at height z, 30 cm apart (left at +y)."""
-    c = np.array([[x, y, h] for x in (-0.1, 0.1) for y in (-0.04, 0.04) for h in (0.0, 0.06)])
-    feet = np.stack([c + np.array([0.0, 0.15, 0.0]), c + np.array([0.0, -0.15, 0.0])])
-    out = np.repeat(feet[None], T, axis=0)
-    out[..., 2] += z
-    return out
-
-
-def test_sliding_foot_counts_in_both_bands_a_skimming_foot_only_in_the_wide_one() -> None:
-    feet = _box_feet(121)
+def test_sliding_foot_counts_in_both_bands_a_skimming_foot_only_in_the_wide_one(box_feet) -> None:
+    feet = box_feet(121)
     feet[:, 0, :, 0] += np.arange(121)[:, None] * (0.6 / FPS)  # left foot slides at 0.6 m/s, touching
     m = foot_metrics(feet, FPS)
     assert m["foot_skate_mm_per_frame"] == pytest.approx(5.0, rel=1e-6)  # (10 + 0) / 2
     assert m["foot_skate_touch_mm_per_frame"] == pytest.approx(5.0, rel=1e-6)
-    skim = _box_feet(121)
+    skim = box_feet(121)
     skim[:, 0, :, 2] += 0.012  # 12 mm up: inside the 2 cm band, not touching
     skim[:, 0, :, 0] += np.arange(121)[:, None] * (0.6 / FPS)
     m = foot_metrics(skim, FPS)
@@ -42,17 +33,17 @@ def test_sliding_foot_counts_in_both_bands_a_skimming_foot_only_in_the_wide_one(
     assert m["skate_ratio_touch"] == 0.0
 
 
-def test_sinking_foot_penetrates_and_still_does_not_skate() -> None:
-    feet = _box_feet(60)
+def test_sinking_foot_penetrates_and_still_does_not_skate(box_feet) -> None:
+    feet = box_feet(60)
     feet[:, 0, :, 2] -= np.linspace(0.0, 0.004, 60)[:, None]
     m = foot_metrics(feet, FPS)
     assert m["penetration_max_mm"] == pytest.approx(4.0, rel=1e-6)
     assert m["foot_skate_touch_mm_per_frame"] == 0.0
 
 
-def test_standing_still_is_clean_and_does_not_lean() -> None:
+def test_standing_still_is_clean_and_does_not_lean(box_feet) -> None:
     T = 180
-    feet = _box_feet(T)
+    feet = box_feet(T)
     com = np.repeat([[0.0, 0.0, 0.95]], T, axis=0)
     m = lean_metrics(com, feet, FPS)
     assert m["turn_share"] == 0.0 and m["lean_in_turn_deg"] is None and m["lean_ratio"] is None
@@ -148,8 +139,8 @@ def test_fall_figures_from_the_fallen_codes() -> None:
     assert fall_metrics({"fallen": np.zeros(5)}, FPS)["fell"] is False
 
 
-def test_flight_time_per_phase() -> None:
-    feet = _box_feet(240)
+def test_flight_time_per_phase(box_feet) -> None:
+    feet = box_feet(240)
     for a in (30, 110, 190):  # three hops of 12 frames (200 ms) each
         feet[a:a + 12, :, :, 2] += 0.05
     m = foot_metrics(feet, FPS)
