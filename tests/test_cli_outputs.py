@@ -103,6 +103,9 @@ def test_play_options_for_physics_need_the_physical_mode(files, capsys) -> None:
     _refused(["play", "--motion", str(files["bvh"]), "--assist", "off"], capsys, "--assist is for physical")
     assert main(["play", "--motion", str(files["bvh"]), "--mode", "physical", "--balance", "wrench",
                  "--seconds", "0.5", "--quiet"]) == 0
+    assert "warning" not in capsys.readouterr().err  # --balance alone: the assist is off
+    assert main(["play", "--motion", str(files["bvh"]), "--mode", "physical", "--balance", "wrench",
+                 "--assist", "auto", "--seconds", "0.5", "--quiet"]) == 0
     assert "warning: --balance with the root assist on (auto)" in capsys.readouterr().err
 
 
