@@ -11,13 +11,16 @@ import sys
 import threading
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from simglove.cli import seconds_arg, seconds_or_zero_arg
 from simglove.errors import CalibrationError, DeviceError, DeviceNotFoundError, SimgloveError
 from simglove.glove.source import FINGERS, GloveSource, SourceStatus, open_source, source_prefixes
+
+if TYPE_CHECKING:
+    from simglove.glove.recorder import RecordResult
 
 
 def _err(msg: str) -> None:
@@ -119,7 +122,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     tk = res.take
     print(f"saved {tk.n_frames} frames ({tk.duration:.1f} s, {tk.rate_hz:.1f} Hz, "
           f"tracked {tk.tracked.mean():.0%}) to {res.path}")
-    print_source_warnings(src, res.n_dropped)
+    print_source_warnings(src, res)
     if res.stopped_by == "unplug":
         _err(f"the glove failed ({res.error}); everything received before that is saved")
         return 1
@@ -203,12 +206,16 @@ def cmd_take_recover(args: argparse.Namespace) -> int:
     return 0
 
 
-def print_source_warnings(src: GloveSource, n_dropped: int = 0) -> None:
+def print_source_warnings(src: GloveSource, result: RecordResult | None = None) -> None:
     """After a live session, say on stderr what the source skipped or warned of: frames the recorder
-    dropped, a UDP stream's malformed and out-of-order datagrams, a P5's unusable reads, driver warnings
-    not shown yet."""
-    if n_dropped:
-        print(f"warning: {n_dropped} frames were dropped because the recorder fell behind", file=sys.stderr)
+    dropped (``result``, the recording's) or could not store, a UDP stream's malformed and out-of-order
+    datagrams, a P5's unusable reads, driver warnings not shown yet."""
+    if result is not None and result.n_dropped:
+        print(f"warning: {result.n_dropped} frames were dropped because the recorder fell behind",
+              file=sys.stderr)
+    if result is not None and result.n_malformed:
+        print(f"warning: skipped {result.n_malformed} malformed frame(s) from the source (last: "
+              f"{result.last_malformed})", file=sys.stderr)
     bad, late = getattr(src, "n_malformed", 0), getattr(src, "n_out_of_order", 0)
     if bad or late:  # a UDP stream's datagrams that were skipped
         why = f" (last: {src.last_error})" if bad and getattr(src, "last_error", "") else ""

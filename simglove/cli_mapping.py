@@ -61,7 +61,7 @@ def _take(args: argparse.Namespace, base, seconds: float | None):
     res = record(src, keep, seconds=seconds)
     take = res.take
     print(f"take: {take.n_frames} frames, {take.duration:.1f} s at {take.rate_hz:.1f} Hz -> {res.path}")
-    print_source_warnings(src, res.n_dropped)
+    print_source_warnings(src, res)
     if res.stopped_by == "unplug":
         print(f"warning: the glove failed ({res.error}); going on with the frames recorded before",
               file=sys.stderr)

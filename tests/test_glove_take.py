@@ -34,15 +34,16 @@ CAL = np.array([[2, 60], [1, 61], [0, 63], [5, 50], [3, 58]])
 def random_take(n: int = 120, seed: int = 0) -> GloveTake:
     rng = np.random.default_rng(seed)
     raw = rng.integers(0, 64, (n, 5))
+    t = np.cumsum(rng.uniform(0.01, 0.03, n))
     return GloveTake(
-        t=np.cumsum(rng.uniform(0.01, 0.03, n)),
+        t=t,
         flex=np.clip((raw - CAL[:, 0]) / (CAL[:, 1] - CAL[:, 0]), 0, 1),
         flex_raw=raw,
         wrist_pos=rng.normal(size=(n, 3)) * 0.1,
         wrist_quat=quat_normalize(rng.normal(size=(n, 4))),
         tracked=rng.uniform(size=n) > 0.2,
         buttons=rng.integers(0, 16, n),
-        rate_hz=50.0,
+        rate_hz=float(1.0 / np.median(np.diff(t))) if n > 1 else 50.0,  # the frames' jittered rate
         device="p5",
         calibration=CAL,
         source="unit test, \"quoted\"\nand a newline",

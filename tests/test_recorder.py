@@ -285,3 +285,53 @@ def test_cli_perform_on_udp_says_what_it_skipped(tmp_path: Path, capsys: pytest.
     err = capsys.readouterr().err
     assert rc == 0, err
     assert "skipped 2 malformed and 0 out-of-order datagram(s) (last: not JSON" in err
+
+
+class _ListSource(FileSource):
+    """A file source that plays given frames (possibly malformed ones) with a given calibration."""
+
+    def __init__(self, take_path: Path, frames: list, calibration=None) -> None:
+        super().__init__(take_path)
+        self._frames = list(frames)
+        if calibration is not None:
+            self.calibration = calibration
+
+    def read(self, timeout: float | None = None):
+        return self._frames.pop(0) if self._frames else None
+
+    @property
+    def ended(self) -> bool:
+        return not self._frames
+
+
+def test_a_malformed_frame_from_a_source_loses_only_itself(tmp_path: Path, capsys) -> None:
+    """A source's frame with four flex values used to fail the whole chunk it was buffered in: the
+    journal then held none of the frames before it. It is skipped and counted; the 30 others are saved."""
+    src_take = save_take_for(tmp_path)
+    frames = [frame(i) for i in range(31)]
+    f = frames[15]
+    frames[15] = GloveFrame(f.t, f.flex_raw[:4], f.flex[:4], f.wrist_pos, f.wrist_quat, f.tracked, f.buttons)
+    res = record(_ListSource(src_take, frames), tmp_path / "m.npz", flush_s=0.0)
+    assert res.take.n_frames == 30 and res.n_malformed == 1
+    assert "t = 0.3" in res.last_malformed and 15 * 0.02 not in res.take.t.tolist()
+    assert load_take(tmp_path / "m.npz").n_frames == 30 and not partial_path(tmp_path / "m.npz").exists()
+    from simglove.cli_glove import print_source_warnings
+
+    print_source_warnings(FileSource(src_take), res)  # what record and perform say after the take
+    assert "skipped 1 malformed frame(s) from the source (last: frame at t = 0.3" in capsys.readouterr().err
+
+
+def test_a_calibration_no_take_can_hold_is_refused_before_recording(tmp_path: Path) -> None:
+    from simglove.errors import DeviceError
+
+    src_take = save_take_for(tmp_path)
+    bad = np.array([[5, 5]] * 5)
+    with pytest.raises(DeviceError, match=r"straight == fist .* calibrate the glove again"):
+        record(_ListSource(src_take, [frame(i) for i in range(10)], calibration=bad), tmp_path / "c.npz")
+    assert not (tmp_path / "c.npz").exists() and not partial_path(tmp_path / "c.npz").exists()
+
+
+def save_take_for(tmp_path: Path) -> Path:
+    from simglove.glove.take import save_take
+
+    return save_take(synthetic_take(20), tmp_path / "src.npz")

@@ -34,7 +34,7 @@ import numpy as np
 
 from simglove.errors import DeviceError, GloveError, OutputError, SimgloveError, TakeFormatError
 from simglove.glove.source import GloveFrame, GloveSource
-from simglove.glove.take import FORMAT_VERSION, GloveTake, measured_rate, save_take
+from simglove.glove.take import FORMAT_VERSION, GloveTake, check_calibration, measured_rate, save_take
 
 MAGIC = b"SIMGLOVE-JOURNAL 1\n"
 _CHUNK = struct.Struct("<2sII")
@@ -75,10 +75,12 @@ class JournalWriter:
             ) from None
         self._fh.write(MAGIC + json.dumps(meta).encode("utf-8") + b"\n")
         self._sync()
-        self._buf: list[tuple] = []
+        self._buf: list[bytes] = []  # records (RECORD_DTYPE), checked by append
         self.n_frames = 0  # accepted
         self.n_flushed = 0  # written and flushed to the OS
         self.n_nonmonotonic = 0
+        self.n_malformed = 0  # frames that fit no record (a source's bug): skipped, the rest kept
+        self.last_malformed = ""
         self._last_t = -np.inf
         self._last_flush = self._last_fsync = time.monotonic()
 
@@ -88,11 +90,21 @@ class JournalWriter:
         self._last_fsync = time.monotonic()
 
     def append(self, f: GloveFrame) -> None:
-        if not f.t > self._last_t:
+        """Buffer one frame (flushed when due). A frame whose time is not after the last one's is
+        counted in ``n_nonmonotonic``, one that fits no record (wrong shapes, a value of the wrong
+        kind) in ``n_malformed``; both are skipped, never fatal: the frames around them are kept."""
+        try:
+            row = np.array((f.t, f.flex, f.flex_raw, f.wrist_pos, f.wrist_quat, f.tracked, f.buttons),
+                           dtype=RECORD_DTYPE)
+        except (TypeError, ValueError, OverflowError) as err:
+            self.n_malformed += 1
+            self.last_malformed = f"frame at t = {getattr(f, 't', '?')}: {err}"
+            return
+        if not row["t"] > self._last_t:
             self.n_nonmonotonic += 1
             return
-        self._last_t = f.t
-        self._buf.append((f.t, f.flex, f.flex_raw, f.wrist_pos, f.wrist_quat, f.tracked, f.buttons))
+        self._last_t = float(row["t"])
+        self._buf.append(row.tobytes())
         self.n_frames += 1
         self.tick()
 
@@ -109,7 +121,7 @@ class JournalWriter:
 
     def flush(self, fsync: bool = False) -> None:
         if self._buf:
-            payload = np.array(self._buf, dtype=RECORD_DTYPE).tobytes()
+            payload = b"".join(self._buf)
             self._fh.write(_CHUNK.pack(b"CK", len(self._buf), zlib.crc32(payload)) + payload)
             self._fh.flush()
             self.n_flushed += len(self._buf)
@@ -264,6 +276,8 @@ class RecordResult:
     stopped_by: str
     error: str = ""
     n_dropped: int = 0
+    n_malformed: int = 0
+    last_malformed: str = ""
 
 
 def record(
@@ -285,8 +299,12 @@ def record(
     stop = stop or threading.Event()
     stopped_by, error = "end", ""
     with source:
+        try:  # a calibration no take can hold is refused before the performance, not after it
+            calibration = check_calibration(source.calibration)
+        except SimgloveError as err:
+            raise DeviceError(f"{source.device}: {err}; calibrate the glove again") from None
         meta = {"format_version": FORMAT_VERSION, "device": source.device,
-                "rate_hz": source.rate_hz, "calibration": np.asarray(source.calibration).tolist(),
+                "rate_hz": source.rate_hz, "calibration": calibration.tolist(),
                 "source": source.source_info or source.device,
                 "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
         writer = JournalWriter(partial_path(out), meta, flush_s=flush_s, fsync_s=fsync_s)
@@ -331,7 +349,7 @@ def record(
         raise DeviceError(f"no frames arrived from {source.device}; nothing was recorded"
                           + (f" ({error})" if error else ""))
     take, path = recover(writer.path, out)
-    return RecordResult(take, path, stopped_by, error, n_dropped)
+    return RecordResult(take, path, stopped_by, error, n_dropped, writer.n_malformed, writer.last_malformed)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -46,6 +46,24 @@ ARRAY_KEYS: tuple[tuple[str, type, tuple[int, ...]], ...] = (
 _KINDS = {np.float64: "fiu", np.int32: "iuf", np.bool_: "biuf"}
 
 
+#: How far (as a fraction) a take's ``rate_hz`` may differ from its frames' median rate.
+RATE_TOL = 0.25
+
+
+def check_calibration(calibration: ArrayLike) -> NDArray[np.int32]:
+    """``calibration`` as a read-only ``(5, 2)`` int32 array of [straight, fist] counts per finger.
+
+    Raises:
+        InvalidTakeError: another shape, non-integer values, or straight == fist for a finger (the
+            flex of that finger would divide by zero).
+    """
+    cal = _array("calibration", calibration, np.int32, (5, 2))
+    if np.any(cal[:, 0] == cal[:, 1]):
+        bad = [FINGERS[i] for i in np.flatnonzero(cal[:, 0] == cal[:, 1])]
+        raise InvalidTakeError(f"calibration straight == fist for finger(s) {', '.join(bad)}")
+    return cal
+
+
 def _array(name: str, value: ArrayLike, dtype: type, shape: tuple[int, ...]) -> NDArray:
     a = np.asarray(value)
     if a.dtype.kind not in _KINDS[dtype]:
@@ -81,7 +99,8 @@ class GloveTake:
         tracked: ``(T,)`` bool, wrist pose valid this frame. Untracked frames repeat the last valid
             pose (origin and identity before the first valid one).
         buttons: ``(T,)`` int32 button bit field.
-        rate_hz: nominal or measured frame rate, Hz (informative: ``t`` is the truth).
+        rate_hz: the frames' rate, Hz (nominal or measured; within :data:`RATE_TOL` of ``1 /
+            median(diff(t))``: the mapper counts frames at this rate).
         device: device label (``"p5"``, ``"udp:9000"``, ``"virtual:..."``).
         calibration: ``(5, 2)`` int32 raw [straight, fist] counts per finger that produced ``flex``.
         source: free-form provenance (host, user, scenario, notes).
@@ -124,15 +143,24 @@ class GloveTake:
             raise InvalidTakeError(
                 f"wrist_quat must be unit quaternions; frame {frame} has norm {norms[frame]:.6f}"
             )
-        cal = _array("calibration", self.calibration, np.int32, (5, 2))
-        if np.any(cal[:, 0] == cal[:, 1]):
-            bad = [FINGERS[i] for i in np.flatnonzero(cal[:, 0] == cal[:, 1])]
-            raise InvalidTakeError(f"calibration straight == fist for finger(s) {', '.join(bad)}")
-        object.__setattr__(self, "calibration", cal)
-        rate = float(self.rate_hz)
+        object.__setattr__(self, "calibration", check_calibration(self.calibration))
+        try:
+            rate = float(self.rate_hz)
+        except (TypeError, ValueError):
+            raise InvalidTakeError(f"rate_hz must be a number (Hz), got {self.rate_hz!r}") from None
         if not math.isfinite(rate) or rate <= 0.0:
             raise InvalidTakeError(f"rate_hz must be positive and finite, got {self.rate_hz!r}")
+        if T >= 3:  # the frames' own rate: a wrong rate_hz would stretch every edit in time
+            measured = measured_rate(self.t, rate)
+            if abs(rate / measured - 1.0) > RATE_TOL:
+                raise InvalidTakeError(
+                    f"rate_hz {rate:g} Hz disagrees with the frame times (median interval "
+                    f"{1.0 / measured:.6g} s: {measured:.4g} Hz); give the frames' rate"
+                )
         object.__setattr__(self, "rate_hz", rate)
+        fv = np.asarray(self.format_version)
+        if fv.ndim != 0 or fv.dtype.kind not in "iu":  # a 0-d array from an .npz, or an int
+            raise InvalidTakeError(f"format_version must be a whole number, got {self.format_version!r}")
         version = int(self.format_version)
         if not 1 <= version <= FORMAT_VERSION:
             raise InvalidTakeError(
