@@ -291,3 +291,24 @@ def test_csv_take_messages_name_the_problem_in_plain_numbers(tmp_path) -> None:
     with pytest.raises(TakeFormatError, match=r"frame 11 is at t = 0\.16666\d* s, not after frame 10's") as e:
         take_from_csv(tmp_path / "swap.csv")
     assert "np.float64" not in str(e.value)
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"rate_hz": 1000.0},
+     r"rate_hz 1000 Hz disagrees with the frame times \(median interval 0\.0166667 s: 60 Hz\)"),
+    ({"rate_hz": 1.0}, "rate_hz 1 Hz disagrees"),
+    ({"rate_hz": None}, "rate_hz must be a number"),
+    ({"format_version": 1.7}, "format_version must be a whole number, got 1.7"),
+    ({"format_version": "x"}, "format_version must be a whole number"),
+])
+def test_a_take_whose_metadata_contradicts_its_frames_is_refused(change: dict, message: str) -> None:
+    """The mapper counts frames at ``rate_hz``: a take at 60 Hz labelled 1 kHz (or 1 Hz) would be
+    edited 16x too short (or a 6-frame motion at 1 Hz), silently."""
+    from dataclasses import replace
+
+    take = GloveTake.from_frames([GloveFrame(i / 60.0, np.zeros(5, np.int32), np.zeros(5), np.zeros(3),
+                                             np.array([1.0, 0, 0, 0]), True, 0) for i in range(60)],
+                                 rate_hz=60.0, device="test")
+    assert replace(take, rate_hz=70.0).rate_hz == 70.0  # within RATE_TOL of the frames' 60 Hz
+    with pytest.raises(InvalidTakeError, match=message):
+        replace(take, **change)
