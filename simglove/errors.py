@@ -118,3 +118,25 @@ def check_nonnegative(what: str, obj: object, names: Iterable[str]) -> None:
             continue
         if isinstance(v, bool) or not isinstance(v, Real) or not math.isfinite(v) or v < 0:
             raise ValidationError(f"{what} {name} must be a finite number >= 0, got {v!r}")
+
+
+#: Accepted frame rates (Hz) of motions and trajectories: a frame time of 1 s (the BVH reader's
+#: longest) to 1 us.
+FPS_RANGE = (1.0, 1e6)
+
+
+def check_fps(fps: object, what: str = "fps") -> float:
+    """``fps`` as a float, or :class:`ValidationError` unless it is a number in :data:`FPS_RANGE` (a rate
+    far below 1 Hz is most often a frame time passed as the rate)."""
+    import math
+
+    try:
+        rate = float(fps)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ValidationError(f"{what} must be a number (frames per second), got {fps!r}") from None
+    lo, hi = FPS_RANGE
+    if not math.isfinite(rate) or not lo <= rate <= hi:
+        hint = (f" (a frame time of {1.0 / rate:.4g} s: was the frame time passed as the rate?)"
+                if math.isfinite(rate) and 0.0 < rate < lo else "")
+        raise ValidationError(f"{what} must be a frame rate from {lo:g} to {hi:g} Hz, got {fps!r}{hint}")
+    return rate

@@ -42,14 +42,24 @@ class Base:
     signals: BaseSignals
 
 
+#: The longest loop (s) :func:`loop_trajectory` builds: an hour of motion.
+MAX_LOOP_S = 3600.0
+
+
 def loop_trajectory(h: Humanoid, traj: QposTrajectory, min_seconds: float) -> QposTrajectory:
     """Play a short clip in a loop, as an animator watching it would see it: whole gait cycles from
     the first to the last pit of the left hip's flexion, repeated (the root carried on by one loop's
     travel each time) until at least ``min_seconds`` long. Longer trajectories are returned as is."""
+    from numbers import Real
+
     from scipy.signal import find_peaks
 
-    from simglove.errors import MappingError
+    from simglove.errors import MappingError, ValidationError
 
+    if isinstance(min_seconds, bool) or not isinstance(min_seconds, Real) \
+            or not 0 < min_seconds <= MAX_LOOP_S:  # NaN fails the comparison too
+        raise ValidationError(f"loop_seconds must be a number of seconds in (0, {MAX_LOOP_S:g}], got "
+                              f"{min_seconds!r}")
     if traj.n_frames / traj.fps >= min_seconds:
         return traj
     hip = traj.qpos[:, h.hinge_qpos[JOINT_NAMES.index("left_hip_flex")]]
@@ -239,10 +249,18 @@ def lowpass(x: F, fps: float, cutoff_hz: float) -> F:
     A cut-off that would reach Nyquist, or a series too short to pad, comes back unchanged."""
     from scipy.signal import butter, sosfiltfilt
 
-    from simglove.errors import ValidationError
+    from simglove.errors import ValidationError, check_fps
 
-    if not cutoff_hz > 0:
-        raise ValidationError(f"low-pass cut-off must be > 0 Hz, got {cutoff_hz}")
+    if not (cutoff_hz > 0 and np.isfinite(cutoff_hz)):
+        raise ValidationError(f"low-pass cut-off must be a finite number > 0 Hz, got {cutoff_hz}")
+    fps = check_fps(fps, "low-pass sampling rate")
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim == 0:
+        raise ValidationError("low-pass needs a series (T, ...), got a single number")
+    if not np.all(np.isfinite(x)):
+        frame = int(np.argwhere(~np.isfinite(x))[0, 0])
+        raise ValidationError(f"low-pass: the series holds NaN/inf (first at frame {frame}); the filter "
+                              f"would spread it over the whole series")
     if not lowpass_filters(fps, cutoff_hz):
         return np.array(x, dtype=np.float64)
     design = cutoff_hz / DUAL_PASS_CORRECTION

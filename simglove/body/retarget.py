@@ -22,6 +22,7 @@ from scipy.spatial.transform import Rotation
 
 from simglove.body.builder import Humanoid
 from simglove.canonical import JOINT_NAMES, JOINTS, SIDES, joint
+from simglove.errors import ValidationError, check_fps
 from simglove.motion.motion import Motion
 from simglove.motion.rotations import mat_to_quat, quat_rotate, quat_to_mat
 
@@ -42,6 +43,11 @@ class QposTrajectory:
     qpos: F
     fps: float
     ground_offset: float = 0.0
+
+    def __post_init__(self) -> None:
+        if np.ndim(self.qpos) != 2:
+            raise ValidationError(f"QposTrajectory qpos must be (T, nq), got shape {np.shape(self.qpos)}")
+        object.__setattr__(self, "fps", check_fps(self.fps, "QposTrajectory fps"))
 
     @property
     def n_frames(self) -> int:

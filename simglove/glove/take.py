@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from simglove.errors import InvalidTakeError, TakeFormatError
+from simglove.errors import InvalidTakeError, OutputError, TakeFormatError
 from simglove.glove.source import FINGERS, P5_DEFAULT_CALIBRATION, GloveFrame
 
 #: Version of the take layout written by this code; older versions are read, newer ones refused.
@@ -295,9 +295,19 @@ def _umask() -> int:
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a fsynced temporary file and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    """Write ``data`` to ``path`` via a fsynced temporary file and ``os.replace``.
+
+    Raises:
+        OutputError: the file or its folder cannot be written (the message names the path and why);
+            nothing is left behind.
+    """
+    if path.is_dir():
+        raise OutputError(f"cannot write {path}: it is a folder; give a file name")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as err:
+        raise OutputError(f"cannot write {path}: {err.strerror or err}") from None
     try:
         with os.fdopen(fd, "wb") as fh:
             # mkstemp's 0600 would hide the take from the user's group; a disk without modes keeps its own.
@@ -307,6 +317,9 @@ def _atomic_write(path: Path, data: bytes) -> None:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as err:
+        Path(tmp).unlink(missing_ok=True)
+        raise OutputError(f"cannot write {path}: {err.strerror or err}") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

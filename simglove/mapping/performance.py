@@ -49,6 +49,10 @@ PERFORM_BLOCK = 240
 #: cycle: the hand's within-step sway cancels over it).
 START_TRAVEL_S = 1.0
 
+#: The longest pause (s) between a take's frames that :func:`perform_take` maps across: a longer one
+#: (a glove that stopped sending and came back) would be filled with invented motion.
+MAX_GAP_S = 1.0
+
 
 def start_heading(mapping: Mapping, take: GloveTake, n: int | None = None) -> float | None:
     """The heading (rad, in (-π, π]) a whole take's performance starts facing: the direction of the
@@ -91,9 +95,21 @@ def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = N
         raise MappingError(f"perform: block must be a positive number of frames or None, got {block!r}")
     n = take.n_frames
     if seconds is not None:
+        if isinstance(seconds, bool) or not isinstance(seconds, numbers.Real) or not seconds > 0 \
+                or not np.isfinite(seconds):
+            raise MappingError(f"perform: seconds must be a positive number of seconds, got {seconds!r}")
         n = int(np.searchsorted(take.t, take.t[0] + seconds, side="right"))
     if n < 2:
-        raise MappingError("perform: the take has fewer than 2 frames")
+        raise MappingError(f"perform: the take has fewer than 2 frames"
+                           f"{'' if seconds is None else f' in its first {seconds:g} s'}")
+    gaps = np.flatnonzero(np.diff(take.t[:n]) > MAX_GAP_S)
+    if gaps.size:
+        i = int(gaps[0])
+        raise MappingError(
+            f"perform: the take stops for {take.t[i + 1] - take.t[i]:.3g} s between frames {i} and {i + 1} "
+            f"(t = {take.t[i]:.3f} s to {take.t[i + 1]:.3f} s; at most {MAX_GAP_S:g} s): the glove sent "
+            f"nothing then, and an edit would invent the motion; edit the part before it (seconds="
+            f"{take.t[i] - take.t[0]:.2f}) or split the take there")
     sm = StreamingMapper(mapping, rate_hz=take.rate_hz)
     if heading is None:
         first = start_heading(mapping, take, n)

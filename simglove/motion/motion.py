@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
-from simglove.errors import ValidationError
+from simglove.errors import ValidationError, check_fps
 from simglove.motion.skeleton import Skeleton
 
 _NORM_TOL = 1e-3
@@ -33,9 +32,7 @@ class Motion:
     name: str = ""
 
     def __post_init__(self) -> None:
-        fps = float(self.fps)
-        if not math.isfinite(fps) or fps <= 0.0:
-            raise ValidationError(f"fps must be a positive finite number, got {self.fps!r}")
+        fps = check_fps(self.fps)
         root = np.array(self.root_pos, dtype=np.float64)
         rot = np.array(self.rotations, dtype=np.float64)
         J = self.skeleton.n_joints

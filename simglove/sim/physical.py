@@ -188,6 +188,10 @@ def play_physical(
                               f"{qref.shape[0]}")
     if not np.all(np.isfinite(qref)):
         raise ValidationError("reference holds NaN/inf")
+    qn = np.linalg.norm(qref[:, 3:7], axis=1)
+    if np.any(qn < 1e-6):
+        raise ValidationError(f"reference frame {int(np.argmax(qn < 1e-6))} has a zero root quaternion "
+                              f"(qpos[3:7], wxyz): not an orientation")
     hq, hd, act = humanoid.hinge_qpos, humanoid.hinge_dof, humanoid.actuator_of_hinge
     nh = act.shape[0]
     if sorted(act.tolist()) != list(range(nh)):

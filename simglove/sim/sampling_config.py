@@ -40,6 +40,10 @@ DRAG_BAND_M = 0.01
 #: about as wide as :func:`simglove.lean.lean_series`'s triangular window of a gait cycle each side,
 #: so the sway of each step cancels and what is left is the turn's and the speed changes'.
 ZMP_SMOOTH_S = 0.4
+#: The largest values of :class:`SamplingConfig`'s size fields: far beyond any useful setting (the
+#: defaults are 0.5 s, 32, 3, 2, all cores, 20 ms), short of a plan that exhausts memory.
+UPPER_BOUNDS = {"horizon_s": 5.0, "samples": 1024, "knots": 64, "plan_step": 10, "threads": 256,
+                "replan_s": 10.0}
 #: Joint groups (:data:`simglove.sim.gains.GAINS`) whose targets the candidates may offset.
 OFFSET_GROUPS = ("spine", "hip_flex", "hip_other", "knee", "ankle", "toe", "neck", "shoulder", "elbow")
 
@@ -160,6 +164,10 @@ class SamplingConfig:
         if not 1 <= self.elite <= self.samples:
             raise ValidationError(f"SamplingConfig elite must be in 1..samples ({self.samples}), got "
                                   f"{self.elite}")
+        for name, most in UPPER_BOUNDS.items():
+            if getattr(self, name) > most:
+                raise ValidationError(f"SamplingConfig {name} must be at most {most:g} (a plan's memory and "
+                                      f"time grow with it), got {getattr(self, name)!r}")
         for g in self.groups:
             if g not in OFFSET_GROUPS:
                 raise ValidationError(unknown_choice("SamplingConfig group", g, OFFSET_GROUPS))

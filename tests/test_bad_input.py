@@ -1,0 +1,105 @@
+"""The library's public boundaries refuse bad input by name (a review's probes of the Python API): a
+frame time passed as a rate, a zero quaternion, a NaN in a series, a pause in a take, absurd sizes, an
+output that cannot be written. Each case is checked by its message."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from simglove.body.retarget import QposTrajectory
+from simglove.errors import MappingError, OutputError, ValidationError, check_fps
+from simglove.glove.take import save_take
+from simglove.motion.gait import builtin_walk
+from simglove.pipeline import edit, glove_take, loop_trajectory, lowpass, prepare_base
+from simglove.sim.sampling_config import UPPER_BOUNDS, SamplingConfig
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return prepare_base(builtin_walk(duration=3.0))
+
+
+@pytest.mark.parametrize(("fps", "message"), [
+    (1 / 60, r"from 1 to 1e\+06 Hz, got 0\.01666.*a frame time of 60 s: was the frame time passed"),
+    (0.0, "from 1 to 1e"), (float("nan"), "got nan"), (-60.0, "got -60"), (2e6, "got 2000000"),
+    ("abc", "must be a number"), (None, "must be a number"),
+])
+def test_frame_rates_outside_a_real_range_are_refused(fps, message: str) -> None:
+    for make in (lambda: check_fps(fps), lambda: replace(builtin_walk(duration=1.0), fps=fps),
+                 lambda: QposTrajectory(np.zeros((3, 35)), fps)):
+        with pytest.raises(ValidationError, match=message):
+            make()
+    assert check_fps(120.0) == 120.0 and check_fps(np.float32(60)) == 60.0
+
+
+def test_a_trajectory_needs_frames_of_coordinates() -> None:
+    with pytest.raises(ValidationError, match=r"qpos must be \(T, nq\), got shape \(35,\)"):
+        QposTrajectory(np.zeros(35), 60.0)
+
+
+def test_physical_playback_refuses_a_zero_root_quaternion(walk) -> None:
+    from simglove.sim.physical import play_physical
+
+    q = walk.trajectory.qpos.copy()
+    q[40:, 3:7] = 0.0
+    with pytest.raises(ValidationError, match="reference frame 40 has a zero root quaternion"):
+        play_physical(walk.humanoid, replace(walk.trajectory, qpos=q))
+
+
+def test_lowpass_refuses_nan_and_bad_rates() -> None:
+    x = np.sin(np.linspace(0, 6, 200))[:, None]
+    assert np.allclose(lowpass(list(x[:, 0]), 60.0, 6.0), lowpass(x, 60.0, 6.0)[:, 0])  # a list too
+    y = x.copy()
+    y[57] = np.nan
+    with pytest.raises(ValidationError, match="NaN/inf \\(first at frame 57\\)"):
+        lowpass(y, 60.0, 6.0)
+    for fps in (0.0, -60.0, float("nan"), float("inf")):
+        with pytest.raises(ValidationError, match="low-pass sampling rate must be a frame rate"):
+            lowpass(x, fps, 6.0)
+    with pytest.raises(ValidationError, match="cut-off must be a finite number > 0 Hz, got inf"):
+        lowpass(x, 60.0, float("inf"))
+    with pytest.raises(ValidationError, match="got a single number"):
+        lowpass(np.float64(1.0), 60.0, 6.0)
+
+
+@pytest.mark.parametrize("seconds", [float("nan"), float("inf"), -1.0, 0.0, 1e9, True, "5"])
+def test_loop_seconds_must_be_a_real_length(walk, seconds) -> None:
+    with pytest.raises(ValidationError, match=r"loop_seconds must be a number of seconds in \(0, 3600\]"):
+        loop_trajectory(walk.humanoid, walk.trajectory, seconds)
+
+
+def test_edit_refuses_a_bad_length_and_a_pause_in_the_take(walk_capture) -> None:
+    base, cap = walk_capture
+    take = glove_take("virtual:zigzag", duration_s=4.0)
+    for seconds in (float("nan"), 0.0, -1.0):
+        message = f"seconds must be a positive number of seconds, got {seconds}$"
+        with pytest.raises(MappingError, match=message):
+            edit(base, cap.mapping, take, seconds=seconds)
+    t = np.array(take.t)
+    t[120:] += 30.0  # the glove stopped sending for 30 s (an unplug and a reconnect)
+    paused = replace(take, t=t)
+    with pytest.raises(MappingError, match=r"stops for 30 s between frames 119 and 120 .*\(seconds=1\.98\)"):
+        edit(base, cap.mapping, paused)
+    assert edit(base, cap.mapping, paused, seconds=1.9).trajectory.n_frames > 60  # the part before it
+
+
+@pytest.mark.parametrize("name", sorted(UPPER_BOUNDS))
+def test_sampling_sizes_are_bounded(name: str) -> None:
+    most = UPPER_BOUNDS[name]
+    big = type(getattr(SamplingConfig(), name))(most * 10)
+    with pytest.raises(ValidationError, match=f"SamplingConfig {name} must be at most {most:g}"):
+        SamplingConfig(**{name: big})
+    assert getattr(SamplingConfig(**{name: type(big)(most)}), name) == most  # the bound itself is allowed
+
+
+def test_a_take_that_cannot_be_written_is_an_output_error(tmp_path) -> None:
+    take = glove_take("virtual:zigzag", duration_s=1.0)
+    with pytest.raises(OutputError, match="it is a folder"):
+        save_take(take, tmp_path)
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(OutputError, match=r"cannot write .*afile/x\.npz"):
+        save_take(take, tmp_path / "afile" / "x.npz")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]  # nothing left behind
