@@ -103,3 +103,23 @@ def test_a_take_that_cannot_be_written_is_an_output_error(tmp_path) -> None:
     with pytest.raises(OutputError, match=r"cannot write .*afile/x\.npz"):
         save_take(take, tmp_path / "afile" / "x.npz")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]  # nothing left behind
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"end_site_offsets": [[0, 0], [1, 1], [1, 1]]},
+     r"end_site_offsets must have shape \(E, 3\), got \(3, 2\)"),
+    ({"parents": [-1, 0.5]}, "parents must be whole joint indices"),
+    ({"names": "ab"}, "names must be a sequence of joint names"),
+    ({"names": ("a", 7)}, "names must be a sequence of joint names"),
+])
+def test_a_skeleton_is_not_reshaped_or_rounded_into_another(kwargs: dict, message: str) -> None:
+    """Wrong input used to be reshaped (3 x 2 end-site offsets read as 2 x 3), rounded (a parent 0.5
+    became 0) or split (the names "ab" read as two joints)."""
+    from simglove.motion.skeleton import Skeleton
+
+    good = {"names": ("a", "b"), "parents": [-1, 0], "offsets": [[0, 0, 0], [0, 0, 1]],
+            "channels": (("Xrotation", "Yrotation", "Zrotation"),) * 2}
+    ok = Skeleton(**good, end_site_parents=[1], end_site_offsets=[[0, 0, 0.1]])
+    assert ok.end_site_offsets.shape == (1, 3) and ok.parents.tolist() == [-1, 0]
+    with pytest.raises(ValidationError, match=message):
+        Skeleton(**{**good, "end_site_parents": [0, 1, 1], **kwargs})

@@ -28,6 +28,14 @@ def _frozen(a: NDArray) -> NDArray:
     return a
 
 
+def _indices(name: str, value: object) -> NDArray[np.int64]:
+    """``value`` as int64 joint indices, refusing fractions (``0.5`` is no joint)."""
+    a = np.asarray(value)
+    if a.size and a.dtype.kind not in "iu" and not (a.dtype.kind == "f" and np.all(a == np.round(a))):
+        raise ValidationError(f"{name} must be whole joint indices, got {value!r}")
+    return a.astype(np.int64)
+
+
 @dataclass(frozen=True, eq=False)
 class Skeleton:
     """A joint hierarchy in topological order (every parent before its children).
@@ -49,14 +57,16 @@ class Skeleton:
     end_site_offsets: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
 
     def __post_init__(self) -> None:
-        names = tuple(str(n) for n in self.names)
+        if isinstance(self.names, str) or not all(isinstance(n, str) for n in self.names):
+            raise ValidationError(f"names must be a sequence of joint names (strings), got {self.names!r}")
+        names = tuple(self.names)
         J = len(names)
         if J == 0:
             raise ValidationError("skeleton has no joints")
         if len(set(names)) != J:
             dup = sorted({n for n in names if names.count(n) > 1})
             raise ValidationError(f"duplicate joint names: {', '.join(dup)}")
-        parents = np.asarray(self.parents, dtype=np.int64)
+        parents = _indices("parents", self.parents)
         if parents.shape != (J,):
             raise ValidationError(f"parents must have shape ({J},), got {parents.shape}")
         if parents[0] != -1 or np.any(parents[1:] < 0):
@@ -77,8 +87,12 @@ class Skeleton:
                 )
             if len(set(ch)) != len(ch) or len(ch) not in (0, 3, 6):
                 raise ValidationError(f"joint {name!r}: needs 0, 3 or 6 distinct channels, got {ch}")
-        esp = np.asarray(self.end_site_parents, dtype=np.int64).reshape(-1)
-        eso = np.asarray(self.end_site_offsets, dtype=np.float64).reshape(-1, 3)
+        esp = _indices("end_site_parents", self.end_site_parents).reshape(-1)
+        eso = np.asarray(self.end_site_offsets, dtype=np.float64)
+        if eso.size == 0:
+            eso = eso.reshape(0, 3)
+        if eso.ndim != 2 or eso.shape[1] != 3:
+            raise ValidationError(f"end_site_offsets must have shape (E, 3), got {eso.shape}")
         if esp.shape[0] != eso.shape[0] or np.any((esp < 0) | (esp >= J)):
             raise ValidationError("end sites: parents and offsets disagree or index a missing joint")
         if not np.all(np.isfinite(eso)):
