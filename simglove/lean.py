@@ -9,7 +9,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simglove.canonical import GRAVITY
-from simglove.metrics import METRIC_RATE_HZ, resample
+from simglove.errors import ValidationError, check_fps
+from simglove.metrics import METRIC_RATE_HZ, check_feet, check_finite, resample
 
 F = NDArray[np.float64]
 
@@ -35,8 +36,21 @@ def lean_series(com: F, feet: F, fps: float) -> dict[str, F]:
     Returns:
         ``t (N,)`` s, ``lean``, ``expected`` (rad, ``(N,)``), ``speed`` (m/s), ``yaw_rate`` (rad/s),
         ``turning (N,)`` bool.
+
+    Raises:
+        ValidationError: ``fps`` is not a frame rate (:func:`~simglove.errors.check_fps`); ``com`` is
+            not ``(T, 3)``, ``feet`` not ``(T, n_feet, K, 3)`` (no frames, feet or corners), they differ
+            in ``T``, or hold NaN/inf.
     """
     from scipy.ndimage import uniform_filter1d
+
+    fps = check_fps(fps)
+    if np.ndim(com) != 2 or np.shape(com)[1] != 3:
+        raise ValidationError(f"com must be (T, 3), got shape {np.shape(com)}")
+    check_feet(feet)
+    if com.shape[0] != feet.shape[0]:
+        raise ValidationError(f"com has {com.shape[0]} frames, feet {feet.shape[0]}; they must match")
+    check_finite("com", com)
 
     c = resample(com, fps)
     f = resample(feet, fps)
@@ -77,11 +91,12 @@ def lean_metrics(com: F, feet: F, fps: float) -> dict[str, Any]:
     ``lean_in_turn_deg`` and ``lean_expected_deg`` are means over the frames in a turn, signed so that
     leaning into the turn is positive, ``lean_ratio`` their quotient; ``lean_error_rms_deg`` is the RMS
     of lean minus expected there; ``turn_share`` the share of frames in a turn. Without turns the
-    figures are ``None`` (nothing to lean into; ``turn_share`` 0).
+    figures are ``None`` (nothing to lean into; ``turn_share`` 0). Raises :class:`ValidationError` as
+    :func:`lean_series` does.
     """
     s = lean_series(com, feet, fps)
-    m = s["turning"]
-    out: dict[str, Any] = {"turn_share": float(m.mean()) if m.size else 0.0}
+    m = s["turning"]  # at least one frame: lean_series rejects an empty recording
+    out: dict[str, Any] = {"turn_share": float(m.mean())}
     if not m.any():
         out.update(lean_in_turn_deg=None, lean_expected_deg=None, lean_ratio=None, lean_error_rms_deg=None)
         return out

@@ -30,13 +30,15 @@ Beyond the feet (same definitions for kinematic and physical playback):
 
 from __future__ import annotations
 
+import math
+from numbers import Real
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from simglove.canonical import GRAVITY
-from simglove.errors import ValidationError
+from simglove.errors import ValidationError, check_fps
 
 F = NDArray[np.float64]
 
@@ -52,8 +54,48 @@ def fmt(value: float | None, spec: str = ".2f") -> str:
     return "–" if value is None else format(value, spec)
 
 
+def check_positive(name: str, value: float, unit: str) -> None:
+    """Raise :class:`ValidationError` unless ``value`` (the argument ``name``, in ``unit``) is a positive
+    finite number (a Python or numpy real; ``bool`` is not a number here)."""
+    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value) or value <= 0:
+        raise ValidationError(f"{name} must be a positive finite number ({unit}), got {value!r}")
+
+
+def _first_bad_frame(a: F) -> int:
+    """Index of the first frame (along axis 0) of ``a`` holding NaN/inf (only called once one does)."""
+    return int(np.flatnonzero(~np.isfinite(a.reshape(a.shape[0], -1)).all(axis=1))[0])
+
+
+def check_finite(name: str, a: F) -> None:
+    """Raise :class:`ValidationError` naming ``name`` and the first bad frame if ``a`` holds NaN/inf."""
+    if not np.isfinite(a).all():
+        raise ValidationError(f"{name} holds NaN/inf (first at frame {_first_bad_frame(a)}); "
+                              f"{name} must be finite")
+
+
+def check_feet(feet: F, name: str = "feet") -> None:
+    """``feet`` must be a finite ``(T, n_feet, K, 3)`` array with a frame, a foot and a corner."""
+    shape = np.shape(feet)
+    if len(shape) != 4 or shape[-1] != 3:
+        raise ValidationError(f"{name} must be (T, n_feet, K, 3), got shape {shape}")
+    for n, what in zip(shape[:3], ("frames", "feet", "corners"), strict=True):
+        if n == 0:
+            raise ValidationError(f"{name} has no {what}: shape {shape}; (T, n_feet, K, 3) needs T, n_feet "
+                                  "and K >= 1")
+    check_finite(name, feet)
+
+
 def resample(x: F, fps: float, rate: float = METRIC_RATE_HZ) -> F:
-    """Linear resampling of ``(T, ...)`` samples at ``fps`` to ``rate`` Hz over the same time span."""
+    """Linear resampling of ``(T, ...)`` samples at ``fps`` to ``rate`` Hz over the same time span.
+
+    Raises:
+        ValidationError: ``fps`` or ``rate`` is not a frame rate (:func:`simglove.errors.check_fps`), or
+            ``x`` is a scalar.
+    """
+    fps = check_fps(fps)  # the library's frame-rate rule (FPS_RANGE): 0, NaN or inf has no frame times
+    rate = check_fps(rate, "rate")
+    if np.ndim(x) == 0:
+        raise ValidationError(f"x must be an array of (T, ...) samples, got a scalar {x!r}")
     T = x.shape[0]
     if T < 2:
         return x.copy()
@@ -68,6 +110,8 @@ def resample(x: F, fps: float, rate: float = METRIC_RATE_HZ) -> F:
 
 def runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     """Half-open index runs ``[start, stop)`` where the 1-D ``mask`` is true."""
+    if np.ndim(mask) != 1:
+        raise ValidationError(f"mask must be 1-D, got shape {np.shape(mask)}")
     m = np.concatenate([[False], mask, [False]])
     d = np.diff(m.astype(np.int8))
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
@@ -100,7 +144,10 @@ def _skate_per_frame(f: F, band: float) -> F:
 
 def foot_series(feet: F, fps: float) -> dict[str, F]:
     """Per-foot time series for plots, at :data:`METRIC_RATE_HZ`: ``t (N,)`` s, ``height (N, n_feet)``
-    lowest point (m), ``skate (N-1, n_feet)`` in-contact displacement (mm/frame, NaN out of contact)."""
+    lowest point (m), ``skate (N-1, n_feet)`` in-contact displacement (mm/frame, NaN out of contact).
+    Raises :class:`ValidationError` as :func:`foot_metrics` does."""
+    fps = check_fps(fps)
+    check_feet(feet)
     f = resample(feet, fps)
     return {"t": np.arange(f.shape[0]) / METRIC_RATE_HZ, "height": f[..., 2].min(axis=-1),
             "skate": _skate_per_frame(f, CONTACT_HEIGHT_M) * 1000.0}
@@ -114,11 +161,13 @@ def foot_metrics(feet: F, fps: float) -> dict[str, Any]:
     dip); skate is a displacement per 60 Hz frame, so it is resampled. Figures that do not apply are
     ``None``: skate without a foot in contact, float without a frame in the contact band, flight times
     without a flight.
+
+    Raises:
+        ValidationError: ``feet`` is not ``(T, n_feet, K, 3)``, has no frames, feet or corners, or holds
+            NaN/inf; ``fps`` is not a frame rate (:func:`~simglove.errors.check_fps`).
     """
-    if feet.ndim != 4 or feet.shape[-1] != 3 or feet.shape[0] == 0:
-        raise ValidationError(f"feet must be (T, n_feet, K, 3), got {feet.shape}")
-    if not np.all(np.isfinite(feet)):
-        raise ValidationError("feet hold NaN/inf")
+    fps = check_fps(fps)
+    check_feet(feet)
     z = feet[..., 2]
     low = z.min(axis=-1)  # (T, n_feet), the frames as sampled
     contact = low < CONTACT_HEIGHT_M
@@ -149,7 +198,21 @@ def foot_metrics(feet: F, fps: float) -> dict[str, Any]:
 
 def jitter(qpos_hinges: F, fps: float) -> float | None:
     """Mean absolute joint acceleration (rad/s²) of ``(T, n)`` hinge angles, at 60 Hz (``None`` under
-    three 60 Hz frames)."""
+    three 60 Hz frames: a clip of 1 or 2 frames, or shorter than 1/30 s).
+
+    Raises:
+        ValidationError: ``qpos_hinges`` is not ``(T, n)`` with ``T, n >= 1`` or holds NaN/inf; ``fps``
+            is not a frame rate (:func:`~simglove.errors.check_fps`).
+    """
+    fps = check_fps(fps)
+    shape = np.shape(qpos_hinges)
+    if len(shape) != 2:
+        raise ValidationError(f"qpos_hinges must be (T, n) hinge angles, got shape {shape}")
+    if shape[0] == 0:
+        raise ValidationError(f"qpos_hinges has no frames: shape {shape}; jitter needs T >= 1")
+    if shape[1] == 0:
+        raise ValidationError(f"qpos_hinges has no hinges: shape {shape}; jitter needs n >= 1")
+    check_finite("qpos_hinges", qpos_hinges)
     q = resample(qpos_hinges, fps)
     if q.shape[0] < 3:
         return None
@@ -178,11 +241,47 @@ def tracking_metrics(qpos: F, xpos: F, ref_qpos: F, ref_xpos: F, hinge_qpos: NDA
     its ``tracking_worst_joint`` (index into the hinges), ``mpjpe_mm`` (mean body-origin error after
     aligning the pelvis, the usual root-relative MPJPE), ``mpjpe_global_mm`` (without aligning) and
     ``root_drift_mm`` (mean horizontal pelvis error).
+
+    ``qpos``/``ref_qpos`` are ``(T, nq)``, ``xpos``/``ref_xpos`` ``(T, nbody, 3)`` with body 0 the world,
+    body 1 the pelvis and at least one body more; ``hinge_qpos`` holds one or more indices into ``nq``.
+
+    Raises:
+        ValidationError: a shape does not fit that, a pair (playback, reference) differs in shape past
+            the frame axis, an array holds NaN/inf, ``hinge_qpos`` is empty or out of range, or there is
+            no frame.
     """
+    for name, a, nd in (("qpos", qpos, 2), ("ref_qpos", ref_qpos, 2), ("xpos", xpos, 3),
+                        ("ref_xpos", ref_xpos, 3)):
+        if np.ndim(a) != nd or (nd == 3 and np.shape(a)[-1] != 3):
+            raise ValidationError(f"{name} must be {'(T, nq)' if nd == 2 else '(T, nbody, 3)'}, "
+                                  f"got shape {np.shape(a)}")
+    if ref_qpos.shape[1:] != qpos.shape[1:] or ref_xpos.shape[1:] != xpos.shape[1:]:
+        raise ValidationError(f"playback and reference differ in shape: qpos {qpos.shape} vs ref_qpos "
+                              f"{ref_qpos.shape}, xpos {xpos.shape} vs ref_xpos {ref_xpos.shape}")
+    if xpos.shape[0] != qpos.shape[0] or ref_xpos.shape[0] != ref_qpos.shape[0]:
+        raise ValidationError(f"xpos and qpos must have the same frames: xpos {xpos.shape[0]} vs qpos "
+                              f"{qpos.shape[0]}, ref_xpos {ref_xpos.shape[0]} vs ref_qpos "
+                              f"{ref_qpos.shape[0]}")
+    if xpos.shape[1] < 3:
+        raise ValidationError(f"xpos has nbody = {xpos.shape[1]}; tracking needs the world, the pelvis "
+                              "(body 1) and at least one body more (nbody >= 3)")
+    h = np.asarray(hinge_qpos)
+    nq = qpos.shape[1]
+    if h.ndim != 1 or h.dtype.kind not in "iu":
+        raise ValidationError(f"hinge_qpos must be 1-D integer indices into qpos, got shape {h.shape} of "
+                              f"dtype {h.dtype}")
+    if h.size == 0:
+        raise ValidationError("hinge_qpos is empty (no hinges); tracking needs at least one hinge index")
+    if h.min() < 0 or h.max() >= nq:
+        raise ValidationError(f"hinge_qpos indices must lie in [0, {nq}) (qpos has {nq} columns), got "
+                              f"{int(h.min())}..{int(h.max())}")
     T = min(qpos.shape[0], ref_qpos.shape[0])
     if T == 0:
-        raise ValidationError("tracking needs at least one frame")
-    dq = qpos[:T, hinge_qpos] - ref_qpos[:T, hinge_qpos]
+        raise ValidationError(f"tracking needs at least one frame, got no frames (qpos {qpos.shape[0]}, "
+                              f"ref_qpos {ref_qpos.shape[0]})")
+    for name, a in (("qpos", qpos), ("xpos", xpos), ("ref_qpos", ref_qpos), ("ref_xpos", ref_xpos)):
+        check_finite(name, a[:T])
+    dq = qpos[:T, h] - ref_qpos[:T, h]
     per_joint = np.sqrt(np.mean(dq**2, axis=0))
     rel = (xpos[:T, 1:] - xpos[:T, 1:2]) - (ref_xpos[:T, 1:] - ref_xpos[:T, 1:2])
     return {
@@ -203,17 +302,42 @@ def assist_metrics(extras: dict[str, F], mass_kg: float, fps: float) -> dict[str
     Force as a fraction of body weight m·g (``_mg``: RMS, peak, mean vertical support), torque in N·m (RMS,
     peak), the share of frames and seconds with the assist active (weight > 0), the impulse in body-
     weight-seconds. All zero without assist logs (kinematic playback).
+
+    Raises:
+        ValidationError: ``mass_kg`` is not a positive finite number, ``fps`` not a frame rate
+            (:func:`~simglove.errors.check_fps`); the logs are not ``assist_force (T, 3)``,
+            ``assist_torque (T, 3)``, ``assist_weight (T,)`` with ``T >= 1`` (one of them missing, no
+            frames), or hold NaN/inf.
     """
+    check_positive("mass_kg", mass_kg, "kg")
+    fps = check_fps(fps)
     keys = ("assist_force_rms_mg", "assist_force_peak_mg", "assist_support_mean_mg",
             "assist_torque_rms_nm", "assist_torque_peak_nm", "assist_active_share", "assist_active_s",
             "assist_impulse_mg_s")
     if "assist_force" not in extras:
         return dict.fromkeys(keys, 0.0)
+    logs = {}
+    for name, tail, want in (("assist_force", (3,), "(T, 3)"), ("assist_torque", (3,), "(T, 3)"),
+                             ("assist_weight", (), "(T,)")):
+        if name not in extras:
+            raise ValidationError(f"extras has 'assist_force' but no {name!r}; the assist logs are "
+                                  "assist_force, assist_torque and assist_weight")
+        a = np.asarray(extras[name])
+        if a.ndim != len(tail) + 1 or a.shape[1:] != tail:
+            raise ValidationError(f"extras[{name!r}] must be {want}, got shape {a.shape}")
+        logs[name] = a
+    T = logs["assist_force"].shape[0]
+    if T == 0:
+        raise ValidationError("the assist logs have no frames (assist_force is (0, 3)); need T >= 1")
+    for name, a in logs.items():
+        if a.shape[0] != T:
+            raise ValidationError(f"extras[{name!r}] has {a.shape[0]} frames, assist_force {T}")
+        check_finite(f"extras[{name!r}]", a)
     mg = mass_kg * GRAVITY
-    f = np.asarray(extras["assist_force"])
+    f = logs["assist_force"]
     fn = np.linalg.norm(f, axis=1)
-    tn = np.linalg.norm(np.asarray(extras["assist_torque"]), axis=1)
-    active = np.asarray(extras["assist_weight"]) > 0
+    tn = np.linalg.norm(logs["assist_torque"], axis=1)
+    active = logs["assist_weight"] > 0
     return {
         "assist_force_rms_mg": float(np.sqrt(np.mean(fn**2)) / mg),
         "assist_force_peak_mg": float(fn.max() / mg),
@@ -232,8 +356,18 @@ FALL_CAUSES = {1: "pelvis height", 2: "trunk tilt", 3: "held up by the assist"}
 
 def fall_metrics(extras: dict[str, F], fps: float) -> dict[str, Any]:
     """``fell`` (bool), ``fall_time_s`` (first fallen frame, or None) and ``fall_cause`` from a physical
-    recording's ``extras["fallen"]`` (per-frame cause codes, :data:`FALL_CAUSES`)."""
+    recording's ``extras["fallen"]`` (per-frame cause codes, :data:`FALL_CAUSES`); no log, or one
+    without frames, is no fall.
+
+    Raises:
+        ValidationError: ``fps`` is not a frame rate (:func:`~simglove.errors.check_fps`), or
+            ``extras["fallen"]`` is not a finite ``(T,)`` array.
+    """
+    fps = check_fps(fps)
     fallen = np.asarray(extras.get("fallen", np.zeros(1)))
+    if fallen.ndim != 1:
+        raise ValidationError(f"extras['fallen'] must be (T,) per-frame codes, got shape {fallen.shape}")
+    check_finite("extras['fallen']", fallen)
     idx = np.flatnonzero(fallen > 0)
     if idx.size == 0:
         return {"fell": False, "fall_time_s": None, "fall_cause": None}

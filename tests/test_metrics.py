@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
-from simglove.errors import ValidationError
-from simglove.metrics import foot_metrics, jitter, resample
+from simglove.errors import FPS_RANGE, ValidationError
+from simglove.metrics import foot_metrics, foot_series, jitter, resample, runs
 
 FPS = 60.0
+RATE_MESSAGE = "{} must be a frame rate from {:g} to {:g} Hz, got {!r}"  # errors.check_fps
 
 
 def test_standing_still_is_clean(box_feet) -> None:
@@ -109,3 +112,56 @@ def test_figures_that_do_not_apply_are_none_and_skate_ratio_counts_contact_frame
     assert 0.4 < m["flight_share"] < 0.6
     assert m["skate_ratio"] == pytest.approx(1.0)
     assert jitter(np.zeros((2, 3)), FPS) is None
+
+
+_BAD_RATES = [0, 0.0, -30.0, 1 / 60, float("nan"), float("inf"), "abc"]
+
+
+@pytest.mark.parametrize("fps", _BAD_RATES)
+@pytest.mark.parametrize("fn", [foot_metrics, foot_series, jitter, resample])
+def test_bad_fps_is_named(box_feet, fn, fps) -> None:
+    """A frame rate that is zero, negative, NaN or inf has no frame times (and 1/60 is a frame time passed
+    as the rate): an error naming ``fps`` and its value (the library's rule, ``errors.check_fps``), not
+    an OverflowError, a ValueError from int(nan) or a silent inf."""
+    x = box_feet(10)[:, :, 0, :2].reshape(10, 4) if fn is jitter else box_feet(10)
+    message = ("fps must be a number (frames per second), got 'abc'" if isinstance(fps, str)
+               else RATE_MESSAGE.format("fps", *FPS_RANGE, fps))
+    with pytest.raises(ValidationError, match=re.escape(message)):
+        fn(x, fps)
+
+
+def _nan_at(a: np.ndarray, t: int) -> np.ndarray:
+    a = a.copy()
+    a.reshape(a.shape[0], -1)[t, -1] = np.nan
+    return a
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda f: foot_metrics(f[:, :, 0], FPS), "feet must be (T, n_feet, K, 3), got shape (10, 2, 3)"),
+    (lambda f: foot_metrics(f[:0], FPS), "feet has no frames: shape (0, 2, 8, 3)"),
+    (lambda f: foot_metrics(f[:, :0], FPS), "feet has no feet: shape (10, 0, 8, 3)"),
+    (lambda f: foot_metrics(f[:, :, :0], FPS), "feet has no corners: shape (10, 2, 0, 3)"),
+    (lambda f: foot_metrics(_nan_at(f, 3), FPS), "feet holds NaN/inf (first at frame 3)"),
+    (lambda f: foot_series(f[:, :0], FPS), "feet has no feet"),
+    (lambda f: jitter(_nan_at(np.zeros((10, 3)), 4), FPS), "qpos_hinges holds NaN/inf (first at frame 4)"),
+    (lambda f: jitter(np.zeros((0, 3)), FPS), "qpos_hinges has no frames: shape (0, 3)"),
+    (lambda f: jitter(np.zeros((10, 0)), FPS), "qpos_hinges has no hinges: shape (10, 0)"),
+    (lambda f: jitter(np.zeros(10), FPS), "qpos_hinges must be (T, n) hinge angles, got shape (10,)"),
+    (lambda f: resample(f, FPS, 0.0), RATE_MESSAGE.format("rate", *FPS_RANGE, 0.0)),
+    (lambda f: resample(np.float64(1.0), FPS), "x must be an array of (T, ...) samples, got a scalar"),
+    (lambda f: runs(np.ones((3, 2), dtype=bool)), "mask must be 1-D, got shape (3, 2)"),
+])
+def test_bad_feet_and_hinges_are_named(box_feet, call, message) -> None:
+    """Malformed feet, hinge angles or resampling input: an error naming the argument and what is valid,
+    not numpy's "zero-size array" ValueError or a silent NaN."""
+    with pytest.raises(ValidationError, match=re.escape(message)):
+        call(box_feet(10))
+
+
+def test_valid_rates_of_any_real_type_and_short_clips_still_work(box_feet) -> None:
+    """numpy and integer rates are rates (the figures unchanged); one or two frames are not an error
+    (jitter: None)."""
+    ref = foot_metrics(box_feet(30), 60.0)
+    assert foot_metrics(box_feet(30), np.float32(60.0)) == ref and foot_metrics(box_feet(30), 60) == ref
+    assert foot_metrics(box_feet(1), FPS)["flight_phases"] == 0
+    assert jitter(np.zeros((1, 3)), FPS) is None

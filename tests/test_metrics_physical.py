@@ -3,9 +3,12 @@ foot (touching band), a body standing still, a constant-speed turn (lean), track
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
+from simglove.errors import FPS_RANGE, ValidationError
 from simglove.lean import lean_metrics
 from simglove.metrics import (
     GRAVITY,
@@ -16,6 +19,7 @@ from simglove.metrics import (
 )
 
 FPS = 60.0
+RATE_MESSAGE = "fps must be a frame rate from {:g} to {:g} Hz, got {!r}"  # errors.check_fps
 
 
 def test_sliding_foot_counts_in_both_bands_a_skimming_foot_only_in_the_wide_one(box_feet) -> None:
@@ -205,3 +209,78 @@ def test_quat_continuous_keeps_the_rotations_on_one_hemisphere() -> None:
     out = quat_continuous(flipped)
     assert np.all(np.sum(out[1:] * out[:-1], axis=1) > 0.0)
     assert np.allclose(np.abs(np.sum(out * flipped, axis=1)), 1.0) and np.allclose(out, q)
+
+
+def _logs(T: int = 5) -> dict[str, np.ndarray]:
+    return {"assist_force": np.zeros((T, 3)), "assist_torque": np.zeros((T, 3)), "assist_weight": np.zeros(T)}
+
+
+def _nan_at(a: np.ndarray, t: int) -> np.ndarray:
+    a = a.copy()
+    a.reshape(a.shape[0], -1)[t, -1] = np.nan
+    return a
+
+
+_Q, _X, _H = np.zeros((10, 9)), np.zeros((10, 3, 3)), np.array([7, 8])
+
+
+@pytest.mark.parametrize("call, message", [
+    # tracking
+    (lambda: tracking_metrics(_nan_at(_Q, 4), _X, _Q, _X, _H), "qpos holds NaN/inf (first at frame 4)"),
+    (lambda: tracking_metrics(_Q, _X, _Q, _nan_at(_X, 2), _H), "ref_xpos holds NaN/inf (first at frame 2)"),
+    (lambda: tracking_metrics(_Q, _X[:, :1], _Q, _X[:, :1], _H), "xpos has nbody = 1; tracking needs"),
+    (lambda: tracking_metrics(_Q, _X, _Q, _X, _H[:0]), "hinge_qpos is empty (no hinges)"),
+    (lambda: tracking_metrics(_Q, _X, _Q, _X, np.array([7, 9])), "hinge_qpos indices must lie in [0, 9)"),
+    (lambda: tracking_metrics(_Q, _X, _Q, _X, np.array([7.0])), "hinge_qpos must be 1-D integer indices"),
+    (lambda: tracking_metrics(_Q[:0], _X[:0], _Q, _X, _H), "at least one frame, got no frames"),
+    (lambda: tracking_metrics(_Q, _X, _Q[:, :8], _X, _H), "playback and reference differ in shape"),
+    (lambda: tracking_metrics(_Q, _X[:5], _Q, _X, _H), "xpos and qpos must have the same frames"),
+    (lambda: tracking_metrics(_Q, _X[..., :2], _Q, _X, _H), "xpos must be (T, nbody, 3), got shape"),
+    # assist
+    (lambda: assist_metrics(_logs(0), 70.0, FPS), "the assist logs have no frames"),
+    (lambda: assist_metrics(_logs(), 0, FPS), "mass_kg must be a positive finite number (kg), got 0"),
+    (lambda: assist_metrics(_logs(), float("nan"), FPS),
+     "mass_kg must be a positive finite number (kg), got nan"),
+    (lambda: assist_metrics(_logs(), 70.0, 0.0), RATE_MESSAGE.format(*FPS_RANGE, 0.0)),
+    (lambda: assist_metrics({}, -1.0, FPS), "mass_kg must be a positive finite number (kg), got -1.0"),
+    (lambda: assist_metrics({"assist_force": np.zeros((5, 3))}, 70.0, FPS), "but no 'assist_torque'"),
+    (lambda: assist_metrics({**_logs(), "assist_weight": np.zeros((5, 1))}, 70.0, FPS),
+     "extras['assist_weight'] must be (T,), got shape (5, 1)"),
+    (lambda: assist_metrics({**_logs(), "assist_torque": np.zeros((4, 3))}, 70.0, FPS),
+     "extras['assist_torque'] has 4 frames, assist_force 5"),
+    (lambda: assist_metrics({**_logs(), "assist_force": _nan_at(np.zeros((5, 3)), 1)}, 70.0, FPS),
+     "extras['assist_force'] holds NaN/inf (first at frame 1)"),
+    # falls
+    (lambda: fall_metrics({"fallen": np.r_[0.0, 2.0]}, 0),
+     RATE_MESSAGE.format(*FPS_RANGE, 0)),
+    (lambda: fall_metrics({}, float("inf")), RATE_MESSAGE.format(*FPS_RANGE, float("inf"))),
+    (lambda: fall_metrics({"fallen": np.zeros((5, 2))}, FPS), "extras['fallen'] must be (T,)"),
+    (lambda: fall_metrics({"fallen": np.r_[0.0, np.nan]}, FPS),
+     "extras['fallen'] holds NaN/inf (first at frame 1)"),
+])
+def test_bad_tracking_assist_and_fall_input_is_named(call, message) -> None:
+    """NaN, too few bodies, no hinges, empty assist logs, a zero mass or frame rate: an error naming the
+    argument and what is valid, not an IndexError, numpy's "zero-size array" or a silent NaN/inf."""
+    with pytest.raises(ValidationError, match=re.escape(message)):
+        call()
+
+
+@pytest.mark.parametrize("com, T_feet, fps, message", [
+    (np.zeros((10, 3)), 10, 0, RATE_MESSAGE.format(*FPS_RANGE, 0)),
+    (np.zeros((10, 3)), 10, float("nan"), RATE_MESSAGE.format(*FPS_RANGE, float("nan"))),
+    (np.zeros((5, 3)), 10, FPS, "com has 5 frames, feet 10"),
+    (np.zeros((10, 2)), 10, FPS, "com must be (T, 3), got shape (10, 2)"),
+    (_nan_at(np.zeros((10, 3)), 6), 10, FPS, "com holds NaN/inf (first at frame 6)"),
+    (np.zeros((0, 3)), 0, FPS, "feet has no frames: shape (0, 2, 8, 3)"),
+])
+def test_bad_lean_input_is_named(box_feet, com, T_feet, fps, message) -> None:
+    """lean_metrics at fps 0 or NaN (an OverflowError or ValueError before), mismatched, NaN or empty
+    input: an error naming the argument."""
+    with pytest.raises(ValidationError, match=re.escape(message)):
+        lean_metrics(com, box_feet(T_feet), fps)
+
+
+def test_empty_fall_log_is_no_fall_and_valid_input_still_passes() -> None:
+    """A fall log without frames has no fallen frame (as no log has); a numpy mass is a mass."""
+    assert fall_metrics({"fallen": np.zeros(0)}, FPS)["fell"] is False
+    assert assist_metrics(_logs(), np.float64(70.0), 60)["assist_force_peak_mg"] == 0.0
