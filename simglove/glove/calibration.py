@@ -24,9 +24,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from simglove.errors import CalibrationError
+from simglove.errors import CalibrationError, InvalidTakeError
 from simglove.glove.source import FINGERS, P5_DEFAULT_CALIBRATION, GloveSource
 from simglove.glove.take import _atomic_write
+from simglove.glove.take import check_calibration as take_calibration
 
 CALIBRATION_VERSION = 1
 #: Smallest straight-to-fist difference (raw counts) that counts as "the finger moved".
@@ -60,17 +61,12 @@ def _read_all(path: Path) -> dict:
 
 
 def check_calibration(cal: ArrayLike) -> NDArray[np.int32]:
-    """``(5, 2)`` int32 [straight, fist] per finger, or :class:`CalibrationError`."""
-    a = np.asarray(cal)
-    if a.shape != (5, 2) or a.dtype.kind not in "iuf" or not np.all(np.isfinite(a)):
-        raise CalibrationError(f"calibration must be (5, 2) numbers [straight, fist], got {a!r}")
-    if np.any(a != np.round(a)):
-        raise CalibrationError("calibration counts must be integers")
-    a = a.astype(np.int32)
-    bad = [FINGERS[i] for i in range(5) if a[i, 0] == a[i, 1]]
-    if bad:
-        raise CalibrationError(f"calibration has straight == fist for {', '.join(bad)}")
-    return a
+    """``(5, 2)`` int32 [straight, fist] per finger, or :class:`CalibrationError`: the take's rule
+    (:func:`simglove.glove.take.check_calibration`), so that a stored calibration is one a take holds."""
+    try:
+        return np.array(take_calibration(cal))  # a writable copy
+    except InvalidTakeError as err:
+        raise CalibrationError(str(err)) from None
 
 
 def load_calibration(device: str = "p5", *, default: ArrayLike | None = None) -> NDArray[np.int32]:

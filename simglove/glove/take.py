@@ -60,7 +60,7 @@ def check_calibration(calibration: ArrayLike) -> NDArray[np.int32]:
     cal = _array("calibration", calibration, np.int32, (5, 2))
     if np.any(cal[:, 0] == cal[:, 1]):
         bad = [FINGERS[i] for i in np.flatnonzero(cal[:, 0] == cal[:, 1])]
-        raise InvalidTakeError(f"calibration straight == fist for finger(s) {', '.join(bad)}")
+        raise InvalidTakeError(f"calibration has straight == fist for {', '.join(bad)}")
     return cal
 
 
@@ -74,13 +74,13 @@ def _array(name: str, value: ArrayLike, dtype: type, shape: tuple[int, ...]) -> 
         idx = np.argwhere(~np.isfinite(a))[0]
         raise InvalidTakeError(f"{name} has NaN/inf at index {tuple(int(i) for i in idx)}")
     if dtype is not np.float64 and a.dtype.kind == "f" and np.any(a != np.round(a)):
-        raise InvalidTakeError(f"{name} must hold integers, got non-integer values")
+        raise InvalidTakeError(f"{name} must hold whole numbers (integers)")
     if dtype is np.bool_ and np.any((a != 0) & (a != 1)):
         raise InvalidTakeError(f"{name} must hold booleans (0/1)")
     lim = np.iinfo(np.int32)
     if dtype is np.int32 and a.size and (np.max(a) > lim.max or np.min(a) < lim.min):  # would wrap
-        raise InvalidTakeError(f"{name} holds values beyond a 32-bit integer (largest {np.max(a)!r}, "
-                               f"smallest {np.min(a)!r})")
+        raise InvalidTakeError(f"{name} holds values beyond a 32-bit integer (largest {int(np.max(a))}, "
+                               f"smallest {int(np.min(a))})")
     out = np.array(a, dtype=dtype)
     out.setflags(write=False)
     return out
@@ -387,7 +387,8 @@ def load_take(path: str | os.PathLike[str]) -> GloveTake:
     path is read as :func:`~simglove.glove.take_csv.take_to_csv` wrote it."""
     path = Path(path)
     if not path.is_file():
-        raise TakeFormatError(f"{path}: no such take file")
+        what = "a folder, not a take file" if path.is_dir() else "no such take file"
+        raise TakeFormatError(f"{path}: {what}")
     if path.suffix.lower() == ".csv":
         from simglove.glove.take_csv import take_from_csv
 

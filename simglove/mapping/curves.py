@@ -59,7 +59,7 @@ _OPTIONAL_KEYS = ("phase_residual",)
 def _pair(v: Any, name: str) -> tuple[float, float]:
     try:
         lo, hi = (float(u) for u in v)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # OverflowError: an int beyond a float
         raise MappingError(f"mapping curve: {name!r} must be a (low, high) pair: {v!r}") from None
     if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
         raise MappingError(f"mapping curve: {name!r} must be finite with low <= high, got {v!r}")
@@ -189,7 +189,7 @@ class MappingCurve:
                        ("phase_residual", d.get("phase_residual", []))):
             try:
                 arrays.setdefault(key, []).append(np.array(v, dtype=np.float64))
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 raise MappingError(f"mapping curve: {key!r} must be a list of numbers") from None
         return cls(arrays["knots"][0], arrays["coefficients"][0], d["degree"], d["domain"],
                    d["range"], d["limits"], d["direction"], *arrays["mean_path"], arrays["phase_residual"][0])

@@ -9,8 +9,10 @@ drive), the wrist → root scale factors, and provenance.
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import dataclass, field
+from numbers import Real
 from pathlib import Path
 from typing import Any
 
@@ -18,8 +20,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simglove.canonical import JOINT_NAMES
-from simglove.errors import MappingError
-from simglove.mapping.curves import MappingCurve
+from simglove.errors import CalibrationError, MappingError, unknown_choice
+from simglove.glove.calibration import check_calibration
+from simglove.mapping.curves import DIRECTIONS, MappingCurve
 from simglove.mapping.data_residual import DataResidual
 from simglove.mapping.signal import SmoothingSettings
 from simglove.mapping.topology import Topology
@@ -30,6 +33,77 @@ MAPPING_VERSION = 3
 READABLE_VERSIONS = (1, 2, 3)
 MAPPING_KIND = "simglove.mapping"
 F = NDArray[np.float64]
+#: Top-level keys of the file: required, then optional (``provenance``; ``data_residual`` from version 3).
+_KEYS = ("kind", "version", "topology", "curves", "finger_domains", "base_cycle", "root", "smoothing",
+         "sync", "calibration")
+_OPTIONAL_KEYS = ("provenance", "data_residual")
+#: ``BaseCycle`` attribute -> its key under ``base_cycle`` in the file (besides ``hinge_names``).
+_BASE_KEYS = {"hinges": "hinges", "root_height": "root_height", "root_tilt": "root_tilt",
+              "tip_phase": "tip_phase", "period": "period_s", "speed": "speed_m_per_s"}
+#: ``RootScale`` attribute -> its key under ``root`` in the file; ``lift_deadband_m`` may be absent (files
+#: written before it was measured: the old fixed 6 mm).
+_ROOT_KEYS = {"scale": "scale", "heading_offset": "heading_offset_rad", "wrist_height": "wrist_height_m",
+              "wrist_speed": "wrist_speed_m_per_s", "lift_scale": "lift_scale",
+              "lift_deadband": "lift_deadband_m"}
+_CURVE_ENTRY_KEYS = ("finger", "joint", "rising", "falling")
+
+
+def _check_number(where: str, name: str, key: str, v: Any, rule: str = "finite") -> None:
+    """Raise :class:`MappingError` unless ``v`` is a finite real number (not a bool) obeying ``rule``:
+    ``"finite"`` (any), ``"> 0"``, ``">= 0"`` or ``"in (0, 1)"``. ``name`` is the attribute, ``key`` its
+    key in the file, both named in the message."""
+    ok = not isinstance(v, bool) and isinstance(v, Real) and math.isfinite(v)
+    if ok and rule == "> 0":
+        ok = v > 0
+    elif ok and rule == ">= 0":
+        ok = v >= 0
+    elif ok and rule == "in (0, 1)":
+        ok = 0 < v < 1
+    if not ok:
+        valid = "a finite number" + ("" if rule == "finite" else f" {rule}")
+        raise MappingError(f"{where}: {name} ({key} in the file) must be {valid}, got {v!r}")
+
+
+def _number(v: Any, key: str) -> float:
+    """A JSON number as a float (``inf`` if too large for one); :class:`MappingError` for anything else
+    (a string, a bool, null), naming ``key``."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise MappingError(f"{key} must be a number, got {v!r}")
+    try:
+        return float(v)
+    except OverflowError:  # an integer beyond a float: the range checks reject it by name
+        return math.inf
+
+
+def _floats(v: Any, key: str) -> F:
+    """A JSON (nested) list of numbers as a float array; :class:`MappingError` for ragged lists,
+    strings, null or bools, naming ``key`` (shapes are checked by the dataclasses)."""
+    try:
+        a = np.asarray(v)
+    except (ValueError, OverflowError):  # ragged, or an int beyond a float
+        a = np.zeros(0, dtype=object)
+    if a.dtype.kind not in "iuf":
+        raise MappingError(f"{key} must be a (nested) list of numbers, got {type(v).__name__} {_short(v)}")
+    return a.astype(np.float64)
+
+
+def _short(v: Any, n: int = 80) -> str:
+    r = repr(v)
+    return r if len(r) <= n else r[: n - 3] + "..."
+
+
+def _object(v: Any, key: str, required: tuple[str, ...], optional: tuple[str, ...] = ()) -> dict[str, Any]:
+    """``v`` as a JSON object holding every key of ``required`` and no key outside ``required`` and
+    ``optional`` (a misspelt optional key would otherwise be silently ignored)."""
+    if not isinstance(v, dict):
+        raise MappingError(f"{key} must be an object with keys {', '.join(required)}, got "
+                           f"{type(v).__name__} {_short(v)}")
+    for k in required:
+        if k not in v:
+            raise MappingError(f"{key}: missing key {k!r}")
+    if extra := sorted(set(v) - set(required) - set(optional), key=str):
+        raise MappingError(unknown_choice(f"key in {key}", extra[0], required + optional))
+    return v
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,15 +130,16 @@ class BaseCycle:
     speed: float
 
     def __post_init__(self) -> None:
-        n = self.hinges.shape[0]
-        if self.hinges.shape != (n, len(JOINT_NAMES)) or n < 8:
-            raise MappingError(f"base cycle: hinges must be (N>=8, {len(JOINT_NAMES)}), got "
-                               f"{self.hinges.shape}")
-        if self.root_height.shape != (n,) or self.root_tilt.shape != (n, 4):
-            raise MappingError("base cycle: root_height/root_tilt disagree with hinges in length")
-        if not (0.0 < self.tip_phase < 1.0 and 0.0 < self.period < np.inf and np.isfinite(self.speed)):
-            raise MappingError(f"base cycle: bad tip_phase {self.tip_phase} / period {self.period} / "
-                               f"speed {self.speed}")
+        shape = np.shape(self.hinges)
+        n = shape[0] if len(shape) == 2 else 0
+        if shape != (n, len(JOINT_NAMES)) or n < 8:
+            raise MappingError(f"base cycle: hinges must be (N>=8, {len(JOINT_NAMES)}), got {shape}")
+        if np.shape(self.root_height) != (n,) or np.shape(self.root_tilt) != (n, 4):
+            raise MappingError(f"base cycle: root_height must be ({n},) and root_tilt ({n}, 4), as long as "
+                               f"the hinges; got {np.shape(self.root_height)} and {np.shape(self.root_tilt)}")
+        # The speed is a magnitude (m/s); a capture's is > 0, as its root scale (speed over the wrist's) is.
+        for name, rule in (("tip_phase", "in (0, 1)"), ("period", "> 0"), ("speed", "> 0")):
+            _check_number("base cycle", name, f"base_cycle.{_BASE_KEYS[name]}", getattr(self, name), rule)
         for name in ("hinges", "root_height", "root_tilt"):
             if not np.all(np.isfinite(getattr(self, name))):
                 raise MappingError(f"base cycle: {name} holds NaN/inf")
@@ -85,14 +160,14 @@ class BaseCycle:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> BaseCycle:
-        try:
-            if list(d["hinge_names"]) != list(JOINT_NAMES):
-                raise MappingError("base cycle: hinge_names do not match this simglove's joints")
-            return cls(np.array(d["hinges"], float), np.array(d["root_height"], float),
-                       np.array(d["root_tilt"], float), float(d["tip_phase"]), float(d["period_s"]),
-                       float(d["speed_m_per_s"]))
-        except KeyError as exc:
-            raise MappingError(f"base cycle: missing key {exc}") from None
+        d = _object(d, "base_cycle", (*_BASE_KEYS.values(), "hinge_names"))
+        names = d["hinge_names"]
+        if not isinstance(names, list) or names != list(JOINT_NAMES):
+            raise MappingError("base cycle: hinge_names do not match this simglove's joints "
+                               f"({', '.join(JOINT_NAMES)})")
+        vals = {name: (_floats if name in ("hinges", "root_height", "root_tilt") else _number)(
+            d[key], f"base_cycle.{key}") for name, key in _BASE_KEYS.items()}
+        return cls(**vals)
 
 
 @dataclass(frozen=True)
@@ -120,11 +195,23 @@ class RootScale:
     lift_deadband: float = 0.006
 
     def __post_init__(self) -> None:
-        vals = (self.scale, self.heading_offset, self.wrist_height, self.wrist_speed, self.lift_scale,
-                self.lift_deadband)
-        if not all(np.isfinite(v) for v in vals) or self.scale <= 0 or self.lift_scale <= 0 \
-                or self.lift_deadband < 0:
-            raise MappingError(f"root scale: invalid values {vals}")
+        # A capture measures wrist_speed >= 1 mm/s (else it stops: the wrist did not travel); the mapper
+        # thresholds the wrist's travel with it, so 0 or less would turn every twitch into a step.
+        for name, rule in (("scale", "> 0"), ("heading_offset", "finite"), ("wrist_height", "finite"),
+                           ("wrist_speed", "> 0"), ("lift_scale", "> 0"), ("lift_deadband", ">= 0")):
+            _check_number("root scale", name, f"root.{_ROOT_KEYS[name]}", getattr(self, name), rule)
+
+    def to_dict(self) -> dict[str, float]:
+        """The file's ``root`` object."""
+        return {key: getattr(self, name) for name, key in _ROOT_KEYS.items()}
+
+    @classmethod
+    def from_dict(cls, d: Any) -> RootScale:
+        """Inverse of :meth:`to_dict`; ``lift_deadband_m`` defaults to the old fixed 6 mm."""
+        required = tuple(k for k in _ROOT_KEYS.values() if k != "lift_deadband_m")
+        d = _object(d, "root", required, ("lift_deadband_m",))
+        d = {"lift_deadband_m": 0.006, **d}
+        return cls(**{name: _number(d[key], f"root.{key}") for name, key in _ROOT_KEYS.items()})
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,7 +225,8 @@ class Mapping:
         base: the base motion's cycle; root: wrist → root factors.
         smoothing: the filter settings used.
         sync: per finger, the sync quality report.
-        calibration: ``(5, 2)`` raw min/max of the glove used.
+        calibration: ``(5, 2)`` raw [straight, fist] counts per finger of the glove used (whole counts,
+            straight != fist: the take's rule, :func:`~simglove.glove.calibration.check_calibration`).
         provenance: free-form (base motion, take source, date, versions).
         data_residual: the capture's per-frame corrections, looked up by the finger's recent course
             (:mod:`simglove.mapping.data_residual`), or None.
@@ -156,17 +244,29 @@ class Mapping:
     data_residual: DataResidual | None = None
 
     def __post_init__(self) -> None:
+        pairs = set(self.topology)
         for pair in self.topology:
             c = self.curves.get(tuple(pair))
             if c is None or set(c) != {"rising", "falling"}:
                 raise MappingError(f"mapping: pair {pair} lacks its rising and falling curves")
+        for (f, j), c in self.curves.items():
+            if (f, j) not in pairs:  # it would be silently ignored
+                raise MappingError(f"mapping: curves for {f} -> {j}, a pair not in the topology "
+                                   f"({self.topology.to_dict()['fingers']})")
+            for k, curve in c.items():
+                if curve.direction != k:
+                    raise MappingError(f"mapping: the {k!r} curve of {f} -> {j} has direction "
+                                       f"{curve.direction!r}; it must be {k!r}")
+        if extra := sorted(set(self.finger_domains) - set(self.topology.fingers), key=str):
+            raise MappingError(unknown_choice("finger in finger_domains", extra[0], self.topology.fingers))
         for f in self.topology.fingers:
             if f not in self.finger_domains:
                 raise MappingError(f"mapping: no flex domain for finger {f!r}")
             lo, hi = self.finger_domains[f]
             if not (0.0 <= lo < hi <= 1.0):  # NaN fails too
-                raise MappingError(f"mapping: finger {f!r}'s flex domain must satisfy 0 <= x0 < x1 <= 1, "
-                                   f"got ({lo}, {hi})")
+                raise MappingError(f"mapping: finger_domains.{f} (finger {f!r}'s flex domain) must satisfy "
+                                   f"0 <= x0 < x1 <= 1, got ({lo}, {hi})")
+        object.__setattr__(self, "calibration", _calibration(self.calibration))
         for f, r in (self.data_residual.fingers.items() if self.data_residual is not None else ()):
             if f not in self.topology.fingers or set(r.joints) - set(self.topology.joints_of(f)):
                 raise MappingError(f"mapping: the data residual corrects {f!r} -> {list(r.joints)}, not all "
@@ -183,9 +283,7 @@ class Mapping:
             ],
             "finger_domains": {f: list(v) for f, v in self.finger_domains.items()},
             "base_cycle": self.base.to_dict(),
-            "root": {"scale": self.root.scale, "heading_offset_rad": self.root.heading_offset,
-                     "wrist_height_m": self.root.wrist_height, "wrist_speed_m_per_s": self.root.wrist_speed,
-                     "lift_scale": self.root.lift_scale, "lift_deadband_m": self.root.lift_deadband},
+            "root": self.root.to_dict(),
             "smoothing": self.smoothing.to_dict(),
             "sync": self.sync,
             "calibration": np.asarray(self.calibration).tolist(),
@@ -201,28 +299,82 @@ class Mapping:
         if isinstance(version, bool) or not isinstance(version, int) or version not in READABLE_VERSIONS:
             raise MappingError(f"mapping version {d.get('version')!r} not supported (this simglove reads "
                                f"versions {', '.join(map(str, READABLE_VERSIONS))})")
+        for k in _KEYS:
+            if k not in d:
+                raise MappingError(f"malformed mapping: missing key {k!r}")
+        if extra := sorted(set(d) - set(_KEYS) - set(_OPTIONAL_KEYS), key=str):
+            raise MappingError(unknown_choice("mapping key", extra[0], _KEYS + _OPTIONAL_KEYS))
+        doms = d["finger_domains"]
+        if not isinstance(doms, dict):
+            raise MappingError(f"malformed mapping: 'finger_domains' must be an object {{finger: [x0, x1]}}, "
+                               f"got {type(doms).__name__} {_short(doms)}")
         try:
-            curves = {
-                (c["finger"], c["joint"]): {k: MappingCurve.from_dict(c[k]) for k in ("rising", "falling")}
-                for c in d["curves"]
-            }
-            r = d["root"]
             return cls(
                 topology=Topology.from_dict(d["topology"]),
-                curves=curves,
-                finger_domains={f: (float(v[0]), float(v[1])) for f, v in d["finger_domains"].items()},
+                curves=_curves_from_list(d["curves"]),
+                finger_domains={f: _domain(v, f) for f, v in doms.items()},
                 base=BaseCycle.from_dict(d["base_cycle"]),
-                root=RootScale(float(r["scale"]), float(r["heading_offset_rad"]),
-                               float(r["wrist_height_m"]), float(r["wrist_speed_m_per_s"]),
-                               float(r["lift_scale"]), float(r.get("lift_deadband_m", 0.006))),
+                root=RootScale.from_dict(d["root"]),
                 smoothing=SmoothingSettings.from_dict(d["smoothing"]),
                 sync=dict(d["sync"]),
-                calibration=np.array(d["calibration"], dtype=np.int64).reshape(5, 2),
+                calibration=d["calibration"],
                 provenance=dict(d.get("provenance", {})),
                 data_residual=DataResidual.from_dict(d["data_residual"]) if "data_residual" in d else None,
             )
-        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError) as exc:
             raise MappingError(f"malformed mapping: {type(exc).__name__}: {exc}") from None
+
+
+def _curves_from_list(v: Any) -> dict[tuple[str, str], dict[str, MappingCurve]]:
+    """The file's ``curves`` list as ``{(finger, joint): {"rising": curve, "falling": curve}}``; errors name
+    the entry (its index and pair) and the direction."""
+    if not isinstance(v, list):
+        raise MappingError(f"malformed mapping: 'curves' must be a list of objects with keys "
+                           f"{', '.join(_CURVE_ENTRY_KEYS)}, got {type(v).__name__}")
+    curves: dict[tuple[str, str], dict[str, MappingCurve]] = {}
+    for i, c in enumerate(v):
+        c = _object(c, f"curves[{i}]", _CURVE_ENTRY_KEYS)
+        pair = (c["finger"], c["joint"])
+        if not all(isinstance(u, str) for u in pair):
+            raise MappingError(f"curves[{i}]: finger and joint must be names, got {pair!r}")
+        if pair in curves:  # the later entry would silently replace the earlier one
+            raise MappingError(f"curves[{i}]: a second entry for {pair[0]} -> {pair[1]}")
+        curves[pair] = {}
+        for k in DIRECTIONS:
+            try:
+                curves[pair][k] = MappingCurve.from_dict(c[k])
+            except MappingError as exc:
+                raise MappingError(f"curves[{i}] ({pair[0]} -> {pair[1]}) {k}: {exc}") from None
+    return curves
+
+
+def _domain(v: Any, finger: Any) -> tuple[float, float]:
+    """A ``finger_domains`` entry: exactly two numbers ``[x0, x1]`` (their range is checked by
+    :class:`Mapping`)."""
+    if not isinstance(v, list) or len(v) != 2 or not all(
+            isinstance(u, (int, float)) and not isinstance(u, bool) for u in v):
+        raise MappingError(f"finger_domains.{finger} must be a pair [x0, x1] of numbers with "
+                           f"0 <= x0 < x1 <= 1, got {_short(v)}")
+    return _number(v[0], f"finger_domains.{finger}"), _number(v[1], f"finger_domains.{finger}")
+
+
+def _calibration(v: Any) -> NDArray[np.int64]:
+    """``(5, 2)`` int64 [straight, fist] counts per finger, by the glove take's rule
+    (:func:`~simglove.glove.calibration.check_calibration`: whole counts, straight != fist, and within a
+    32-bit integer); :class:`MappingError` names the value and what is valid."""
+    valid = "valid: 5 [straight, fist] pairs (thumb..little) of whole sensor counts with straight != fist"
+    try:
+        a = np.asarray(v)
+    except (ValueError, OverflowError):  # ragged, or an int beyond a float
+        a = np.zeros(0, dtype=object)
+    shown = _short(a.tolist() if a.dtype.kind in "iuf" else v, 200)
+    if a.shape != (5, 2) or a.dtype.kind not in "iuf" or not np.all(np.isfinite(a)):
+        raise MappingError(f"mapping: calibration must be (5, 2) numbers, got {shown} ({valid})")
+    try:
+        checked = check_calibration(a)
+    except CalibrationError as exc:
+        raise MappingError(f"mapping: {exc}, got {shown} ({valid})") from None
+    return checked.astype(np.int64)
 
 
 def _dumps(d: dict[str, Any]) -> str:
