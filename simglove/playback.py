@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass
+from numbers import Real
 from pathlib import Path
 from typing import Any
 
@@ -98,8 +99,8 @@ def trim(motion: Motion, seconds: float | None) -> Motion:
     """The first ``seconds`` of ``motion`` (all of it when ``None``)."""
     if seconds is None:
         return motion
-    if not np.isfinite(seconds) or seconds <= 0:
-        raise ValidationError(f"--seconds must be positive, got {seconds}")
+    if isinstance(seconds, bool) or not isinstance(seconds, Real) or not np.isfinite(seconds) or seconds <= 0:
+        raise ValidationError(f"--seconds must be a positive number of seconds, got {seconds!r}")
     n = min(motion.n_frames, int(np.floor(seconds * motion.fps + 1e-9)) + 1)
     return motion.slice(0, max(n, 2))
 
@@ -119,6 +120,9 @@ def play(motion: Motion, *, mode: str = "kinematic", mass_kg: float = 70.0, **ph
     """Retarget ``motion`` onto its humanoid and play it (``mode``: kinematic or physical)."""
     if mode not in MODES:
         raise ValidationError(unknown_choice("mode", mode, MODES))
+    if mode == "kinematic" and physics:
+        raise ValidationError(f"physics options ({', '.join(sorted(physics))}) are for mode='physical'; "
+                              f"kinematic playback takes none")
     h, roles = humanoid_for(motion, mass_kg=mass_kg)
     ref = retarget(motion, h, roles)
     if mode == "kinematic":

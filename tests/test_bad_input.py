@@ -123,3 +123,30 @@ def test_a_skeleton_is_not_reshaped_or_rounded_into_another(kwargs: dict, messag
     assert ok.end_site_offsets.shape == (1, 3) and ok.parents.tolist() == [-1, 0]
     with pytest.raises(ValidationError, match=message):
         Skeleton(**{**good, "end_site_parents": [0, 1, 1], **kwargs})
+
+
+def test_playback_options_that_would_be_ignored_are_refused(walk) -> None:
+    from simglove.playback import play, trim
+    from simglove.sim.physical import play_physical
+
+    clip = builtin_walk(duration=1.0)
+    with pytest.raises(ValidationError, match=r"physics options \(assist\) are for mode='physical'"):
+        play(clip, assist="bogus")
+    for seconds in ("abc", float("nan"), -1.0, True):
+        with pytest.raises(ValidationError, match="must be a positive number of seconds"):
+            trim(clip, seconds)
+    for push in ((0.1, 0.1, 5.0), (0.1, -0.2, (1.0, 0, 0)), (float("nan"), 0.1, (1.0, 0, 0)), "push"):
+        with pytest.raises(ValidationError, match=r"push must be \(start s >= 0, duration s > 0"):
+            play_physical(walk.humanoid, walk.trajectory, push=push)
+    with pytest.raises(ValidationError, match="swing_clearance must be True, False or a SwingClearance"):
+        play_physical(walk.humanoid, walk.trajectory, swing_clearance="x")
+
+
+def test_a_folder_is_named_as_a_folder_not_a_missing_file(tmp_path) -> None:
+    from simglove.errors import ScenarioError, TakeFormatError
+    from simglove.hand.scenario import load_scenario
+
+    with pytest.raises(TakeFormatError, match="a folder, not a take file"):
+        glove_take(str(tmp_path))
+    with pytest.raises(ScenarioError, match="is a folder"):
+        load_scenario(str(tmp_path) + "/")

@@ -320,7 +320,7 @@ def load_scenario(spec: str | os.PathLike[str]) -> Scenario:
             if os.sep not in s and s.endswith(".toml") and s[:-5] in scenario_names():
                 p = scenario_path(s)
             else:
-                raise ScenarioError(f"scenario file {s} does not exist")
+                raise ScenarioError(f"scenario file {s} {'is a folder' if p.is_dir() else 'does not exist'}")
     else:
         p = scenario_path(s)
     try:

@@ -86,6 +86,18 @@ def assist_target(qref: F, qvel: F, fps: float, smooth_s: float) -> tuple[F, F]:
     return root, vel
 
 
+def _check_push(push: object) -> None:
+    """:class:`ValidationError` unless ``push`` is ``(start s >= 0, duration s > 0, (fx, fy, fz) N)``."""
+    try:
+        t0, dur, force = push  # type: ignore[misc]
+        ok = (np.isfinite(t0) and t0 >= 0 and np.isfinite(dur) and dur > 0
+              and np.shape(force) == (3,) and bool(np.all(np.isfinite(force))))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValidationError(f"push must be (start s >= 0, duration s > 0, (fx, fy, fz) N), got {push!r}")
+
+
 def play_physical(
     humanoid: Humanoid,
     reference: QposTrajectory,
@@ -236,6 +248,11 @@ def play_physical(
     qref[:, 2] -= floor
     qtgt[:, 2] -= floor
     sc = None
+    if not isinstance(swing_clearance, (bool, SwingClearance)):
+        raise ValidationError(f"swing_clearance must be True, False or a SwingClearance, got "
+                              f"{swing_clearance!r}")
+    if push is not None:
+        _check_push(push)
     if swing_clearance is not False and not balance:
         sc = swing_clearance if isinstance(swing_clearance, SwingClearance) else SwingClearance()
         feet_z = foot_lowest_z(humanoid, qtgt)  # the clip floor is z = 0 from here
