@@ -150,3 +150,45 @@ def test_a_folder_is_named_as_a_folder_not_a_missing_file(tmp_path) -> None:
         glove_take(str(tmp_path))
     with pytest.raises(ScenarioError, match="is a folder"):
         load_scenario(str(tmp_path) + "/")
+
+
+def test_bad_argument_types_are_named_not_type_errors(tmp_path) -> None:
+    from simglove.glove.take import load_take, take_to_csv
+    from simglove.hand.synth import synthesize_take
+
+    take = glove_take("virtual:zigzag", duration_s=1.0)
+    with pytest.raises(ValidationError, match="seconds must be a positive number, got None"):
+        take.first_seconds(None)
+    with pytest.raises(ValidationError, match="seed must be a whole number or None, got 'x'"):
+        synthesize_take("zigzag", seed="x", duration_s=1.0)
+    path = take_to_csv(take, tmp_path / "t.csv")
+    lines = path.read_text().splitlines()
+    import json
+
+    meta = json.loads(lines[0][2:])
+    del meta["rate_hz"], meta["calibration"]
+    path.write_text("\n".join([f"# {json.dumps(meta)}", *lines[1:]]) + "\n")
+    from simglove.errors import TakeFormatError
+
+    with pytest.raises(TakeFormatError, match="the metadata line lacks rate_hz and calibration"):
+        load_take(path)
+
+
+def test_a_source_failing_with_an_os_error_ends_the_recording_with_its_frames_kept(tmp_path) -> None:
+    from simglove.glove.file import FileSource
+    from simglove.glove.recorder import record
+
+    take = glove_take("virtual:zigzag", duration_s=1.0)
+    src_path = save_take(take, tmp_path / "src.npz")
+
+    class Failing(FileSource):
+        n = 0
+
+        def read(self, timeout=None):
+            self.n += 1
+            if self.n > 20:
+                raise OSError(5, "Input/output error")
+            return super().read(timeout)
+
+    res = record(Failing(src_path), tmp_path / "out.npz", flush_s=0.0)
+    assert res.stopped_by == "unplug" and "Input/output error" in res.error and res.take.n_frames == 20

@@ -337,6 +337,8 @@ def record(
                     on_progress(writer.n_frames, elapsed)
         except DeviceError as err:
             stopped_by, error = "unplug", str(err)
+        except OSError as err:  # a device read that failed below the driver (EIO): the glove is gone
+            stopped_by, error = "unplug", f"{type(err).__name__}: {err}"
         except KeyboardInterrupt:
             stopped_by = "interrupt"
         finally:

@@ -17,6 +17,7 @@ import zipfile
 import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from numbers import Real
 from pathlib import Path
 from typing import Any
 
@@ -185,8 +186,9 @@ class GloveTake:
         Raises:
             InvalidTakeError: ``seconds`` not positive and finite.
         """
-        if not (math.isfinite(seconds) and seconds > 0):
-            raise InvalidTakeError(f"seconds must be positive, got {seconds}")
+        if isinstance(seconds, bool) or not isinstance(seconds, Real) or not (math.isfinite(seconds)
+                                                                               and seconds > 0):
+            raise InvalidTakeError(f"seconds must be a positive number, got {seconds!r}")
         n = int(np.searchsorted(self.t, self.t[0] + seconds, side="right"))
         if n >= self.n_frames:
             return self

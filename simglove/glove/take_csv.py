@@ -65,6 +65,10 @@ def take_from_csv(path: str | os.PathLike[str]) -> GloveTake:
         raise TakeFormatError(f"{path}: metadata line is not JSON ({err})") from None
     if not isinstance(meta, dict) or meta.get("kind") != TAKE_KIND:
         raise TakeFormatError(f"{path}: metadata kind must be {TAKE_KIND!r}")
+    missing = [k for k in ("rate_hz", "calibration") if k not in meta]
+    if missing:
+        raise TakeFormatError(f"{path}: the metadata line lacks {' and '.join(missing)} (it needs kind, "
+                              f"rate_hz and calibration; device, source and format_version are optional)")
     rows = list(csv.reader(io.StringIO(body)))
     if not rows or rows[0] != csv_columns():
         raise TakeFormatError(f"{path}: header must be {','.join(csv_columns())}")
@@ -92,8 +96,8 @@ def take_from_csv(path: str | os.PathLike[str]) -> GloveTake:
             t=table[:, 0], flex=table[:, 1:6], flex_raw=table[:, 6:11],
             wrist_pos=table[:, 11:14], wrist_quat=table[:, 14:18],
             tracked=table[:, 18], buttons=table[:, 19],
-            rate_hz=meta.get("rate_hz", 0.0), device=meta.get("device", ""),
-            calibration=meta.get("calibration"), source=meta.get("source", ""),
+            rate_hz=meta["rate_hz"], device=meta.get("device", ""),
+            calibration=meta["calibration"], source=meta.get("source", ""),
             format_version=meta.get("format_version", FORMAT_VERSION),
         )
     except (InvalidTakeError, TypeError, ValueError) as err:

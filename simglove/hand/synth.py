@@ -156,6 +156,8 @@ def synthesize_take(
         SimulationError: the physics went unstable.
     """
     sc, ref = _resolve(scenario, reference, duration_s)
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+        raise ValidationError(f"seed must be a whole number or None, got {seed!r}")
     seed = sc.seed if seed is None else int(seed)
     if seed < 0:
         raise ScenarioError(f"seed must be non-negative, got {seed}")
