@@ -299,11 +299,7 @@ class Mapping:
         if isinstance(version, bool) or not isinstance(version, int) or version not in READABLE_VERSIONS:
             raise MappingError(f"mapping version {d.get('version')!r} not supported (this simglove reads "
                                f"versions {', '.join(map(str, READABLE_VERSIONS))})")
-        for k in _KEYS:
-            if k not in d:
-                raise MappingError(f"malformed mapping: missing key {k!r}")
-        if extra := sorted(set(d) - set(_KEYS) - set(_OPTIONAL_KEYS), key=str):
-            raise MappingError(unknown_choice("mapping key", extra[0], _KEYS + _OPTIONAL_KEYS))
+        _object(d, "mapping", _KEYS, _OPTIONAL_KEYS)
         doms = d["finger_domains"]
         if not isinstance(doms, dict):
             raise MappingError(f"malformed mapping: 'finger_domains' must be an object {{finger: [x0, x1]}}, "
