@@ -12,6 +12,7 @@ import importlib
 import os
 import sys
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
@@ -256,6 +257,12 @@ def _stdout_gone() -> bool:
     return True
 
 
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                  file: Any = None, line: str | None = None) -> None:
+    """The library's warnings as one ``warning:`` line on stderr, as the commands' own (no source line)."""
+    print(f"warning: {message}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``simglove`` console script."""
     parser = build_parser()
@@ -267,8 +274,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        check_outputs(args)
-        rc = int(args.func(args))
+        with warnings.catch_warnings():
+            warnings.simplefilter("default", UserWarning)  # the library's: shown whatever -W said
+            warnings.showwarning = _show_warning
+            check_outputs(args)
+            rc = int(args.func(args))
         sys.stdout.flush()  # a reader gone away shows here, not at the interpreter's exit
         return rc
     except SimgloveError as exc:

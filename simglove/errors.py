@@ -131,6 +131,8 @@ def check_fps(fps: object, what: str = "fps") -> float:
     import math
 
     try:
+        if isinstance(fps, bool):
+            raise TypeError("a bool is not a rate")
         rate = float(fps)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise ValidationError(f"{what} must be a number (frames per second), got {fps!r}") from None

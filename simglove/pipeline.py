@@ -191,7 +191,7 @@ def edit(
     if root not in ROOT_MODES:
         raise ValidationError(unknown_choice("root mode", root, ROOT_MODES))
     perf = perform_take(mapping, take, seconds=seconds, block=block)
-    fps = take.rate_hz
+    fps = perf.rate_hz
     if perf.t.shape[0] < 2 or perf.t[-1] < 1.0 / fps:
         from simglove.errors import MappingError
         from simglove.mapping.online import tracker_frames
@@ -247,11 +247,14 @@ def lowpass(x: F, fps: float, cutoff_hz: float) -> F:
     run forwards and backwards (``scipy.signal.sosfiltfilt``; no lag), designed at ``cutoff_hz /``
     :data:`DUAL_PASS_CORRECTION` so that the whole is 3 dB down at ``cutoff_hz``, as Winter prescribes.
     A cut-off that would reach Nyquist, or a series too short to pad, comes back unchanged."""
+    from numbers import Real
+
     from scipy.signal import butter, sosfiltfilt
 
     from simglove.errors import ValidationError, check_fps
 
-    if not (cutoff_hz > 0 and np.isfinite(cutoff_hz)):
+    if isinstance(cutoff_hz, bool) or not isinstance(cutoff_hz, Real) or not (cutoff_hz > 0
+                                                                              and np.isfinite(cutoff_hz)):
         raise ValidationError(f"low-pass cut-off must be a finite number > 0 Hz, got {cutoff_hz}")
     fps = check_fps(fps, "low-pass sampling rate")
     x = np.asarray(x, dtype=np.float64)

@@ -71,7 +71,9 @@ def test_loop_seconds_must_be_a_real_length(walk, seconds) -> None:
         loop_trajectory(walk.humanoid, walk.trajectory, seconds)
 
 
-def test_edit_refuses_a_bad_length_and_a_pause_in_the_take(walk_capture) -> None:
+def test_edit_refuses_a_bad_length_and_joins_a_pause_in_the_take(walk_capture) -> None:
+    """A take that pauses (the glove sent nothing for 30 s) used to be edited with 28 s of invented,
+    nearly still motion; the pause is closed, as the live path does, with a warning."""
     base, cap = walk_capture
     take = glove_take("virtual:zigzag", duration_s=4.0)
     for seconds in (float("nan"), 0.0, -1.0):
@@ -81,9 +83,12 @@ def test_edit_refuses_a_bad_length_and_a_pause_in_the_take(walk_capture) -> None
     t = np.array(take.t)
     t[120:] += 30.0  # the glove stopped sending for 30 s (an unplug and a reconnect)
     paused = replace(take, t=t)
-    with pytest.raises(MappingError, match=r"stops for 30 s between frames 119 and 120 .*\(seconds=1\.98\)"):
-        edit(base, cap.mapping, paused)
-    assert edit(base, cap.mapping, paused, seconds=1.9).trajectory.n_frames > 60  # the part before it
+    with pytest.warns(UserWarning, match=r"the take pauses \(30 s at t = 1\.98 s: the glove sent nothing"):
+        joined = edit(base, cap.mapping, paused)
+    whole = edit(base, cap.mapping, take)
+    assert joined.trajectory.n_frames == whole.trajectory.n_frames  # 4 s of motion, not 34
+    assert np.allclose(joined.performance.poses, whole.performance.poses, atol=1e-9)  # the same frames
+    assert edit(base, cap.mapping, paused, seconds=1.9).trajectory.n_frames < 120  # the part before it
 
 
 @pytest.mark.parametrize("name", sorted(UPPER_BOUNDS))
@@ -192,3 +197,71 @@ def test_a_source_failing_with_an_os_error_ends_the_recording_with_its_frames_ke
 
     res = record(Failing(src_path), tmp_path / "out.npz", flush_s=0.0)
     assert res.stopped_by == "unplug" and "Input/output error" in res.error and res.take.n_frames == 20
+
+
+def test_a_stretch_of_a_take_gets_its_own_rate_where_the_takes_does_not_fit() -> None:
+    """A recording's rate is measured over the whole take: its first second at 30 Hz of a take at
+    60 Hz overall gets the stretch's 30 Hz (it was refused as contradicting its frames)."""
+    take = glove_take("virtual:zigzag", duration_s=4.0)  # 60 Hz
+    t = np.concatenate([np.arange(30) / 30.0, 1.0 + np.arange(1, take.n_frames - 29) / 60.0])
+    mixed = replace(take, t=t)
+    assert mixed.rate_hz == 60.0 and mixed.first_seconds(0.99).rate_hz == pytest.approx(30.0)
+    assert mixed.first_seconds(3.0).rate_hz == 60.0 and mixed.head(5).n_frames == 5
+
+
+def test_the_cli_shows_library_warnings_as_warning_lines(tmp_path, walk_capture, capsys) -> None:
+    from simglove.cli import main
+    from simglove.mapping.model import save_mapping
+
+    cap = walk_capture[1]
+    take = glove_take("virtual:zigzag", duration_s=4.0)
+    t = np.array(take.t)
+    t[120:] += 2.0
+    save_take(replace(take, t=t), tmp_path / "paused.npz")
+    save_mapping(cap.mapping, tmp_path / "m.json")
+    assert main(["perform", "--mapping", str(tmp_path / "m.json"), "--glove", str(tmp_path / "paused.npz"),
+                 "--motion", "builtin:walk?duration=20", "--out", str(tmp_path / "e.bvh")]) == 0
+    err = capsys.readouterr().err
+    assert "\nwarning: the take pauses (2.02 s at t = 1.98 s" in "\n" + err and "UserWarning" not in err
+
+
+def test_small_type_holes_are_named() -> None:
+    from simglove.motion.skeleton import Skeleton
+
+    with pytest.raises(ValidationError, match="must be a number"):
+        check_fps(True)
+    for names in (None, 5):
+        with pytest.raises(ValidationError, match="names must be a sequence of joint names"):
+            Skeleton(names, [-1], [[0, 0, 0]], ((),))
+    for cut in ("6", None):
+        with pytest.raises(ValidationError, match="cut-off must be a finite number > 0 Hz"):
+            lowpass(np.zeros((50, 2)), 60.0, cut)
+
+
+def test_the_recorder_refuses_frames_numpy_would_spread_and_blames_a_full_disk_on_it(tmp_path) -> None:
+    from simglove.glove.file import FileSource
+    from simglove.glove.recorder import JournalWriter, record
+    from simglove.glove.source import GloveFrame
+
+    take = glove_take("virtual:zigzag", duration_s=1.0)
+    src = save_take(take, tmp_path / "src.npz")
+    w = JournalWriter(tmp_path / "j.partial", {"rate_hz": 60.0}, flush_s=0.0)
+    one = GloveFrame(0.0, np.zeros(1, np.int32), np.array([0.5]), np.zeros(3), np.array([1.0, 0, 0, 0]),
+                     True, 0)
+    w.append(one)
+    w.close()
+    assert w.n_frames == 0 and w.n_malformed == 1 and "flex has shape (1,), not (5,)" in w.last_malformed
+
+    class FullDisk(JournalWriter):
+        def flush(self, fsync: bool = False) -> None:
+            if self._buf:
+                raise OSError(28, "No space left on device")
+
+    import simglove.glove.recorder as rec
+
+    real, rec.JournalWriter = rec.JournalWriter, FullDisk
+    try:
+        with pytest.raises(OutputError, match=r"cannot write the journal .*No space left on device.*recover"):
+            record(FileSource(src), tmp_path / "out.npz", flush_s=0.0)
+    finally:
+        rec.JournalWriter = real

@@ -18,6 +18,7 @@ file.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -94,9 +95,14 @@ class JournalWriter:
         counted in ``n_nonmonotonic``, one that fits no record (wrong shapes, a value of the wrong
         kind) in ``n_malformed``; both are skipped, never fatal: the frames around them are kept."""
         try:
+            bad = [f"{k} has shape {np.shape(v)}, not {n}" for k, v, n in (
+                ("flex", f.flex, (5,)), ("flex_raw", f.flex_raw, (5,)), ("wrist_pos", f.wrist_pos, (3,)),
+                ("wrist_quat", f.wrist_quat, (4,)), ("t", f.t, ())) if np.shape(v) != n]
+            if bad:
+                raise ValueError("; ".join(bad))
             row = np.array((f.t, f.flex, f.flex_raw, f.wrist_pos, f.wrist_quat, f.tracked, f.buttons),
                            dtype=RECORD_DTYPE)
-        except (TypeError, ValueError, OverflowError) as err:
+        except (TypeError, ValueError, OverflowError, AttributeError) as err:
             self.n_malformed += 1
             self.last_malformed = f"frame at t = {getattr(f, 't', '?')}: {err}"
             return
@@ -133,6 +139,12 @@ class JournalWriter:
     def close(self) -> None:
         if not self._fh.closed:
             self.flush(fsync=True)
+            self._fh.close()
+
+    def abandon(self) -> None:
+        """Close the journal without writing what is buffered (after a write failed)."""
+        self._buf.clear()
+        with contextlib.suppress(OSError):
             self._fh.close()
 
 
@@ -320,7 +332,10 @@ def record(
                 if seconds is not None and elapsed >= seconds:
                     stopped_by = "seconds"
                     break
-                frame = source.read(timeout=0.05)
+                try:
+                    frame = source.read(timeout=0.05)
+                except OSError as err:  # a read that failed below the driver (EIO): the glove is gone
+                    raise DeviceError(f"{type(err).__name__}: {err}") from None
                 if frame is not None and seconds is not None and frame.t > seconds:
                     stopped_by = "seconds"  # the take's own clock: a file source reads faster than it
                     break
@@ -337,12 +352,21 @@ def record(
                     on_progress(writer.n_frames, elapsed)
         except DeviceError as err:
             stopped_by, error = "unplug", str(err)
-        except OSError as err:  # a device read that failed below the driver (EIO): the glove is gone
-            stopped_by, error = "unplug", f"{type(err).__name__}: {err}"
+        except OSError as err:  # the journal could not be written (a full disk): not the glove's fault
+            raise OutputError(f"cannot write the journal {writer.path} ({err.strerror or err}); the "
+                              f"{writer.n_flushed} frames flushed before are in it: free space, then "
+                              f"`simglove take recover {writer.path}`") from None
         except KeyboardInterrupt:
             stopped_by = "interrupt"
         finally:
-            writer.close()
+            try:
+                writer.close()
+            except OSError as err:  # the last chunk could not be written either: the journal keeps the rest
+                writer.abandon()
+                if sys.exc_info()[1] is None:  # nothing else on its way out: say so
+                    raise OutputError(f"cannot write the journal {writer.path} ({err.strerror or err}); "
+                                      f"the {writer.n_flushed} frames flushed before are in it: free "
+                                      f"space, then `simglove take recover {writer.path}`") from None
             if on_flush is not None:
                 on_flush(writer.n_flushed)
         n_dropped = int(getattr(source, "n_dropped", 0))

@@ -189,10 +189,39 @@ class GloveTake:
         if isinstance(seconds, bool) or not isinstance(seconds, Real) or not (math.isfinite(seconds)
                                                                                and seconds > 0):
             raise InvalidTakeError(f"seconds must be a positive number, got {seconds!r}")
-        n = int(np.searchsorted(self.t, self.t[0] + seconds, side="right"))
+        return self.head(int(np.searchsorted(self.t, self.t[0] + seconds, side="right")))
+
+    def head(self, n: int) -> GloveTake:
+        """The first ``n`` frames (>= 1) as a new take (``self`` if it has no more)."""
         if n >= self.n_frames:
             return self
-        return replace(self, **{k: getattr(self, k)[:n] for k, _, _ in ARRAY_KEYS})
+        if n < 1:
+            raise InvalidTakeError(f"a take needs at least 1 frame, got {n}")
+        return self._subset(np.arange(n))
+
+    def _subset(self, rows: NDArray[np.intp], t: NDArray[np.float64] | None = None) -> GloveTake:
+        """The take of frames ``rows`` (in order; ``t``: their new times), its ``rate_hz`` kept unless
+        it no longer fits their frame times (a recording's rate, measured over the whole take, need not
+        fit a stretch of it)."""
+        t = self.t[rows] if t is None else t
+        rate = self.rate_hz
+        if t.shape[0] >= 3 and abs(rate / measured_rate(t, rate) - 1.0) > RATE_TOL:
+            rate = measured_rate(t, rate)
+        arrays = {k: getattr(self, k)[rows] for k, _, _ in ARRAY_KEYS}
+        return replace(self, **{**arrays, "t": t}, rate_hz=rate)
+
+    def without_pauses(self, max_gap_s: float) -> tuple[GloveTake, list[tuple[float, float]]]:
+        """The take with every pause between frames longer than ``max_gap_s`` (s) closed to one frame
+        interval (``1 / rate_hz``; the frames after it moved earlier), and the pauses as ``(t, length
+        s)`` (``t`` the last frame before it, on this take's clock). ``self`` when there is none."""
+        dt = np.diff(self.t)
+        gaps = np.flatnonzero(dt > max_gap_s)
+        if gaps.size == 0:
+            return self, []
+        cut = np.zeros(self.n_frames)
+        cut[gaps + 1] = dt[gaps] - 1.0 / self.rate_hz
+        pauses = [(float(self.t[i]), float(dt[i])) for i in gaps]
+        return self._subset(np.arange(self.n_frames), self.t - np.cumsum(cut)), pauses
 
     @classmethod
     def from_frames(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numbers
 import time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +31,8 @@ class Performance:
         latency_s: ``(T,)`` compute time of each frame, s (glove frame in → pose out); amortised over
             each block when :func:`perform_take` mapped in blocks (see there).
         lift: ``(T,)`` how far the wrist raised the root, m (a hop's flight).
+        rate_hz: the frame rate the take was mapped at (its ``rate_hz``, or its frames' own where the
+            part performed, or the take with its pauses closed, no longer fits that).
     """
 
     t: F
@@ -37,6 +40,7 @@ class Performance:
     phase: F
     latency_s: F
     lift: F
+    rate_hz: float = 60.0
 
 
 #: Frames per :meth:`StreamingMapper.step_block` call in :func:`perform_take` (4 s at 60 Hz; larger
@@ -49,8 +53,10 @@ PERFORM_BLOCK = 240
 #: cycle: the hand's within-step sway cancels over it).
 START_TRAVEL_S = 1.0
 
-#: The longest pause (s) between a take's frames that :func:`perform_take` maps across: a longer one
-#: (a glove that stopped sending and came back) would be filled with invented motion.
+#: The longest pause (s) between a take's frames that :func:`perform_take` maps as it is: a longer one (a
+#: glove that stopped sending and came back) is closed to one frame interval, with a warning, as the live
+#: path bridges at most 0.1 s of physics per frame; mapped across, it would be filled with invented
+#: motion.
 MAX_GAP_S = 1.0
 
 
@@ -102,14 +108,12 @@ def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = N
     if n < 2:
         raise MappingError(f"perform: the take has fewer than 2 frames"
                            f"{'' if seconds is None else f' in its first {seconds:g} s'}")
-    gaps = np.flatnonzero(np.diff(take.t[:n]) > MAX_GAP_S)
-    if gaps.size:
-        i = int(gaps[0])
-        raise MappingError(
-            f"perform: the take stops for {take.t[i + 1] - take.t[i]:.3g} s between frames {i} and {i + 1} "
-            f"(t = {take.t[i]:.3f} s to {take.t[i + 1]:.3f} s; at most {MAX_GAP_S:g} s): the glove sent "
-            f"nothing then, and an edit would invent the motion; edit the part before it (seconds="
-            f"{take.t[i] - take.t[0]:.2f}) or split the take there")
+    take, pauses = take.head(n).without_pauses(MAX_GAP_S)
+    if pauses:  # as the live path does: the glove's silence is not a stretch of motion to invent
+        where = ", ".join(f"{length:.3g} s at t = {t:.2f} s" for t, length in pauses[:3])
+        more = f" and {len(pauses) - 3} more" if len(pauses) > 3 else ""
+        warnings.warn(f"the take pauses ({where}{more}: the glove sent nothing for over {MAX_GAP_S:g} s); "
+                      f"the performance joins the frames either side of each pause", stacklevel=2)
     sm = StreamingMapper(mapping, rate_hz=take.rate_hz)
     if heading is None:
         first = start_heading(mapping, take, n)
@@ -140,4 +144,4 @@ def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = N
             out = sm.step_block(t[a:b], flex[a:b], wp[a:b], tr[a:b])
             lat[a:b] = (clock() - t0) / (b - a)
             poses[a:b], phase[a:b], lift[a:b], moment[a:b] = out.poses, out.phase, out.lift, out.t
-    return Performance(moment - t[0], poses, phase, lat, lift)
+    return Performance(moment - t[0], poses, phase, lat, lift, take.rate_hz)

@@ -57,7 +57,11 @@ class Skeleton:
     end_site_offsets: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
 
     def __post_init__(self) -> None:
-        if isinstance(self.names, str) or not all(isinstance(n, str) for n in self.names):
+        try:
+            strings = not isinstance(self.names, str) and all(isinstance(n, str) for n in self.names)
+        except TypeError:  # not iterable
+            strings = False
+        if not strings:
             raise ValidationError(f"names must be a sequence of joint names (strings), got {self.names!r}")
         names = tuple(self.names)
         J = len(names)
