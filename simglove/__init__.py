@@ -18,7 +18,8 @@ if not os.environ.get("DISPLAY"):
 
 from simglove.errors import SimgloveError
 
-#: The top-level names, in the data flow's order, and the module each comes from.
+#: The top-level names, in the data flow's order, and the module each comes from: functions, then the
+#: types they return.
 API: dict[str, str] = {
     # motion in
     "load_motion": "simglove.playback", "builtin_walk": "simglove.motion.gait",
@@ -26,16 +27,21 @@ API: dict[str, str] = {
     # glove in
     "GloveTake": "simglove.glove.take", "load_take": "simglove.glove.take",
     "save_take": "simglove.glove.take", "open_source": "simglove.glove.source",
-    "synthesize_take": "simglove.hand.synth",
+    "synthesize_take": "simglove.hand.synth", "HandPerformance": "simglove.hand.synth",
+    "render_performance": "simglove.hand.video",
     # mapping
-    "prepare_base": "simglove.pipeline", "glove_take": "simglove.pipeline",
-    "capture_stage": "simglove.pipeline", "edit": "simglove.pipeline",
+    "prepare_base": "simglove.pipeline", "Base": "simglove.pipeline", "glove_take": "simglove.pipeline",
+    "capture_stage": "simglove.pipeline", "Capture": "simglove.mapping.capture",
+    "edit": "simglove.pipeline", "Edit": "simglove.pipeline", "Mapping": "simglove.mapping.model",
     "save_mapping": "simglove.mapping.model", "load_mapping": "simglove.mapping.model",
-    # playback, metrics
-    "play": "simglove.playback", "play_kinematic": "simglove.sim.kinematic",
-    "play_physical": "simglove.sim.physical", "SamplingConfig": "simglove.sim.sampling_config",
+    # playback, metrics, video
+    "play": "simglove.playback", "Playback": "simglove.playback", "play_kinematic": "simglove.sim.kinematic",
+    "play_physical": "simglove.sim.physical", "Recording": "simglove.sim.record",
+    "QposTrajectory": "simglove.body.retarget", "SamplingConfig": "simglove.sim.sampling_config",
     "physical_metrics": "simglove.metrics", "compare": "simglove.sim.compare",
-    "render_recording": "simglove.playback", "export_recording_bvh": "simglove.playback",
+    "Comparison": "simglove.sim.compare", "write_report": "simglove.sim.compare",
+    "render_side_by_side": "simglove.sim.compare", "render_recording": "simglove.playback",
+    "export_recording_bvh": "simglove.playback",
 }
 
 __all__ = ["API", "SimgloveError", "__version__", *API]

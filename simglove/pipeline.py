@@ -117,9 +117,27 @@ def glove_take(spec: str, *, base: Base | None = None, seed: int | None = None,
     return take if duration_s is None else take.first_seconds(duration_s)
 
 
+def _checked(base: Base, take: object, what: str) -> GloveTake:
+    """``take`` as a :class:`GloveTake` (a virtual hand's :class:`~simglove.hand.HandPerformance` gives
+    its ``take``), or :class:`ValidationError` naming what ``what`` needs."""
+    from simglove.errors import ValidationError
+
+    if not isinstance(base, Base):
+        raise ValidationError(f"{what} needs a Base (prepare_base(motion)) first, got {type(base).__name__}")
+    take = getattr(take, "take", take)  # a HandPerformance (synthesize_take) holds its take
+    if not isinstance(take, GloveTake):
+        raise ValidationError(f"{what} needs a GloveTake (glove_take, load_take, synthesize_take(...).take), "
+                              f"got {type(take).__name__}")
+    return take
+
+
 def capture_stage(base: Base, take: GloveTake, **kwargs: object) -> Capture:
-    """The capture stage on a prepared base motion."""
-    return capture(base.signals, take, **kwargs)  # type: ignore[arg-type]
+    """The capture stage (:func:`simglove.mapping.capture.capture`) on a prepared base motion and a take
+    that mimics it; returns a :class:`~simglove.mapping.capture.Capture`, whose ``mapping`` the edit
+    plays through. ``kwargs``: ``topology`` (finger → joints), ``settings`` (smoothing),
+    ``expected_lag`` (s the hand trails the motion it mimics), ``provenance`` (dict stored in the
+    mapping), ``data_residual`` (learn the residual lookup, default True)."""
+    return capture(base.signals, _checked(base, take, "capture_stage"), **kwargs)  # type: ignore[arg-type]
 
 
 def poses_to_qpos(h: Humanoid, poses: F) -> F:
@@ -188,6 +206,10 @@ def edit(
     from simglove.body.runs import consistent_runs, running
     from simglove.errors import HopFitError, RunFitError, ValidationError, unknown_choice
 
+    take = _checked(base, take, "edit")
+    if not isinstance(mapping, Mapping):
+        raise ValidationError(f"edit needs a Mapping (capture_stage(...).mapping or load_mapping), got "
+                              f"{type(mapping).__name__}")
     if root not in ROOT_MODES:
         raise ValidationError(unknown_choice("root mode", root, ROOT_MODES))
     perf = perform_take(mapping, take, seconds=seconds, block=block)

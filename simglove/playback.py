@@ -116,8 +116,14 @@ class Playback:
     metrics: dict[str, Any]
 
 
-def play(motion: Motion, *, mode: str = "kinematic", mass_kg: float = 70.0, **physics: Any) -> Playback:
-    """Retarget ``motion`` onto its humanoid and play it (``mode``: kinematic or physical)."""
+def play(motion: Motion, *, mode: str = "kinematic", mass_kg: float = 70.0, seconds: float | None = None,
+         **physics: Any) -> Playback:
+    """Retarget ``motion`` (its first ``seconds`` when given) onto a humanoid of its proportions and
+    play it: ``mode`` ``kinematic`` (the clip as it is) or ``physical`` (``physics`` go to
+    :func:`simglove.sim.physical.play_physical`: ``assist``, ``balance``, ``push``, ...). The
+    :class:`Playback` holds the humanoid, the reference, the :class:`~simglove.sim.record.Recording`
+    and ``metrics`` (:mod:`simglove.metrics` defines every key; units in the names)."""
+    motion = trim(motion, seconds)
     if mode not in MODES:
         raise ValidationError(unknown_choice("mode", mode, MODES))
     if mode == "kinematic" and physics:
@@ -148,13 +154,23 @@ def play(motion: Motion, *, mode: str = "kinematic", mass_kg: float = 70.0, **ph
 
 
 def render_recording(
-    pb: Playback, path: str | os.PathLike[str], *, fps: float = 30.0, width: int = 640,
-    height: int = 480, progress: bool = True, label: str | None = None,
+    pb: Playback | Recording, path: str | os.PathLike[str], *, humanoid: Humanoid | None = None,
+    fps: float = 30.0, width: int = 640, height: int = 480, progress: bool = True, label: str | None = None,
 ) -> int:
-    """Render the recording to an MP4 with the tracking camera; returns the frame count."""
+    """Render a playback's recording (``pb`` a :class:`Playback`, or a :class:`Recording` from
+    ``play_physical`` / ``play_kinematic`` with the ``humanoid`` it was played on) to an MP4 of ``fps``
+    frames per second, ``width`` x ``height`` pixels, with the tracking camera; returns the frame
+    count."""
     from simglove.render import render_sequence
 
-    rec = pb.recording
+    if isinstance(pb, Playback):
+        rec, h = pb.recording, pb.humanoid
+    elif isinstance(pb, Recording) and humanoid is not None:
+        rec, h = pb, humanoid
+    else:
+        raise ValidationError(f"render_recording takes a Playback (from play) or a Recording with the "
+                              f"humanoid= it was played on (e.g. base.humanoid), got {type(pb).__name__}"
+                              f"{' without humanoid=' if isinstance(pb, Recording) else ''}")
     n = int(np.floor(rec.times[-1] * fps + 1e-9)) + 1
     idx = np.minimum(np.rint(np.arange(n) / fps * rec.fps).astype(int), rec.n_frames - 1)
 
@@ -163,10 +179,10 @@ def render_recording(
     def pose(data: Any, i: int) -> list[str] | None:
         data.qpos[:] = rec.qpos[idx[i]]
         lines = [label] if label else []
-        lines += assist_caption(rec, int(idx[i]), pb.humanoid.total_mass)
+        lines += assist_caption(rec, int(idx[i]), h.total_mass)
         return [*lines, f"t = {idx[i] / rec.fps:5.2f} s"] if lines else None
 
-    return render_sequence(pb.humanoid.model, n, pose, path, fps=fps, width=width, height=height,
+    return render_sequence(h.model, n, pose, path, fps=fps, width=width, height=height,
                            camera="track", progress=progress, desc=f"render {Path(path).name}")
 
 

@@ -89,21 +89,26 @@ class Comparison:
     assist: str
 
 
-def compare(motion: Motion, *, assist: str = "auto", mass_kg: float = 70.0, progress: bool = False,
-            **physics: Any) -> Comparison:
-    """Retarget ``motion``, play it kinematically and physically, and measure both.
+def compare(motion: Motion, *, assist: str | None = None, mass_kg: float = 70.0, progress: bool = False,
+            seconds: float | None = None, **physics: Any) -> Comparison:
+    """Retarget ``motion``, play it kinematically and physically, and measure both over the same
+    frames (its first ``seconds`` when given).
 
     The kinematic column adds the reference's inverse-dynamics root residual
     (:func:`simglove.metrics.reference_metrics`); the physical column tracking, assist, fall and speed
-    figures (:func:`simglove.metrics.physical_metrics`). ``physics`` goes to
-    :func:`simglove.sim.physical.play_physical`.
+    figures (:func:`simglove.metrics.physical_metrics`). ``assist`` and ``physics`` (``balance``,
+    ``push``, ...) go to :func:`simglove.sim.physical.play_physical`; ``assist=None``: ``off`` with a
+    balance controller, else ``auto``.
     """
     from simglove.body import humanoid_for
     from simglove.body.retarget import retarget
     from simglove.metrics import motion_metrics, physical_metrics, reference_metrics
+    from simglove.playback import trim
     from simglove.sim.kinematic import play_kinematic
-    from simglove.sim.physical import play_physical
+    from simglove.sim.physical import default_assist, play_physical
 
+    assist = default_assist(assist, physics.get("balance", False))
+    motion = trim(motion, seconds)  # both columns: the same frames
     h, roles = humanoid_for(motion, mass_kg=mass_kg)
     ref = retarget(motion, h, roles)
     kin = play_kinematic(h, ref)

@@ -98,11 +98,19 @@ def _check_push(push: object) -> None:
         raise ValidationError(f"push must be (start s >= 0, duration s > 0, (fx, fy, fz) N), got {push!r}")
 
 
+def default_assist(assist: str | None, balance: object) -> str:
+    """``assist``, or where it is ``None`` the default: ``off`` with a balance controller (``balance``
+    not ``False``: balance without help), else ``auto``."""
+    if assist is not None:
+        return assist
+    return "off" if balance is not False else "auto"
+
+
 def play_physical(
     humanoid: Humanoid,
     reference: QposTrajectory,
     *,
-    assist: str = "auto",
+    assist: str | None = None,
     assist_parts: tuple[str, ...] = ASSIST_PARTS,
     seconds: float | None = None,
     progress: bool = False,
@@ -124,7 +132,9 @@ def play_physical(
         reference: the kinematic reference ``(T, nq)`` at ``fps``; its first frame is the start pose
             (lowered so the lowest foot point touches the floor), its smoothed finite-difference
             velocity the start velocity, its root the assist's target.
-        assist: ``off``, ``auto`` or ``full`` (see :mod:`simglove.sim.assist`).
+        assist: ``off``, ``auto`` or ``full`` (see :mod:`simglove.sim.assist`); ``None`` (the default):
+            ``off`` with a ``balance`` controller (balance without help, as ``--balance`` alone), else
+            ``auto``.
         assist_parts: which assist parts act (``position``, ``orientation``).
         seconds: simulate at most this long (s).
         progress: show a progress bar.
@@ -185,6 +195,7 @@ def play_physical(
     if feedforward not in FEEDFORWARD_MODES:
         raise ValidationError(unknown_choice("feedforward", feedforward, FEEDFORWARD_MODES))
     base = assist_config or AssistConfig()
+    assist = default_assist(assist, balance)
     cfg = replace(base, mode=assist, parts=tuple(assist_parts))
     if not isinstance(balance, (bool, BalanceConfig, SamplingConfig)):
         raise ValidationError(f"balance must be True, False, a BalanceConfig (the per-tick layer) or a "
