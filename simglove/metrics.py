@@ -392,7 +392,15 @@ def _body_positions(humanoid: Any, qpos: F) -> F:
 def physical_metrics(rec: Any, reference: Any, humanoid: Any) -> dict[str, Any]:
     """Everything :func:`playback_metrics` gives, plus lean, tracking against ``reference`` (a
     :class:`~simglove.body.retarget.QposTrajectory`, floor drift removed as the physics did), assist,
-    fall and real-time-factor figures of a physical :class:`~simglove.sim.record.Recording`."""
+    fall and real-time-factor figures of a physical :class:`~simglove.sim.record.Recording` played on
+    ``humanoid``.
+
+    Returns a JSON-ready dict; each key carries its unit (``_mm``, ``_deg``, ``_mg`` for multiples of
+    the body's weight, ``_s``). Its definitions: the feet (:func:`foot_metrics`: skate, penetration,
+    float, flights; ``contact_share`` the ``[left, right]`` share of frames each foot touches), the
+    lean (:func:`simglove.lean.lean_metrics`: ``lean_ratio`` the lean over the ``v·ω/g`` a turn needs,
+    ``turn_share`` the share of frames in a turn), :func:`tracking_metrics`, :func:`assist_metrics`,
+    :func:`fall_metrics`, and this module's docstring for the whole list."""
     out = playback_metrics(rec, humanoid.hinge_qpos)
     from simglove.lean import lean_metrics  # built on this module's resampling
 
