@@ -246,6 +246,17 @@ def cmd_take_export_csv(args: argparse.Namespace) -> int:
 
 
 @_guard
+def cmd_take_cut(args: argparse.Namespace) -> int:
+    """Write a stretch of a take as a take of its own."""
+    from simglove.glove.take import load_take, save_take
+
+    tk = load_take(args.path).between(args.start, args.end)
+    path = save_take(tk, args.out)
+    print(f"wrote {tk.n_frames} frames ({tk.duration:.2f} s at {tk.rate_hz:.1f} Hz) to {path}")
+    return 0
+
+
+@_guard
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Guided bend calibration (open hand, then fist), saved for this user."""
     from simglove.glove.calibration import run_calibration, save_calibration
@@ -295,7 +306,7 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=cmd_devices)
 
     p = subparsers.add_parser("take", help="inspect, recover or export glove takes")
-    sub = p.add_subparsers(dest="take_command", metavar="{info,recover,export-csv}", required=True)
+    sub = p.add_subparsers(dest="take_command", metavar="{info,recover,export-csv,cut}", required=True)
     q = sub.add_parser("info", help="summary: duration, rate, finger ranges, tracking")
     q.add_argument("path", help="the take (.npz or .csv)")
     q.set_defaults(func=cmd_take_info)
@@ -308,6 +319,15 @@ def register(subparsers: Any) -> None:
     q.add_argument("path", help="the take (.npz)")
     q.add_argument("--out", default=None, help="CSV path (default: PATH with .csv; never replaced)")
     q.set_defaults(func=cmd_take_export_csv)
+    q = sub.add_parser("cut", help="write a stretch of a take (seconds from its first frame) as a new take",
+                       description="Write the frames from --start to --end seconds (from the take's first "
+                       "frame) as a take of its own, its clock starting at 0: to edit one part of a long "
+                       "performance. The original is never changed; OUT is never an existing take.")
+    q.add_argument("path", help="the take (.npz or .csv)")
+    q.add_argument("--start", type=seconds_or_zero_arg, default=0.0, help="first second (default 0)")
+    q.add_argument("--end", type=seconds_arg, default=None, help="last second (default: the end)")
+    q.add_argument("--out", required=True, help="the new take (.npz, or .csv)")
+    q.set_defaults(func=cmd_take_cut)
 
     p = subparsers.add_parser("calibrate", help="guided bend calibration: open hand, then fist",
                               description="Record the open hand, then the fist, and keep each finger's "

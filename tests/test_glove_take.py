@@ -312,3 +312,30 @@ def test_a_take_whose_metadata_contradicts_its_frames_is_refused(change: dict, m
     assert replace(take, rate_hz=70.0).rate_hz == 70.0  # within RATE_TOL of the frames' 60 Hz
     with pytest.raises(InvalidTakeError, match=message):
         replace(take, **change)
+
+
+def test_a_stretch_of_a_take_is_cut_into_a_take_of_its_own(tmp_path: Path, capsys) -> None:
+    """``between`` (``simglove take cut``): the frames of the stretch, the clock restarted at 0, the
+    source noted; the original file untouched and no existing take replaced."""
+    from simglove.cli import main
+    from simglove.pipeline import glove_take
+
+    take = glove_take("virtual:zigzag", duration_s=4.0)  # 60 Hz, frames at i / 60
+    cut = take.between(1.0, 2.5)
+    assert cut.n_frames == 91 and cut.t[0] == 0.0 and np.allclose(cut.t, take.t[60:151] - take.t[60])
+    np.testing.assert_array_equal(cut.flex, take.flex[60:151])
+    assert cut.rate_hz == take.rate_hz and cut.source.endswith("1-2.5 s of a take")
+    assert take.between(3.5).n_frames == take.n_frames - 210
+    for bad, message in (((2.0, 1.0), "before its end"), ((-1.0, 1.0), "at 0 s or later"),
+                         ((9.0, 10.0), "no frame between 9.0 and 10.0 s"), ((float("nan"), 1.0), "number")):
+        with pytest.raises(InvalidTakeError, match=message):
+            take.between(*bad)
+    src = save_take(take, tmp_path / "long.npz")
+    before = src.read_bytes()
+    out = str(tmp_path / "c.npz")
+    assert main(["take", "cut", str(src), "--start", "1", "--end", "2.5", "--out", out]) == 0
+    assert "wrote 91 frames (1.50 s at 60.0 Hz)" in capsys.readouterr().out
+    assert load_take(tmp_path / "c.npz").n_frames == 91 and src.read_bytes() == before
+    assert main(["take", "cut", str(src), "--start", "1", "--out", out]) == 2
+    assert "is a glove take: a take is never overwritten" in capsys.readouterr().err
+    assert main(["take", "cut", str(src), "--out", str(src)]) == 2  # its own input

@@ -191,6 +191,29 @@ class GloveTake:
             raise InvalidTakeError(f"seconds must be a positive number, got {seconds!r}")
         return self.head(int(np.searchsorted(self.t, self.t[0] + seconds, side="right")))
 
+    def between(self, start_s: float, end_s: float | None = None) -> GloveTake:
+        """The frames from ``start_s`` to ``end_s`` (s after the first frame; ``None``: to the end) as a
+        new take whose clock starts at 0 at its first frame; its ``source`` says what it was cut from.
+
+        Raises:
+            InvalidTakeError: ``start_s`` negative or not before ``end_s``, or no frame between them.
+        """
+        end = math.inf if end_s is None else end_s
+        for name, v in (("start", start_s), ("end", end)):
+            if isinstance(v, bool) or not isinstance(v, Real) or math.isnan(v):
+                raise InvalidTakeError(f"{name} must be a number of seconds, got {v!r}")
+        if not 0 <= start_s < end:
+            raise InvalidTakeError(f"the stretch must start at 0 s or later and before its end, got "
+                                   f"{start_s} to {end_s} s")
+        rel = self.t - self.t[0]
+        rows = np.flatnonzero((rel >= start_s - 1e-9) & (rel <= end + 1e-9))
+        if rows.size == 0:
+            raise InvalidTakeError(f"no frame between {start_s} and {end_s} s (the take lasts "
+                                   f"{self.duration:.3f} s)")
+        cut = self._subset(rows, self.t[rows] - self.t[rows[0]])
+        note = f"{start_s:g}-{'end' if end_s is None else f'{end_s:g}'} s of a take"
+        return replace(cut, source=f"{self.source}; {note}" if self.source else note)
+
     def head(self, n: int) -> GloveTake:
         """The first ``n`` frames (>= 1) as a new take (``self`` if it has no more)."""
         if n >= self.n_frames:
