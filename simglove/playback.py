@@ -115,6 +115,15 @@ class Playback:
     recording: Recording
     metrics: dict[str, Any]
 
+    def render(self, path: str | os.PathLike[str], **kwargs: Any) -> int:
+        """:func:`render_recording` of this playback (``kwargs``: ``fps``, ``width``, ``height``,
+        ``progress``, ``label``); returns the frame count."""
+        return render_recording(self, path, **kwargs)
+
+    def export_bvh(self, path: str | os.PathLike[str]) -> None:
+        """:func:`export_recording_bvh` of what was played, named after the motion."""
+        export_recording_bvh(self.humanoid, self.recording, path, self.motion.name)
+
 
 def play(motion: Motion, *, mode: str = "kinematic", mass_kg: float = 70.0, seconds: float | None = None,
          **physics: Any) -> Playback:

@@ -64,3 +64,13 @@ def test_the_pipeline_names_a_wrong_argument_by_what_it_needs(walk_capture) -> N
         sg.edit(base.motion, cap.mapping, perf.take)
     with pytest.raises(sg.SimgloveError, match="capture_stage needs a GloveTake"):
         sg.capture_stage(base, cap.mapping)
+
+
+def test_a_playback_renders_and_exports_itself(tmp_path) -> None:
+    import simglove as sg
+
+    pb = sg.play(sg.load_motion("builtin:walk?duration=1"))
+    assert pb.render(tmp_path / "k.mp4", fps=10.0, width=160, height=120, progress=False) == 11
+    pb.export_bvh(tmp_path / "k.bvh")
+    back = sg.read_bvh(tmp_path / "k.bvh").motion
+    assert back.n_frames == pb.recording.n_frames and back.fps == pytest.approx(pb.recording.fps)
