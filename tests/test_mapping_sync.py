@@ -202,3 +202,10 @@ def test_topology_errors_list_valid_options(tmp_path: Path) -> None:
         Topology.from_file(tmp_path / "missing.toml")
     with pytest.raises(MappingError, match="driven joint"):
         Topology.default().finger_of("left_elbow")
+
+
+def test_a_sync_result_prints_as_its_report(walk_capture) -> None:
+    sync = walk_capture[1].sync["index"]
+    text = repr(sync)
+    assert text.startswith(f"SyncResult({sync.n_matched} matched extrema, score {sync.score:.2f}")
+    assert len(text) < 200

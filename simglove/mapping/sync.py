@@ -95,6 +95,11 @@ class SyncResult:
     trimmed_joint: int
     score: float
 
+    def __repr__(self) -> str:  # the report, not hundreds of matched times
+        return (f"SyncResult({self.n_matched} matched extrema, score {self.score:.2f}, mean lag "
+                f"{self.mean_lag:.3f} s, residual {self.residual_rms:.3f} s, period {self.period:.3f} s, "
+                f"skipped {self.skipped_finger}/{self.skipped_joint})")
+
     def __post_init__(self) -> None:
         n = self.t_finger.shape[0]
         if self.pairs.shape != (n, 2) or self.t_joint.shape != (n,) or self.kinds.shape != (n,):
