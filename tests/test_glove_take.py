@@ -327,7 +327,9 @@ def test_a_stretch_of_a_take_is_cut_into_a_take_of_its_own(tmp_path: Path, capsy
     assert cut.rate_hz == take.rate_hz and cut.source.endswith("1-2.5 s of a take")
     assert take.between(3.5).n_frames == take.n_frames - 210
     for bad, message in (((2.0, 1.0), "before its end"), ((-1.0, 1.0), "at 0 s or later"),
-                         ((9.0, 10.0), "no frame between 9.0 and 10.0 s"), ((float("nan"), 1.0), "number")):
+                         ((9.0, 10.0), "no frame between 9.0 s and 10.0 s"),
+                         ((9.0,), r"no frame between 9.0 s and the end \(the take lasts 3.983 s\)"),
+                         ((float("nan"), 1.0), "number")):
         with pytest.raises(InvalidTakeError, match=message):
             take.between(*bad)
     src = save_take(take, tmp_path / "long.npz")

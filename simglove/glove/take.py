@@ -208,7 +208,8 @@ class GloveTake:
         rel = self.t - self.t[0]
         rows = np.flatnonzero((rel >= start_s - 1e-9) & (rel <= end + 1e-9))
         if rows.size == 0:
-            raise InvalidTakeError(f"no frame between {start_s} and {end_s} s (the take lasts "
+            until = "the end" if end_s is None else f"{end_s} s"
+            raise InvalidTakeError(f"no frame between {start_s} s and {until} (the take lasts "
                                    f"{self.duration:.3f} s)")
         cut = self._subset(rows, self.t[rows] - self.t[rows[0]])
         note = f"{start_s:g}-{'end' if end_s is None else f'{end_s:g}'} s of a take"
