@@ -112,3 +112,12 @@ def test_rows_validate() -> None:
                           ({"offsets_s": (0.0,)}, "at least 2"), ({"rate_hz": 0.0}, "rate_hz")):
         with pytest.raises(MappingError, match=match):
             DataResidual({"index": ok}, **kwargs)
+
+
+def test_a_file_offsets_s_of_strings_is_named(walk) -> None:
+    """A hand-edited mapping's ``offsets_s`` of strings ("0.1") used to be read as numbers."""
+    d = walk[2].mapping.data_residual.to_dict()
+    DataResidual.from_dict(d)  # as saved
+    d["offsets_s"] = [str(o) for o in d["offsets_s"]]
+    with pytest.raises(MappingError, match="offsets_s must be a list of numbers"):
+        DataResidual.from_dict(d)

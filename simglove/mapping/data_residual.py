@@ -129,6 +129,10 @@ class DataResidual:
     @classmethod
     def from_dict(cls, d: Any) -> DataResidual:
         try:
+            if not isinstance(d["offsets_s"], list) or not all(
+                    isinstance(o, (int, float)) and not isinstance(o, bool) for o in d["offsets_s"]):
+                raise MappingError(f"data residual: offsets_s must be a list of numbers (s), got "
+                                   f"{d['offsets_s']!r}")
             off = tuple(float(o) for o in d["offsets_s"])
             fingers = {}
             for f, r in d["fingers"].items():
