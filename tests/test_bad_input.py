@@ -265,3 +265,20 @@ def test_the_recorder_refuses_frames_numpy_would_spread_and_blames_a_full_disk_o
             record(FileSource(src), tmp_path / "out.npz", flush_s=0.0)
     finally:
         rec.JournalWriter = real
+
+
+def test_a_mapping_that_cannot_be_written_is_an_output_error(tmp_path, walk_capture) -> None:
+    from simglove.mapping.model import load_mapping, save_mapping
+
+    mapping = walk_capture[1].mapping
+    with pytest.raises(OutputError, match="it is a folder"):
+        save_mapping(mapping, tmp_path)
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(OutputError, match=r"cannot write .*afile/m\.json"):
+        save_mapping(mapping, tmp_path / "afile" / "m.json")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]  # no .tmp left behind
+    path = save_mapping(mapping, tmp_path / "m.json")
+    from simglove.files import _umask
+
+    assert load_mapping(path).to_dict() == mapping.to_dict()
+    assert path.stat().st_mode & 0o777 == 0o666 & ~_umask()  # the umask's, not mkstemp's 0600

@@ -25,8 +25,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from simglove.errors import CalibrationError, InvalidTakeError
+from simglove.files import atomic_write
 from simglove.glove.source import FINGERS, P5_DEFAULT_CALIBRATION, GloveSource
-from simglove.glove.take import _atomic_write
 from simglove.glove.take import check_calibration as take_calibration
 
 CALIBRATION_VERSION = 1
@@ -94,7 +94,7 @@ def save_calibration(cal: ArrayLike, device: str = "p5") -> Path:
         "fist": a[:, 1].tolist(),
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
-    _atomic_write(path, (json.dumps(data, indent=2) + "\n").encode("utf-8"))
+    atomic_write(path, (json.dumps(data, indent=2) + "\n").encode("utf-8"))
     return path
 
 

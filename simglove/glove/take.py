@@ -7,12 +7,10 @@ Every key, dtype, shape and unit is documented in ``docs/glove.md``. Files are r
 
 from __future__ import annotations
 
-import contextlib
 import io
 import json
 import math
 import os
-import tempfile
 import zipfile
 import zlib
 from collections.abc import Sequence
@@ -24,7 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from simglove.errors import InvalidTakeError, OutputError, TakeFormatError
+from simglove.errors import InvalidTakeError, TakeFormatError
+from simglove.files import atomic_write
 from simglove.glove.source import FINGERS, P5_DEFAULT_CALIBRATION, GloveFrame
 
 #: Version of the take layout written by this code; older versions are read, newer ones refused.
@@ -334,52 +333,6 @@ def _metadata(take: GloveTake) -> dict[str, object]:
     }
 
 
-def _umask() -> int:
-    """The process's umask: from /proc on Linux (reading it by setting it changes, for that moment,
-    the mode of files other threads create), else by setting it to 0o077 and putting it back."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    mask = os.umask(0o077)
-    os.umask(mask)
-    return mask
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a fsynced temporary file and ``os.replace``.
-
-    Raises:
-        OutputError: the file or its folder cannot be written (the message names the path and why);
-            nothing is left behind.
-    """
-    if path.is_dir():
-        raise OutputError(f"cannot write {path}: it is a folder; give a file name")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as err:
-        raise OutputError(f"cannot write {path}: {err.strerror or err}") from None
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            # mkstemp's 0600 would hide the take from the user's group; a disk without modes keeps its own.
-            with contextlib.suppress(OSError):
-                os.fchmod(fh.fileno(), 0o666 & ~_umask())
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except OSError as err:
-        Path(tmp).unlink(missing_ok=True)
-        raise OutputError(f"cannot write {path}: {err.strerror or err}") from None
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def save_take(take: GloveTake, path: str | os.PathLike[str]) -> Path:
     """Write ``take`` to ``path`` (``.npz``, no pickles) atomically; returns the path. A ``.csv`` path
     is written as :func:`~simglove.glove.take_csv.take_to_csv` writes it, which :func:`load_take` reads
@@ -401,7 +354,7 @@ def save_take(take: GloveTake, path: str | os.PathLike[str]) -> Path:
         calibration=take.calibration,
         **arrays,
     )
-    _atomic_write(path, buf.getvalue())
+    atomic_write(path, buf.getvalue())
     return path
 
 

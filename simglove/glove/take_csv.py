@@ -11,8 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from simglove.errors import InvalidTakeError, TakeFormatError
+from simglove.files import atomic_write
 from simglove.glove.source import FINGERS
-from simglove.glove.take import FORMAT_VERSION, TAKE_KIND, GloveTake, _atomic_write, _metadata
+from simglove.glove.take import FORMAT_VERSION, TAKE_KIND, GloveTake, _metadata
 
 
 def csv_columns() -> list[str]:
@@ -43,7 +44,7 @@ def take_to_csv(take: GloveTake, path: str | os.PathLike[str]) -> Path:
             + [repr(float(v)) for v in take.wrist_quat[i]]
             + [int(take.tracked[i]), int(take.buttons[i])]
         )
-    _atomic_write(path, buf.getvalue().encode("utf-8"))
+    atomic_write(path, buf.getvalue().encode("utf-8"))
     return path
 
 

@@ -387,13 +387,11 @@ def _dumps(d: dict[str, Any]) -> str:
 
 
 def save_mapping(mapping: Mapping, path: str | os.PathLike[str]) -> Path:
-    """Write ``mapping`` as indented JSON (atomically: a temporary file, then a rename)."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_suffix(p.suffix + ".tmp")
-    tmp.write_text(_dumps(mapping.to_dict()) + "\n")
-    os.replace(tmp, p)
-    return p
+    """Write ``mapping`` as indented JSON, atomically (:func:`simglove.files.atomic_write`: a failure is
+    an :class:`~simglove.errors.OutputError` naming the path, and leaves nothing behind)."""
+    from simglove.files import atomic_write
+
+    return atomic_write(path, (_dumps(mapping.to_dict()) + "\n").encode("utf-8"))
 
 
 def load_mapping(path: str | os.PathLike[str]) -> Mapping:
