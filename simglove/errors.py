@@ -106,17 +106,23 @@ def unknown_choice(kind: str, value: object, options: Iterable[str]) -> str:
     return f"unknown {kind} {value!r}; valid options: {opts}"
 
 
+def is_number(v: object) -> bool:
+    """Whether ``v`` is a finite real number (Python's or numpy's; a ``bool`` is not): the one test
+    behind every "must be a number" check at the library's boundaries."""
+    import math
+    from numbers import Real
+
+    return not isinstance(v, bool) and isinstance(v, Real) and math.isfinite(v)
+
+
 def check_nonnegative(what: str, obj: object, names: Iterable[str]) -> None:
     """Raise :class:`ValidationError` unless each attribute ``names`` of ``obj`` is a finite number >= 0
     (``None`` passes: an optional field left unset); ``what`` names the object in the message."""
-    import math
-    from numbers import Real  # numpy's scalars too
-
     for name in names:
         v = getattr(obj, name)
         if v is None:
             continue
-        if isinstance(v, bool) or not isinstance(v, Real) or not math.isfinite(v) or v < 0:
+        if not is_number(v) or v < 0:
             raise ValidationError(f"{what} {name} must be a finite number >= 0, got {v!r}")
 
 

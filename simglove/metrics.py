@@ -30,15 +30,13 @@ Beyond the feet (same definitions for kinematic and physical playback):
 
 from __future__ import annotations
 
-import math
-from numbers import Real
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from simglove.canonical import GRAVITY
-from simglove.errors import ValidationError, check_fps
+from simglove.errors import ValidationError, check_fps, is_number
 
 F = NDArray[np.float64]
 
@@ -57,7 +55,7 @@ def fmt(value: float | None, spec: str = ".2f") -> str:
 def check_positive(name: str, value: float, unit: str) -> None:
     """Raise :class:`ValidationError` unless ``value`` (the argument ``name``, in ``unit``) is a positive
     finite number (a Python or numpy real; ``bool`` is not a number here)."""
-    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value) or value <= 0:
+    if not is_number(value) or value <= 0:
         raise ValidationError(f"{name} must be a positive finite number ({unit}), got {value!r}")
 
 

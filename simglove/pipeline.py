@@ -50,14 +50,11 @@ def loop_trajectory(h: Humanoid, traj: QposTrajectory, min_seconds: float) -> Qp
     """Play a short clip in a loop, as an animator watching it would see it: whole gait cycles from
     the first to the last pit of the left hip's flexion, repeated (the root carried on by one loop's
     travel each time) until at least ``min_seconds`` long. Longer trajectories are returned as is."""
-    from numbers import Real
-
     from scipy.signal import find_peaks
 
-    from simglove.errors import MappingError, ValidationError
+    from simglove.errors import MappingError, ValidationError, is_number
 
-    if isinstance(min_seconds, bool) or not isinstance(min_seconds, Real) \
-            or not 0 < min_seconds <= MAX_LOOP_S:  # NaN fails the comparison too
+    if not is_number(min_seconds) or not 0 < min_seconds <= MAX_LOOP_S:
         raise ValidationError(f"loop_seconds must be a number of seconds in (0, {MAX_LOOP_S:g}], got "
                               f"{min_seconds!r}")
     if traj.n_frames / traj.fps >= min_seconds:
@@ -269,14 +266,11 @@ def lowpass(x: F, fps: float, cutoff_hz: float) -> F:
     run forwards and backwards (``scipy.signal.sosfiltfilt``; no lag), designed at ``cutoff_hz /``
     :data:`DUAL_PASS_CORRECTION` so that the whole is 3 dB down at ``cutoff_hz``, as Winter prescribes.
     A cut-off that would reach Nyquist, or a series too short to pad, comes back unchanged."""
-    from numbers import Real
-
     from scipy.signal import butter, sosfiltfilt
 
-    from simglove.errors import ValidationError, check_fps
+    from simglove.errors import ValidationError, check_fps, is_number
 
-    if isinstance(cutoff_hz, bool) or not isinstance(cutoff_hz, Real) or not (cutoff_hz > 0
-                                                                              and np.isfinite(cutoff_hz)):
+    if not is_number(cutoff_hz) or cutoff_hz <= 0:
         raise ValidationError(f"low-pass cut-off must be a finite number > 0 Hz, got {cutoff_hz}")
     fps = check_fps(fps, "low-pass sampling rate")
     x = np.asarray(x, dtype=np.float64)

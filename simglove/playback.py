@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass
-from numbers import Real
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +16,7 @@ import numpy as np
 from simglove.body import Humanoid, humanoid_for
 from simglove.body.export import qpos_to_motion
 from simglove.body.retarget import QposTrajectory, fk_errors, retarget
-from simglove.errors import ValidationError, unknown_choice
+from simglove.errors import ValidationError, is_number, unknown_choice
 from simglove.metrics import motion_metrics, reference_metrics
 from simglove.motion.motion import Motion
 from simglove.sim.kinematic import play_kinematic
@@ -99,7 +98,7 @@ def trim(motion: Motion, seconds: float | None) -> Motion:
     """The first ``seconds`` of ``motion`` (all of it when ``None``)."""
     if seconds is None:
         return motion
-    if isinstance(seconds, bool) or not isinstance(seconds, Real) or not np.isfinite(seconds) or seconds <= 0:
+    if not is_number(seconds) or seconds <= 0:
         raise ValidationError(f"--seconds must be a positive number of seconds, got {seconds!r}")
     n = min(motion.n_frames, int(np.floor(seconds * motion.fps + 1e-9)) + 1)
     return motion.slice(0, max(n, 2))

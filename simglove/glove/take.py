@@ -15,14 +15,13 @@ import zipfile
 import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from numbers import Real
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from simglove.errors import InvalidTakeError, TakeFormatError
+from simglove.errors import InvalidTakeError, TakeFormatError, is_number
 from simglove.files import atomic_write
 from simglove.glove.source import FINGERS, P5_DEFAULT_CALIBRATION, GloveFrame
 
@@ -185,8 +184,7 @@ class GloveTake:
         Raises:
             InvalidTakeError: ``seconds`` not positive and finite.
         """
-        if isinstance(seconds, bool) or not isinstance(seconds, Real) or not (math.isfinite(seconds)
-                                                                               and seconds > 0):
+        if not is_number(seconds) or seconds <= 0:
             raise InvalidTakeError(f"seconds must be a positive number, got {seconds!r}")
         return self.head(int(np.searchsorted(self.t, self.t[0] + seconds, side="right")))
 
@@ -199,7 +197,7 @@ class GloveTake:
         """
         end = math.inf if end_s is None else end_s
         for name, v in (("start", start_s), ("end", end)):
-            if isinstance(v, bool) or not isinstance(v, Real) or math.isnan(v):
+            if not (is_number(v) or v == math.inf):
                 raise InvalidTakeError(f"{name} must be a number of seconds, got {v!r}")
         if not 0 <= start_s < end:
             raise InvalidTakeError(f"the stretch must start at 0 s or later and before its end, got "

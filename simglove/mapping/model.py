@@ -12,7 +12,6 @@ import json
 import math
 import os
 from dataclasses import dataclass, field
-from numbers import Real
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from simglove.canonical import JOINT_NAMES
-from simglove.errors import CalibrationError, MappingError, unknown_choice
+from simglove.errors import CalibrationError, MappingError, is_number, unknown_choice
 from simglove.glove.calibration import check_calibration
 from simglove.mapping.curves import DIRECTIONS, MappingCurve
 from simglove.mapping.data_residual import DataResidual
@@ -52,7 +51,7 @@ def _check_number(where: str, name: str, key: str, v: Any, rule: str = "finite")
     """Raise :class:`MappingError` unless ``v`` is a finite real number (not a bool) obeying ``rule``:
     ``"finite"`` (any), ``"> 0"``, ``">= 0"`` or ``"in (0, 1)"``. ``name`` is the attribute, ``key`` its
     key in the file, both named in the message."""
-    ok = not isinstance(v, bool) and isinstance(v, Real) and math.isfinite(v)
+    ok = is_number(v)
     if ok and rule == "> 0":
         ok = v > 0
     elif ok and rule == ">= 0":

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numbers
 import time
 import warnings
 from dataclasses import dataclass
@@ -10,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from simglove.errors import MappingError
+from simglove.errors import MappingError, is_number
 from simglove.glove.take import GloveTake
 from simglove.mapping.model import Mapping
 from simglove.mapping.perform import POSE_SIZE, StreamingMapper
@@ -40,7 +39,7 @@ class Performance:
     phase: F
     latency_s: F
     lift: F
-    rate_hz: float = 60.0
+    rate_hz: float
 
 
 #: Frames per :meth:`StreamingMapper.step_block` call in :func:`perform_take` (4 s at 60 Hz; larger
@@ -101,8 +100,7 @@ def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = N
         raise MappingError(f"perform: block must be a positive number of frames or None, got {block!r}")
     n = take.n_frames
     if seconds is not None:
-        if isinstance(seconds, bool) or not isinstance(seconds, numbers.Real) or not seconds > 0 \
-                or not np.isfinite(seconds):
+        if not is_number(seconds) or seconds <= 0:
             raise MappingError(f"perform: seconds must be a positive number of seconds, got {seconds!r}")
         n = int(np.searchsorted(take.t, take.t[0] + seconds, side="right"))
     if n < 2:
@@ -118,7 +116,7 @@ def perform_take(mapping: Mapping, take: GloveTake, *, seconds: float | None = N
     if heading is None:
         first = start_heading(mapping, take, n)
         sm.reset(heading=0.0 if first is None else first, travelling=first is not None)
-    elif isinstance(heading, bool) or not isinstance(heading, numbers.Real) or not np.isfinite(heading):
+    elif not is_number(heading):
         raise MappingError(f"perform: heading must be a finite yaw in radians or None, got {heading!r}")
     else:
         sm.reset(heading=float(heading))
