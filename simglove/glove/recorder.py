@@ -141,6 +141,13 @@ class JournalWriter:
             self.flush(fsync=True)
             self._fh.close()
 
+    def write_error(self, err: OSError) -> OutputError:
+        """The error to raise when writing the journal failed with ``err`` (a full disk): what it
+        holds, and how to get the take out of it."""
+        return OutputError(f"cannot write the journal {self.path} ({err.strerror or err}); the "
+                           f"{self.n_flushed} frames flushed before are in it: free space, then "
+                           f"`simglove take recover {self.path}`")
+
     def abandon(self) -> None:
         """Close the journal without writing what is buffered (after a write failed)."""
         self._buf.clear()
@@ -353,9 +360,7 @@ def record(
         except DeviceError as err:
             stopped_by, error = "unplug", str(err)
         except OSError as err:  # the journal could not be written (a full disk): not the glove's fault
-            raise OutputError(f"cannot write the journal {writer.path} ({err.strerror or err}); the "
-                              f"{writer.n_flushed} frames flushed before are in it: free space, then "
-                              f"`simglove take recover {writer.path}`") from None
+            raise writer.write_error(err) from None
         except KeyboardInterrupt:
             stopped_by = "interrupt"
         finally:
@@ -364,9 +369,7 @@ def record(
             except OSError as err:  # the last chunk could not be written either: the journal keeps the rest
                 writer.abandon()
                 if sys.exc_info()[1] is None:  # nothing else on its way out: say so
-                    raise OutputError(f"cannot write the journal {writer.path} ({err.strerror or err}); "
-                                      f"the {writer.n_flushed} frames flushed before are in it: free "
-                                      f"space, then `simglove take recover {writer.path}`") from None
+                    raise writer.write_error(err) from None
             if on_flush is not None:
                 on_flush(writer.n_flushed)
         n_dropped = int(getattr(source, "n_dropped", 0))
